@@ -1,0 +1,29 @@
+"""Input checks shared by every constructor: each raises a SceneError naming the offending key."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import SceneError
+
+
+def per_item(value, count: int, key: str, *, positive: bool = False, what: str = "item") -> np.ndarray:
+    """A number broadcast to ``count`` items, or exactly one per item; finite and >= 0 (> 0 if positive)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(count, float(arr))
+    if arr.shape != (count,):
+        raise SceneError(f"must be a number or one per {what} ({count}), got {arr.shape[0] if arr.ndim else 0}",
+                         key=key)
+    if not np.all(np.isfinite(arr)):
+        raise SceneError("must be finite numbers (found NaN or infinity)", key=key)
+    bad = arr <= 0 if positive else arr < 0
+    if np.any(bad):
+        raise SceneError(f"must be {'positive' if positive else 'non-negative'}, got {arr[bad][0]!r}", key=key)
+    return arr
+
+
+def finite_vector(value, dim: int, key: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (dim,) or not np.all(np.isfinite(arr)):
+        raise SceneError(f"must be a finite {dim}-vector", key=key)
+    return arr

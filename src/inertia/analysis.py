@@ -1,0 +1,175 @@
+"""The seed's three test equations, run through an integrator's own step code.
+
+Every measurement here treats the integrator as a black box on State (so it works for a user's own method):
+- a = g: is the parabola reproduced exactly?
+- a = -K x: the spectral radius of the one-step map as a function of omega h, hence the stability limit and
+  the numerical damping per period;
+- a = -D v: the spectral radius and the sign of the eigenvalues as functions of D h, hence the stability and
+  monotonicity limits;
+- the convergence order on the undamped oscillator (fit of log error against log h).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .forces import Anchor, Drag, Gravity
+from .integrators import ALWAYS, NEVER, Integrator, make_integrator
+from .system import State, System
+
+
+def test_system(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0)) -> System:
+    """One unit-mass particle in 2-D under a = g ("gravity"), a = -K x ("spring") or a = -D v ("drag")."""
+    s = System(dim=2)
+    s.add_particles([x0], [v0], mass=1.0)
+    if kind == "spring":
+        s.add_force(Anchor([0], K=coefficient, target=[0.0, 0.0], rest_length=0.0))
+    elif kind == "drag":
+        s.add_force(Drag(coefficient))
+    elif kind == "gravity":
+        s.add_force(Gravity([0.0, -coefficient]))
+    else:
+        raise ValueError(f"unknown test equation {kind!r}")
+    return s.finalize()
+
+
+def _integrator(spec) -> Integrator:
+    return spec() if isinstance(spec, type) else make_integrator(spec)
+
+
+def _vector_fields(state: State):
+    return [("x", state.x), ("v", state.v)] + [(k, c) for k, c in sorted(state.carried.items())
+                                                if isinstance(c, np.ndarray)]
+
+
+def _flatten(state: State) -> np.ndarray:
+    return np.concatenate([a.ravel() for _, a in _vector_fields(state)])
+
+
+def _unflatten(template: State, vec: np.ndarray) -> State:
+    out = template.copy()
+    pos = 0
+    for name, arr in _vector_fields(template):
+        block = vec[pos:pos + arr.size].reshape(arr.shape)
+        pos += arr.size
+        if name == "x":
+            out.x = block.copy()
+        elif name == "v":
+            out.v = block.copy()
+        else:
+            out.carried[name] = block.copy()
+    return out
+
+
+def step_matrix(spec, kind: str, coefficient: float, h: float) -> np.ndarray:
+    """The linear one-step map of the integrator on a = -K x or a = -D v (unit mass, step h), on its whole
+    state (x, v and what it carries), in steady stepping (one step taken first so carried steps equal h)."""
+    system = test_system(kind, coefficient)
+    integ = _integrator(spec)
+    s1 = integ.step(system, integ.start(system, system.initial_state()), h)
+    cols = []
+    n = _flatten(s1).size
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = 1.0
+        cols.append(_flatten(integ.step(system, _unflatten(s1, e), h)))
+    return np.array(cols).T
+
+
+def eigenvalues(spec, kind: str, z: float) -> np.ndarray:
+    """Eigenvalues of the step map at omega h = z (kind "spring") or D h = z (kind "drag"), with h = 1."""
+    coefficient = z * z if kind == "spring" else z
+    return np.linalg.eigvals(step_matrix(spec, kind, coefficient, 1.0))
+
+
+def spectral_radius(spec, kind: str, z: float) -> float:
+    return float(np.max(np.abs(eigenvalues(spec, kind, z))))
+
+
+def _is_stable(spec, kind, z, tol=1e-10):
+    return spectral_radius(spec, kind, z) <= 1.0 + tol
+
+
+def _is_monotone(spec, kind, z, tol=1e-10):
+    lam = eigenvalues(spec, kind, z)
+    lam = lam[np.abs(lam) > tol]
+    return bool(np.all(np.abs(lam.imag) <= tol) and np.all(lam.real >= -tol) and np.all(lam.real <= 1 + tol))
+
+
+Z_MIN = 0.05  # a limit below this is reported as NEVER: the method fails there already, asymptotically
+
+
+def _limit(predicate, z_max: float, rel_tol: float = 1e-6) -> float:
+    """Largest z with predicate true on [Z_MIN, z], scanning a log grid then bisecting; ALWAYS if it holds
+    out to z_max, NEVER if it fails at Z_MIN (for a consistent method, rho - 1 ~ c z^p then fails for every
+    z > 0: forward Euler's sqrt(1 + z^2), RK2's sqrt(1 + z^4/4))."""
+    grid = np.geomspace(Z_MIN, z_max, 200)
+    good = 0.0
+    for z in grid:
+        if predicate(z):
+            good = z
+            continue
+        if good == 0.0:
+            return NEVER
+        lo, hi = good, z
+        while hi - lo > rel_tol * hi:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if predicate(mid) else (lo, mid)
+        return lo
+    return ALWAYS
+
+
+def stability_limit_omega_h(spec, z_max: float = 1e3) -> float:
+    """Largest omega h for which the method is stable on a = -K x (inf: always; 0: never)."""
+    return _limit(lambda z: _is_stable(spec, "spring", z), z_max)
+
+
+def stability_limit_Dh(spec, z_max: float = 1e3) -> float:
+    return _limit(lambda z: _is_stable(spec, "drag", z), z_max)
+
+
+def monotonicity_limit_Dh(spec, z_max: float = 1e3) -> float:
+    """Largest D h for which a = -D v decays without a sign flip of v from step to step."""
+    return _limit(lambda z: _is_monotone(spec, "drag", z), z_max)
+
+
+def damping_per_period(spec, omega_h: float) -> float:
+    """Amplitude ratio over one period 2 pi / omega on a = -K x: rho^(2 pi / (omega h)); 1 = no damping."""
+    rho = spectral_radius(spec, "spring", omega_h)
+    return float(rho ** (2.0 * math.pi / omega_h))
+
+
+def constant_acceleration_error(spec, h: float = 0.1, steps: int = 20, g: float = 9.81) -> float:
+    """Max position error against the exact parabola x = x0 + v0 t - g t^2/2 e_y, over ``steps`` steps."""
+    x0, v0 = np.array([0.3, 1.0]), np.array([1.5, 2.0])
+    system = test_system("gravity", g, x0=x0, v0=v0)
+    integ = _integrator(spec)
+    state = integ.start(system, system.initial_state())
+    err = 0.0
+    for k in range(1, steps + 1):
+        state = integ.step(system, state, h)
+        t = k * h
+        exact = x0 + v0 * t + 0.5 * t * t * np.array([0.0, -g])
+        err = max(err, float(np.max(np.abs(state.x[0] - exact))))
+    return err
+
+
+def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0) -> float:
+    """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0, with ``round(T/h)`` steps."""
+    n = int(round(T / h))
+    h = T / n
+    system = test_system("spring", omega * omega)
+    integ = _integrator(spec)
+    state = integ.start(system, system.initial_state())
+    for _ in range(n):
+        state = integ.step(system, state, h)
+    exact_x, exact_v = math.cos(omega * T), -omega * math.sin(omega * T)
+    return float(math.hypot(state.x[0, 0] - exact_x, (state.v[0, 0] - exact_v) / omega))
+
+
+def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0) -> float:
+    """Slope of log error against log h on the undamped oscillator."""
+    hs = np.array([T / n for n in steps])
+    errs = np.array([oscillator_error(spec, h, T) for h in hs])
+    return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])

@@ -1,0 +1,131 @@
+"""The ``inertia`` command line. Exit codes: 0 success, 2 bad input, 3 the run diverged."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # usage errors are bad input too
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _limit(z):
+    return "always" if math.isinf(z) else ("never" if z == 0 else f"{z:.3g}")
+
+
+def cmd_run(args) -> int:
+    from .api import simulate
+    from .scene import DEFAULT_SCENE, load_scene
+    scene = load_scene(args.scene or DEFAULT_SCENE,
+                       {"integrator": args.integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps})
+    out = Path(args.output) if args.output else Path("out") / scene.name
+    traj, summary, failure = simulate(scene, out, progress=None if not args.quiet else False,
+                                      preview=not args.no_preview)
+    if failure is not None:
+        print(f"inertia: {failure}", file=sys.stderr)
+        print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if not args.quiet:
+        print(f"{scene.name}: {summary['particles']} particles, {summary['steps']} steps of {summary['integrator']} "
+              f"(dt {summary['dt']:g} s) in {summary['wall_s']:.2f} s; {summary['frames']} frames")
+        files = ["trajectory.h5", "summary.json"] + ([] if args.no_preview else ["preview.png"])
+        print("wrote " + ", ".join(str(out / f) for f in files))
+    return EXIT_OK
+
+
+def cmd_scenes(args) -> int:
+    import tomllib
+
+    from .scene import DEFAULT_SCENE, builtin_scenes
+    for name, path in builtin_scenes().items():
+        desc = tomllib.loads(path.read_text()).get("description", "")
+        print(f"{name:<12}{'(default) ' if name == DEFAULT_SCENE else ''}{desc}")
+    return EXIT_OK
+
+
+def cmd_integrators(args) -> int:
+    from .integrators import INTEGRATORS
+    rows = [cls.describe() for cls in INTEGRATORS.values()]
+    if args.json:
+        print(json.dumps(rows, indent=2, default=lambda z: "inf" if math.isinf(z) else z))
+        return EXIT_OK
+    head = f"{'name':<28}{'order':>5}  {'family':<9}{'a=g exact':<10}{'stable wh':>10}{'damping':>9}" \
+           f"{'stable Dh':>10}{'monot. Dh':>10}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['name']:<28}{r['order']:>5}  {r['family']:<9}{'yes' if r['exact_constant_acceleration'] else 'no':<10}"
+              f"{_limit(r['stability_omega_h']):>10}{r['damping']:>9}{_limit(r['stability_Dh']):>10}"
+              f"{_limit(r['monotone_Dh']):>10}")
+    return EXIT_OK
+
+
+def cmd_schema(args) -> int:
+    from .schema import SCENE_SCHEMA
+    print(json.dumps(SCENE_SCHEMA, indent=2))
+    return EXIT_OK
+
+
+def cmd_check(args) -> int:
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    d = scene.system.describe()
+    print(f"{scene.name}: ok ({d['particles']} particles, {len(d['forces'])} forces, dim {d['dim']})")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    p = _Parser(prog="inertia", description="Particle-based physics animation.")
+    p.add_argument("--version", action="version", version=f"inertia {__version__}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scene (default: the built-in cloth) and write its outputs")
+    r.add_argument("scene", nargs="?", help="a scene file (TOML) or a built-in scene name")
+    r.add_argument("-o", "--output", help="output folder (default out/SCENE_NAME)")
+    r.add_argument("--integrator", help="override [run] integrator")
+    r.add_argument("--dt", type=float, help="override [run] dt (s)")
+    r.add_argument("--duration", type=float, help="override [run] duration (s)")
+    r.add_argument("--fps", type=float, help="override [run] fps")
+    r.add_argument("--no-preview", action="store_true", help="skip preview.png")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
+    r.set_defaults(func=cmd_run)
+    sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    i = sub.add_parser("integrators", help="list the integrators with their test-equation properties")
+    i.add_argument("--json", action="store_true")
+    i.set_defaults(func=cmd_integrators)
+    sub.add_parser("schema", help="print the scene JSON Schema").set_defaults(func=cmd_schema)
+    c = sub.add_parser("check", help="validate a scene file without running it")
+    c.add_argument("scene")
+    c.set_defaults(func=cmd_check)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    from .errors import InertiaError
+    try:
+        return args.func(args)
+    except InertiaError as exc:
+        print(f"inertia: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"inertia: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("inertia: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

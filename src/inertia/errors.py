@@ -1,0 +1,40 @@
+"""Exceptions a user can cause. The CLI prints them without a traceback."""
+from __future__ import annotations
+
+
+class InertiaError(Exception):
+    """Base class for every error inertia raises on purpose."""
+
+
+class SceneError(InertiaError, ValueError):
+    """A malformed scene or bad parameter: says what, where (file, key path, line) and how to fix it."""
+
+    def __init__(self, message: str, *, key: str | None = None, file: str | None = None,
+                 line: int | None = None):
+        self.message = message
+        self.key = key
+        self.file = file
+        self.line = line
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = []
+        if self.file:
+            where.append(str(self.file) + (f":{self.line}" if self.line else ""))
+        if self.key:
+            where.append(self.key)
+        return (": ".join(where) + ": " if where else "") + self.message
+
+    def located(self, file: str | None) -> "SceneError":
+        """The same error, naming the scene file it came from."""
+        return SceneError(self.message, key=self.key, file=file, line=self.line)
+
+
+class DivergenceError(InertiaError, ArithmeticError):
+    """The run blew up: non-finite values or energy growth by orders of magnitude."""
+
+    def __init__(self, message: str, *, step: int, t: float, integrator: str):
+        self.step = step
+        self.t = t
+        self.integrator = integrator
+        super().__init__(message)

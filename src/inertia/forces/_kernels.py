@@ -1,0 +1,147 @@
+"""Compiled hot loops. Forces are gathered per particle in a fixed order (no atomics), so results are
+independent of the thread count. Each kernel is compiled twice from one source: serial for small systems
+(no thread start-up per call) and parallel for large ones."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+PARALLEL_MIN_SPRINGS = 8192
+
+
+#: fast-math without the no-NaN / no-infinity assumptions, so a blow-up still shows as NaN
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def spring_coefficients(l2, dvd, Kl, invL, Kz, dL, simple):
+    """The seed's spring law as F_i = c_d d + c_v dv, with d = x_i - x_j, dv = v_i - v_j, l = |d|:
+
+        nonzero rest length L:  F = -K (l/L - 1) d/l = K (1/l - 1/L) d      (K per unit strain)
+        zero rest length:       F = -K d                                   (K in N/m)
+        along damping:          F += -D ((dv . u)/L) u = -(D/L) (dv . d)/l^2 d  (L taken as 1 if L = 0)
+        simple damping:         F += -D dv
+
+    with per-spring constants set once: Kl = K, invL = 1/L, Kz = 0 for L > 0; Kl = invL = 0, Kz = K for
+    L = 0; dL = D/L (D if L = 0 or simple). One square root, one division; a spring at its rest length gives
+    exactly zero force when invL was computed by :func:`inverse_length` from the same positions.
+    """
+    inv_l = 1.0 / math.sqrt(l2) if l2 > 0.0 else 0.0
+    if simple:
+        return Kl * (inv_l - invL) - Kz, -dL
+    return Kl * (inv_l - invL) - Kz - dL * dvd * inv_l * inv_l, 0.0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def inverse_length(x, pairs):
+    """1/|x_i - x_j| per pair, with the force kernel's own arithmetic."""
+    m = pairs.shape[0]
+    dim = x.shape[1]
+    out = np.empty(m)
+    for s in range(m):
+        l2 = 0.0
+        for k in range(dim):
+            dk = x[pairs[s, 0], k] - x[pairs[s, 1], k]
+            l2 += dk * dk
+        out[s] = 1.0 / math.sqrt(l2) if l2 > 0.0 else 0.0
+    return out
+
+
+def _spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out):
+    """Pass 1, per spring: its force on its first particle, f[s]. Pass 2, per particle: gather
+    sum_s sign f[s] over its springs in a fixed order (sign -1 where it is the second particle)."""
+    m = pairs.shape[0]
+    dim = x.shape[1]
+    for s in prange(m):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        l2 = 0.0
+        dvd = 0.0
+        for k in range(dim):
+            dk = x[i, k] - x[j, k]
+            l2 += dk * dk
+            dvd += dk * (v[i, k] - v[j, k])
+        c_d, c_v = spring_coefficients(l2, dvd, Kl[s], invL[s], Kz[s], dL[s], simple)
+        for k in range(dim):
+            f[s, k] = c_d * (x[i, k] - x[j, k]) + c_v * (v[i, k] - v[j, k])
+    n = out.shape[0]
+    for i in prange(n):
+        for p in range(offsets[i], offsets[i + 1]):
+            s = spring[p]
+            g = sign[p]
+            for k in range(dim):
+                out[i, k] += g * f[s, k]
+
+
+def _anchor_add(x, v, idx, xt, vt, Kl, invL, Kz, dL, simple, out):
+    dim = x.shape[1]
+    for a in range(idx.shape[0]):
+        i = idx[a]
+        l2 = 0.0
+        dvd = 0.0
+        for k in range(dim):
+            dk = x[i, k] - xt[a, k]
+            l2 += dk * dk
+            dvd += dk * (v[i, k] - vt[a, k])
+        c_d, c_v = spring_coefficients(l2, dvd, Kl[a], invL[a], Kz[a], dL[a], simple)
+        for k in range(dim):
+            out[i, k] += c_d * (x[i, k] - xt[a, k]) + c_v * (v[i, k] - vt[a, k])
+
+
+def _mutual_gravity(x, m, idx, G, eps2, out):
+    """F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5, gathered per particle."""
+    n = idx.shape[0]
+    dim = x.shape[1]
+    for a in prange(n):
+        i = idx[a]
+        acc0 = 0.0
+        acc1 = 0.0
+        acc2 = 0.0
+        for b in range(n):
+            if b == a:
+                continue
+            j = idx[b]
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2] if dim == 3 else 0.0
+            s2 = d0 * d0 + d1 * d1 + d2 * d2 + eps2
+            w = m[j] / (s2 * math.sqrt(s2))
+            acc0 += w * d0
+            acc1 += w * d1
+            acc2 += w * d2
+        c = -G * m[i]
+        out[i, 0] += c * acc0
+        out[i, 1] += c * acc1
+        if dim == 3:
+            out[i, 2] += c * acc2
+
+
+spring_forces_serial = njit(cache=True, fastmath=FASTMATH)(_spring_forces)
+spring_forces_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(_spring_forces)
+anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
+mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
+mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
+
+
+def spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out):
+    kernel = spring_forces_parallel if pairs.shape[0] >= PARALLEL_MIN_SPRINGS else spring_forces_serial
+    kernel(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out)
+
+
+def mutual_gravity(x, m, idx, G, eps2, out):
+    kernel = mutual_gravity_parallel if idx.shape[0] >= 256 else mutual_gravity_serial
+    kernel(x, m, idx, G, eps2, out)
+
+
+@njit(cache=True)
+def axpy2(x, v, f, inv_mass, h, x_out, v_out):
+    """Symplectic Euler's update, fused: v1 = v + h M^-1 f; x1 = x + h v1."""
+    n, dim = x.shape
+    for i in range(n):
+        w = h * inv_mass[i]
+        for k in range(dim):
+            vk = v[i, k] + w * f[i, k]
+            v_out[i, k] = vk
+            x_out[i, k] = x[i, k] + h * vk

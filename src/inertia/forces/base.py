@@ -1,0 +1,84 @@
+"""The Force interface every physical law implements (users subclass it for their own forces)."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import SceneError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..system import System
+
+
+class Force:
+    """One physical law acting on particles.
+
+    Subclasses implement :meth:`add_forces` and, where they can, :meth:`energy` and :meth:`jacobians`.
+    ``linear_in_v`` declares F = F0(x, t) + C(x, t) v, which lets the mixed implicit/explicit methods do a
+    single linear solve instead of Newton. A user force is a subclass: no change to the core is needed.
+    """
+
+    #: type name used in scene files (``[[forces]] type = ...``)
+    type_name: str = "force"
+    #: F = F0(x, t) + C(x, t) v?
+    linear_in_v: bool = True
+
+    def bind(self, system: "System") -> None:
+        """Called once by ``System.finalize``: resolve groups and precompute index arrays."""
+        self.system = system
+
+    def add_forces(self, x: np.ndarray, v: np.ndarray, t: float, out: np.ndarray) -> None:
+        """Add this force into ``out`` (N, dim)."""
+        raise NotImplementedError
+
+    def energy(self, x: np.ndarray, t: float) -> float | None:
+        """Potential energy whose negative gradient is the conservative part of the force; None if none."""
+        return None
+
+    def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
+        """(dF/dx, dF/dv) as sparse (N dim, N dim) matrices; None stands for zero."""
+        raise NotImplementedError(f"{type(self).__name__} gives no analytic Jacobian")
+
+    def describe(self) -> dict:
+        return {"type": self.type_name}
+
+    # ---- helpers shared by the built-in forces ----------------------------------------------------------
+    def _indices(self, system: "System", group) -> np.ndarray:
+        """None -> every particle; a group name; or explicit global indices."""
+        if group is None:
+            return np.arange(system.n)
+        if isinstance(group, str):
+            return system.group(group)
+        idx = np.asarray(group, dtype=int).ravel()
+        if idx.size and (idx.min() < 0 or idx.max() >= system.n):
+            raise SceneError(f"particle index out of range for {system.n} particles")
+        return idx
+
+    @staticmethod
+    def _selector(idx: np.ndarray, n: int):
+        """A plain slice when ``idx`` is every particle in order (no fancy-index copies in hot paths)."""
+        return slice(None) if len(idx) == n and np.array_equal(idx, np.arange(n)) else idx
+
+
+def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
+    """Assemble (m, dim, dim) blocks at particle (row, col) positions into an (n dim, n dim) CSR matrix;
+    duplicate positions are summed."""
+    rows = np.asarray(rows, dtype=np.int64)
+    cols = np.asarray(cols, dtype=np.int64)
+    blocks = np.asarray(blocks, dtype=float)
+    if blocks.size == 0:
+        return sp.csr_matrix((n * dim, n * dim))
+    a = np.arange(dim)
+    r = (rows[:, None, None] * dim + a[None, :, None]) + 0 * a[None, None, :]
+    c = (cols[:, None, None] * dim + a[None, None, :]) + 0 * a[None, :, None]
+    return sp.coo_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(n * dim, n * dim)).tocsr()
+
+
+def pair_blocks(i, j, block_ii):
+    """Blocks of a pair law F_i = f(x_i - x_j, v_i - v_j), F_j = -F_i, from dF_i/dd."""
+    rows = np.concatenate([i, i, j, j])
+    cols = np.concatenate([i, j, j, i])
+    blocks = np.concatenate([block_ii, -block_ii, block_ii, -block_ii])
+    return rows, cols, blocks

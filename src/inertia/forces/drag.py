@@ -1,0 +1,53 @@
+"""Air drag F = -D c_i (v - v_wind(t)), c_i a per-particle cross-section factor."""
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import per_item
+from ..errors import SceneError
+from ..keyframes import Keyframes, constant_or_keyframes
+from .base import Force, blocks_to_csr
+
+
+class Drag(Force):
+    """F_i = -D c_i (v_i - w(t)) with D in N s/m, c_i a dimensionless cross-section factor per particle
+    (paper and leaves catch more air), w a constant or keyframed wind. ``mass_proportional`` multiplies c_i
+    by the particle's mass, so D is a rate in 1/s (F = -D m v, as in the benchmark scenes)."""
+
+    type_name = "drag"
+
+    def __init__(self, D, wind=None, cross_section=1.0, group=None, mass_proportional=False):
+        if not np.isfinite(D) or D < 0:
+            raise SceneError(f"D must be >= 0, got {D!r}", key="D")
+        self.Dcoef = float(D)
+        self._wind = wind
+        self._cross = cross_section
+        self.group = group
+        self.mass_proportional = bool(mass_proportional)
+
+    def bind(self, system):
+        super().bind(system)
+        dim = system.dim
+        self.idx = self._indices(system, self.group)
+        self.sel = self._selector(self.idx, system.n)
+        self.wind: Keyframes = constant_or_keyframes(np.zeros(dim) if self._wind is None else self._wind, dim)
+        if self.wind.dim != dim:
+            raise SceneError(f"wind must have {dim} components", key="wind")
+        c = per_item(self._cross, len(self.idx), "cross_section", what="particle")
+        if self.mass_proportional:
+            c = c * system.mass[self.idx]
+        self.coeff = self.Dcoef * c
+        self._coeff_col = self.coeff[:, None]
+
+    def add_forces(self, x, v, t, out):
+        rel = np.subtract(v[self.sel], self.wind.value(t))  # v - w
+        rel *= self._coeff_col
+        out[self.sel] -= rel
+
+    def jacobians(self, x, v, t):
+        n, dim = x.shape
+        blocks = -self.coeff[:, None, None] * np.eye(dim)[None]
+        return None, blocks_to_csr(self.idx, self.idx, blocks, n, dim)
+
+    def describe(self):
+        return {"type": self.type_name, "D": self.Dcoef, "mass_proportional": self.mass_proportional}

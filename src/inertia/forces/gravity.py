@@ -1,0 +1,141 @@
+"""Gravity: uniform (F = m g), toward a fixed centre, and mutual between particles (equal and opposite)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import finite_vector
+from ..errors import SceneError
+from . import _kernels
+from .base import Force, blocks_to_csr
+
+
+def inverse_square_jacobian(r, coeff, eps2):
+    """d/dr of F = -coeff r / s^3 with s^2 = |r|^2 + eps^2:  -coeff (I / s^3 - 3 r r^T / s^5)."""
+    dim = r.shape[1]
+    s2 = np.einsum("ij,ij->i", r, r) + eps2
+    s3 = s2 * np.sqrt(s2)
+    rr = r[:, :, None] * r[:, None, :]
+    return -coeff[:, None, None] * (np.eye(dim)[None] / s3[:, None, None] - 3.0 * rr / (s2 * s3)[:, None, None])
+
+
+class Gravity(Force):
+    """F = m g on every particle of ``group`` (all by default); g = (0, -9.81, 0) in 3-D, (0, -9.81) in 2-D."""
+
+    type_name = "gravity"
+
+    def __init__(self, g=None, group=None):
+        self._g = g
+        self.group = group
+
+    def bind(self, system):
+        super().bind(system)
+        g = self._g if self._g is not None else ([0.0, -9.81, 0.0] if system.dim == 3 else [0.0, -9.81])
+        self.g = finite_vector(g, system.dim, "g")
+        self.idx = self._indices(system, self.group)
+        self.sel = self._selector(self.idx, system.n)
+        self._mg = system.mass[self.idx, None] * self.g[None, :]
+
+    def add_forces(self, x, v, t, out):
+        out[self.sel] += self._mg
+
+    def energy(self, x, t):
+        return -float(np.sum(self._mg * x[self.idx]))
+
+    def jacobians(self, x, v, t):
+        return None, None
+
+    def describe(self):
+        return {"type": self.type_name, "g": self.g.tolist()}
+
+
+class PointGravity(Force):
+    """Orbital gravity toward a fixed centre: F = -G M0 m (x - x0)/|x - x0|^3 (optionally softened:
+    |x - x0|^2 -> |x - x0|^2 + eps^2). ``GM`` is G M0."""
+
+    type_name = "point_gravity"
+
+    def __init__(self, center, GM, softening=0.0, group=None):
+        if not np.isfinite(GM) or GM <= 0:
+            raise SceneError(f"GM must be positive, got {GM!r}", key="GM")
+        if not np.isfinite(softening) or softening < 0:
+            raise SceneError(f"softening must be >= 0, got {softening!r}", key="softening")
+        self._center = center
+        self.GM = float(GM)
+        self.eps2 = float(softening) ** 2
+        self.group = group
+
+    def bind(self, system):
+        super().bind(system)
+        self.center = finite_vector(self._center, system.dim, "center")
+        self.idx = self._indices(system, self.group)
+        self._coeff = self.GM * system.mass[self.idx]
+
+    def _r(self, x):
+        return x[self.idx] - self.center
+
+    def add_forces(self, x, v, t, out):
+        r = self._r(x)
+        s2 = np.einsum("ij,ij->i", r, r) + self.eps2
+        out[self.idx] -= (self._coeff / (s2 * np.sqrt(s2)))[:, None] * r
+
+    def energy(self, x, t):
+        r = self._r(x)
+        return -float(np.sum(self._coeff / np.sqrt(np.einsum("ij,ij->i", r, r) + self.eps2)))
+
+    def jacobians(self, x, v, t):
+        n, dim = x.shape
+        blocks = inverse_square_jacobian(self._r(x), self._coeff, self.eps2)
+        return blocks_to_csr(self.idx, self.idx, blocks, n, dim), None
+
+    def describe(self):
+        return {"type": self.type_name, "GM": self.GM, "center": self.center.tolist()}
+
+
+class MutualGravity(Force):
+    """Gravity between every pair of particles of ``group``, equal and opposite:
+    F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5 (direct summation)."""
+
+    type_name = "mutual_gravity"
+
+    def __init__(self, G=1.0, softening=0.0, group=None):
+        if not np.isfinite(G) or G <= 0:
+            raise SceneError(f"G must be positive, got {G!r}", key="G")
+        if not np.isfinite(softening) or softening < 0:
+            raise SceneError(f"softening must be >= 0, got {softening!r}", key="softening")
+        self.G = float(G)
+        self.eps2 = float(softening) ** 2
+        self.group = group
+
+    def bind(self, system):
+        super().bind(system)
+        self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
+        self._m = np.ascontiguousarray(system.mass)
+
+    def add_forces(self, x, v, t, out):
+        _kernels.mutual_gravity(x, self._m, self.idx, self.G, self.eps2, out)
+
+    def energy(self, x, t):
+        xi = x[self.idx]
+        mi = self._m[self.idx]
+        total = 0.0
+        for a in range(len(xi) - 1):  # O(N^2) memory-safe: one row at a time
+            r = xi[a + 1:] - xi[a]
+            total -= self.G * mi[a] * float(np.sum(mi[a + 1:] / np.sqrt(np.einsum("ij,ij->i", r, r) + self.eps2)))
+        return total
+
+    def jacobians(self, x, v, t):
+        """Dense in the group: N^2 blocks (the implicit solvers use matrix-free products for large N)."""
+        n, dim = x.shape
+        k = len(self.idx)
+        a, b = np.nonzero(~np.eye(k, dtype=bool))
+        i, j = self.idx[a], self.idx[b]
+        coeff = self.G * self._m[i] * self._m[j]
+        off = -inverse_square_jacobian(x[i] - x[j], coeff, self.eps2)  # dF_i/dx_j
+        diag = np.zeros((n, dim, dim))
+        np.add.at(diag, i, -off)
+        rows = np.concatenate([i, self.idx])
+        cols = np.concatenate([j, self.idx])
+        return blocks_to_csr(rows, cols, np.concatenate([off, diag[self.idx]]), n, dim), None
+
+    def describe(self):
+        return {"type": self.type_name, "G": self.G, "particles": int(len(self.idx))}

@@ -1,0 +1,253 @@
+"""Springs between particles and to fixed or moving targets, with simple or along-spring damping.
+
+The law itself (zero and nonzero rest length, both dampings) lives in one place,
+:func:`inertia.forces._kernels.spring_coefficients`; its energy and Jacobian blocks are below.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._checks import per_item
+from ..errors import SceneError
+from ..keyframes import Keyframes
+from . import _kernels
+from .base import Force, blocks_to_csr, pair_blocks
+
+DAMPING_MODELS = ("along", "simple")
+
+
+def spring_energy(l, K, L):
+    """Potential of the law: K/(2L) (l - L)^2 for L > 0 (K per unit strain); K/2 l^2 for L = 0."""
+    l = np.asarray(l, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.where(L > 0, 0.5 * K / np.where(L > 0, L, 1.0) * (l - L) ** 2, 0.5 * K * l * l)
+    return float(np.sum(e))
+
+
+def spring_jacobian_blocks(d, dv, K, L, D, simple: bool):
+    """dF_i/dd and dF_i/d(dv) for m springs, shape (m, dim, dim), d = x_i - x_j, dv = v_i - v_j.
+
+    L > 0: dF/dd = -(K/L) [(1 - L/l) I + (L/l) u u^T]; L = 0: -K I.
+    along damping c = D/L: dF/dd = -(c/l) [u (P dv)^T + (u . dv) P], P = I - u u^T; dF/ddv = -c u u^T.
+    simple damping: dF/ddv = -D I.
+    """
+    m, dim = d.shape
+    eye = np.eye(dim)[None]
+    l = np.linalg.norm(d, axis=1)
+    safe_l = np.where(l > 0, l, 1.0)
+    u = d / safe_l[:, None]
+    uu = u[:, :, None] * u[:, None, :]
+    pos = L > 0
+    Ls = np.where(pos, L, 1.0)
+    ratio = np.where(pos & (l > 0), L / safe_l, 0.0)
+    k = np.where(pos, K / Ls, K)
+    jx = -k[:, None, None] * ((1.0 - ratio)[:, None, None] * eye + ratio[:, None, None] * uu)
+    jv = np.zeros((m, dim, dim))
+    if np.any(D != 0):
+        if simple:
+            jv = -D[:, None, None] * np.broadcast_to(eye, (m, dim, dim))
+        else:
+            c = np.where(l > 0, D / Ls, 0.0)
+            proj = eye - uu
+            pdv = np.einsum("mab,mb->ma", proj, dv)
+            udv = np.einsum("ma,ma->m", u, dv)
+            jx = jx - (c / safe_l)[:, None, None] * (u[:, :, None] * pdv[:, None, :] + udv[:, None, None] * proj)
+            jv = -c[:, None, None] * uu
+    return jx, jv
+
+
+def critical_damping(K: float, L: float, m1: float, m2: float = math.inf) -> float:
+    """Along-spring damping D giving damping ratio 1 for one spring between masses m1, m2 (m2 = inf: to a
+    fixed point). With reduced mass mu and linear stiffness k = K/L (K for L = 0), D/L = 2 sqrt(k mu).
+
+    Multiply by a factor (0.1, say) for a good typical damping force, as the seed suggests."""
+    if K <= 0 or m1 <= 0 or m2 <= 0 or L < 0:
+        raise SceneError("critical_damping needs K > 0, masses > 0 and L >= 0")
+    mu = m1 if math.isinf(m2) else m1 * m2 / (m1 + m2)
+    Ld = L if L > 0 else 1.0
+    k = K / Ld
+    return 2.0 * math.sqrt(k * mu) * Ld
+
+
+class _SpringLaw(Force):
+    """Shared parameters of pair springs and anchors."""
+
+    def _set_law(self, count, K, rest_length, damping, damping_model):
+        if damping_model not in DAMPING_MODELS:
+            raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",
+                             key="damping_model")
+        self.K = per_item(K, count, "K", what="spring")
+        self.D = per_item(damping, count, "damping", what="spring")
+        self.simple = damping_model == "simple"
+        self.damping_model = damping_model
+        self._rest = rest_length
+        self.count = count
+
+    def _resolve_rest(self, d0: np.ndarray) -> None:
+        """Rest lengths from ``rest_length`` (a number, one per spring, or "initial": |d0|)."""
+        if isinstance(self._rest, str):
+            if self._rest != "initial":
+                raise SceneError(f"rest_length must be a number or \"initial\", got {self._rest!r}",
+                                 key="rest_length")
+            pairs = np.column_stack([np.arange(len(d0)), len(d0) + np.arange(len(d0))])
+            inv = _kernels.inverse_length(np.concatenate([d0, np.zeros_like(d0)]), pairs)
+            if np.any(inv == 0):
+                raise SceneError("rest_length = \"initial\" but a spring has zero initial length; "
+                                 "give rest_length = 0 for a zero-rest-length spring", key="rest_length")
+            self.L = 1.0 / inv
+        else:
+            self.L = per_item(self._rest, self.count, "rest_length", what="spring")
+            inv = np.where(self.L > 0, 1.0 / np.where(self.L > 0, self.L, 1.0), 0.0)
+        pos = self.L > 0
+        # constants of spring_coefficients (see there)
+        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))
+        self._invL = np.ascontiguousarray(inv)
+        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))
+        self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))
+
+    def stiffness_per_particle(self, n: int) -> np.ndarray:
+        """Sum over each particle's springs of the linear stiffness k = K/L (K for L = 0), in N/m."""
+        k = np.where(self.L > 0, self.K / np.where(self.L > 0, self.L, 1.0), self.K)
+        out = np.zeros(n)
+        for col in self._endpoints():
+            np.add.at(out, col, k)
+        return out
+
+    def damping_per_particle(self, n: int) -> np.ndarray:
+        """Sum over each particle's springs of the linear damping coefficient D/L (D for L = 0), N s/m."""
+        c = np.where(self.L > 0, self.D / np.where(self.L > 0, self.L, 1.0), self.D)
+        out = np.zeros(n)
+        for col in self._endpoints():
+            np.add.at(out, col, c)
+        return out
+
+    def describe(self) -> dict:
+        return {"type": self.type_name, "count": int(self.count), "damping_model": self.damping_model}
+
+
+class Springs(_SpringLaw):
+    """Springs between pairs of particles, equal and opposite: F_i = -F_j (see spring_coefficients)."""
+
+    type_name = "springs"
+
+    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along", kind=None):
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        if np.any(pairs[:, 0] == pairs[:, 1]):
+            raise SceneError("a spring joins a particle to itself", key="pairs")
+        self.pairs = pairs
+        self.kind = None if kind is None else np.asarray(kind)
+        self._set_law(len(pairs), K, rest_length, damping, damping_model)
+
+    def _endpoints(self):
+        return self.pairs[:, 0], self.pairs[:, 1]
+
+    def bind(self, system):
+        super().bind(system)
+        if self.pairs.size and (self.pairs.min() < 0 or self.pairs.max() >= system.n):
+            raise SceneError(f"spring endpoint out of range for {system.n} particles", key="pairs")
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        self._resolve_rest(system.x0[i] - system.x0[j])
+        # CSR adjacency for the gather: for each particle, its springs in spring order, with the sign of
+        # the spring's force on it (+1 as first particle, -1 as second).
+        n = system.n
+        m = len(self.pairs)
+        owner = np.concatenate([i, j])
+        spring = np.concatenate([np.arange(m), np.arange(m)])
+        sign = np.concatenate([np.ones(m), -np.ones(m)])
+        order = np.lexsort((spring, owner))
+        self._spring = np.ascontiguousarray(spring[order])
+        self._sign = np.ascontiguousarray(sign[order])
+        self._offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(owner, minlength=n), out=self._offsets[1:])
+        self._pairs = np.ascontiguousarray(self.pairs)
+        self._f = np.zeros((m, system.dim))
+
+    def add_forces(self, x, v, t, out):
+        _kernels.spring_forces(x, v, self._pairs, self._Kl, self._invL, self._Kz, self._dL, self.simple, self._f,
+                               self._offsets, self._spring, self._sign, out)
+
+    def energy(self, x, t):
+        d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
+        return spring_energy(np.linalg.norm(d, axis=1), self.K, self.L)
+
+    def jacobians(self, x, v, t):
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple)
+        n, dim = x.shape
+        rx, cx, bx = pair_blocks(i, j, jx)
+        rv, cv, bv = pair_blocks(i, j, jv)
+        return blocks_to_csr(rx, cx, bx, n, dim), blocks_to_csr(rv, cv, bv, n, dim)
+
+    def strain(self, x) -> np.ndarray:
+        """|x_i - x_j|/L - 1 per spring with L > 0."""
+        d = np.linalg.norm(x[self.pairs[:, 0]] - x[self.pairs[:, 1]], axis=1)
+        pos = self.L > 0
+        return d[pos] / self.L[pos] - 1.0
+
+
+class Anchor(_SpringLaw):
+    """Springs from particles to targets: fixed points, or a keyframed path (a character's hand, the mouse).
+
+    ``target`` is one point for every particle or one per particle; ``keyframes`` (a Keyframes path) moves a
+    single target that every listed particle is attached to. The target's velocity enters the damping.
+    Default rest length 0: the seed's F = -K (x - x0), K in N/m.
+    """
+
+    type_name = "anchor"
+
+    def __init__(self, particles, K, target=None, keyframes: Keyframes | None = None, rest_length=0.0,
+                 damping=0.0, damping_model="along"):
+        self.particles = np.asarray(particles, dtype=np.int64).ravel()
+        if (target is None) == (keyframes is None):
+            raise SceneError("an anchor needs exactly one of target or keyframes", key="target")
+        self._target = target
+        self.path = keyframes
+        self._set_law(len(self.particles), K, rest_length, damping, damping_model)
+
+    def _endpoints(self):
+        return (self.particles,)
+
+    def bind(self, system):
+        super().bind(system)
+        dim = system.dim
+        if self.particles.size and (self.particles.min() < 0 or self.particles.max() >= system.n):
+            raise SceneError(f"anchor particle out of range for {system.n} particles", key="particles")
+        if self.path is None:
+            tgt = np.asarray(self._target, dtype=float)
+            if tgt.shape == (dim,):
+                tgt = np.broadcast_to(tgt, (self.count, dim))
+            if tgt.shape != (self.count, dim) or not np.all(np.isfinite(tgt)):
+                raise SceneError(f"target must be one finite {dim}-vector or one per particle", key="target")
+            self._fixed = np.ascontiguousarray(tgt, dtype=float)
+        elif self.path.dim != dim:
+            raise SceneError(f"keyframes must have {dim} coordinates", key="keyframes")
+        self._resolve_rest(system.x0[self.particles] - self.target(0.0)[0])
+
+    def target(self, t: float):
+        """(positions, velocities) of the targets at time t, each (count, dim)."""
+        if self.path is None:
+            return self._fixed, np.zeros_like(self._fixed)
+        shape = (self.count, self.path.dim)
+        return (np.ascontiguousarray(np.broadcast_to(self.path.value(t), shape)),
+                np.ascontiguousarray(np.broadcast_to(self.path.rate(t), shape)))
+
+    def add_forces(self, x, v, t, out):
+        xt, vt = self.target(t)
+        _kernels.anchor_add(x, v, self.particles, xt, vt, self._Kl, self._invL, self._Kz, self._dL,
+                            self.simple, out)
+
+    def energy(self, x, t):
+        xt, _ = self.target(t)
+        return spring_energy(np.linalg.norm(x[self.particles] - xt, axis=1), self.K, self.L)
+
+    def jacobians(self, x, v, t):
+        xt, vt = self.target(t)
+        p = self.particles
+        jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple)
+        n, dim = x.shape
+        return blocks_to_csr(p, p, jx, n, dim), blocks_to_csr(p, p, jv, n, dim)
+
+
+__all__ = ["Springs", "Anchor", "critical_damping", "spring_energy", "spring_jacobian_blocks"]

@@ -1,0 +1,71 @@
+"""Piecewise-linear keyframed paths: moving spring targets ("the mouse"), time-varying wind."""
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import finite_vector
+from .errors import SceneError
+
+
+class Keyframes:
+    """A path through (t_k, value_k), linear between keys and held constant outside them.
+
+    ``value(t)`` is the interpolated position; ``rate(t)`` its time derivative (the velocity of a moving
+    target), piecewise constant, zero outside the keyed range.
+    """
+
+    def __init__(self, times, values):
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(values, dtype=float)
+        if times.ndim != 1 or len(times) == 0:
+            raise SceneError("keyframes need at least one [t, ...] entry")
+        if values.ndim == 1:
+            values = values[:, None]
+        if len(values) != len(times):
+            raise SceneError("keyframes: one value per time is needed")
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
+            raise SceneError("keyframes must be finite numbers")
+        if np.any(np.diff(times) <= 0):
+            raise SceneError("keyframe times must be strictly increasing")
+        self.times = times
+        self.values = values
+
+    @classmethod
+    def from_rows(cls, rows, dim: int) -> "Keyframes":
+        """From scene rows ``[[t, x, y(, z)], ...]``."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != dim + 1:
+            raise SceneError(f"keyframes must be rows [t, {', '.join('xyz'[:dim])}]")
+        return cls(rows[:, 0], rows[:, 1:])
+
+    @property
+    def dim(self) -> int:
+        return self.values.shape[1]
+
+    def _segment(self, t: float) -> int:
+        return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+
+    def value(self, t: float) -> np.ndarray:
+        if len(self.times) == 1 or t <= self.times[0]:
+            return self.values[0].copy()
+        if t >= self.times[-1]:
+            return self.values[-1].copy()
+        k = self._segment(t)
+        s = (t - self.times[k]) / (self.times[k + 1] - self.times[k])
+        return (1.0 - s) * self.values[k] + s * self.values[k + 1]
+
+    def rate(self, t: float) -> np.ndarray:
+        if len(self.times) == 1 or t < self.times[0] or t >= self.times[-1]:
+            return np.zeros(self.dim)
+        k = self._segment(t)
+        return (self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k])
+
+    def to_rows(self) -> list:
+        return np.column_stack([self.times, self.values]).tolist()
+
+
+def constant_or_keyframes(value, dim: int, key: str = "value"):
+    """A constant vector or a Keyframes path: what wind and spring targets accept."""
+    if isinstance(value, Keyframes):
+        return value
+    return Keyframes([0.0], finite_vector(value, dim, key)[None, :])

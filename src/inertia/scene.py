@@ -1,0 +1,297 @@
+"""Scene files (TOML) and scene dicts: parse, validate against the schema, build a System.
+
+Every mistake raises a SceneError naming the file, the key path (``forces[2].K``) and, where it can be found,
+the line."""
+from __future__ import annotations
+
+import contextlib
+import copy
+import importlib
+import json
+import math
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jsonschema
+
+from . import bodies
+from .errors import SceneError
+from .forces import Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Springs
+from .integrators import make_integrator
+from .keyframes import Keyframes
+from .schema import SCENE_SCHEMA
+from .system import System
+
+SCENES_DIR = Path(__file__).parent / "scenes"
+DEFAULT_SCENE = "cloth"
+RUN_DEFAULTS = {"integrator": "staggered_symplectic_euler", "dt": 1e-3, "duration": 2.0, "fps": 60.0}
+
+
+@dataclass
+class Scene:
+    """A validated scene: the resolved data (defaults filled in), the System built from it, run settings."""
+
+    name: str
+    data: dict
+    system: System
+    run: dict
+    file: str | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def builtin_scenes() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(SCENES_DIR.glob("*.toml"))}
+
+
+def _key(path) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _locate(text: str, key: str) -> int | None:
+    """Best-effort line of a key path in TOML text: follows [[table]] occurrences and key = lines."""
+    lines = text.splitlines()
+    start, end = 0, len(lines)
+    parts = re.findall(r"([A-Za-z_][\w]*)(?:\[(\d+)\])?", key)
+    header = ""
+    found = None
+    for name, index in parts:
+        name_re = re.escape(name)
+        if index:
+            table = (header + "." if header else "") + name
+            pat = re.compile(r"^\s*\[\[\s*" + re.escape(table) + r"\s*\]\]")
+            hits = [k for k in range(start, end) if pat.match(lines[k])]
+            if int(index) < len(hits):
+                start = hits[int(index)] + 1
+                nxt = [k for k in range(start, len(lines)) if re.match(r"^\s*\[", lines[k])]
+                end = nxt[0] if nxt else len(lines)
+                found = start
+                header = table
+                continue
+            return found
+        pat_tab = re.compile(r"^\s*\[\s*" + re.escape((header + "." if header else "") + name) + r"\s*\]")
+        tab = [k for k in range(start, len(lines)) if pat_tab.match(lines[k])]
+        if tab:
+            start = tab[0] + 1
+            nxt = [k for k in range(start, len(lines)) if re.match(r"^\s*\[", lines[k])]
+            end = nxt[0] if nxt else len(lines)
+            found = start
+            header = (header + "." if header else "") + name
+            continue
+        pat_key = re.compile(r"^\s*" + name_re + r"\s*=")
+        hits = [k for k in range(start, end) if pat_key.match(lines[k])]
+        if hits:
+            return hits[0] + 1
+        return found
+    return found
+
+
+def _nonfinite(obj, path=()):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return path
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        bad = _nonfinite(v, path + (k,))
+        if bad is not None:
+            return bad
+    return None
+
+
+def _schema_error(data: dict) -> SceneError | None:
+    validator = jsonschema.Draft202012Validator(SCENE_SCHEMA)
+    errors = list(validator.iter_errors(data))
+    if not errors:
+        return None
+    err = min(errors, key=lambda e: (-len(e.absolute_path), e.validator == "oneOf"))
+    path = list(err.absolute_path)
+    if err.validator == "additionalProperties":
+        known = sorted(err.schema.get("properties", {}))
+        extra = sorted(set(err.instance) - set(known))
+        return SceneError(f"unknown key; known keys here: {', '.join(known)}", key=_key(path + [extra[0]]))
+    if err.validator == "required":
+        missing = re.findall(r"'([^']+)' is a required property", err.message)
+        return SceneError("required key is missing", key=_key(path + missing[:1]))
+    if err.validator == "enum":
+        return SceneError(f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
+                          f"{json.dumps(err.instance)}", key=_key(path))
+    if err.validator in ("exclusiveMinimum", "minimum"):
+        op = ">" if err.validator == "exclusiveMinimum" else ">="
+        return SceneError(f"must be {op} {err.validator_value}, got {err.instance!r}", key=_key(path))
+    if err.validator == "type":
+        return SceneError(f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}",
+                          key=_key(path))
+    return SceneError(err.message, key=_key(path))
+
+
+@contextlib.contextmanager
+def _at(prefix: str):
+    """Prefix the key of SceneErrors raised inside with ``prefix``."""
+    try:
+        yield
+    except SceneError as exc:
+        key = prefix if not exc.key else (exc.key if exc.key.startswith(prefix) else f"{prefix}.{exc.key}")
+        raise SceneError(exc.message, key=key) from None
+
+
+def _ref_indices(system: System, ref) -> list[int]:
+    if isinstance(ref, str):
+        return list(system.group(ref))
+    group, i = ref
+    idx = system.group(group)
+    if i >= len(idx):
+        raise SceneError(f"group {group!r} has {len(idx)} particles, index {i} is out of range")
+    return [int(idx[i])]
+
+
+def _python_force(spec: dict, base_dir: Path | None) -> Force:
+    module_name, cls_name = spec["class"].split(":")
+    added = None
+    if base_dir is not None and str(base_dir) not in sys.path:
+        sys.path.insert(0, str(base_dir))
+        added = str(base_dir)
+    try:
+        module = importlib.import_module(module_name)
+        cls = getattr(module, cls_name)
+    except (ImportError, AttributeError) as exc:
+        raise SceneError(f"cannot load {spec['class']!r}: {exc}", key="class") from None
+    finally:
+        if added:
+            sys.path.remove(added)
+    if not (isinstance(cls, type) and issubclass(cls, Force)):
+        raise SceneError(f"{spec['class']!r} is not a subclass of inertia.Force", key="class")
+    try:
+        return cls(**spec.get("params", {}))
+    except TypeError as exc:
+        raise SceneError(f"bad params for {spec['class']}: {exc}", key="params") from None
+
+
+def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
+    kind = spec["type"]
+    p = {k: v for k, v in spec.items() if k != "type"}
+    dim = system.dim
+    if kind == "gravity":
+        return Gravity(p.get("g"), p.get("group"))
+    if kind == "point_gravity":
+        return PointGravity(p["center"], p["GM"], p.get("softening", 0.0), p.get("group"))
+    if kind == "mutual_gravity":
+        return MutualGravity(p.get("G", 1.0), p.get("softening", 0.0), p.get("group"))
+    if kind == "drag":
+        wind = p.get("wind")
+        if wind is not None and wind and isinstance(wind[0], list):
+            with _at("wind"):
+                wind = Keyframes.from_rows(wind, dim)
+        return Drag(p["D"], wind, p.get("cross_section", 1.0), p.get("group"), p.get("mass_proportional", False))
+    if kind == "springs":
+        pairs = []
+        for k, (ga, ia, gb, ib) in enumerate(p["pairs"]):
+            with _at(f"pairs[{k}]"):
+                pairs.append(_ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib]))
+        return Springs(pairs, p["K"], p.get("rest_length", "initial"), p.get("damping", 0.0),
+                       p.get("damping_model", "along"))
+    if kind == "anchor":
+        particles = []
+        for k, ref in enumerate(p["particles"]):
+            with _at(f"particles[{k}]"):
+                particles += _ref_indices(system, ref)
+        path = None
+        if "keyframes" in p:
+            with _at("keyframes"):
+                path = Keyframes.from_rows(p["keyframes"], dim)
+        return Anchor(particles, p["K"], p.get("target"), path, p.get("rest_length", 0.0),
+                      p.get("damping", 0.0), p.get("damping_model", "along"))
+    if kind == "python":
+        return _python_force(p, base_dir)
+    raise SceneError(f"unknown force type {kind!r}", key="type")  # pragma: no cover - schema catches it
+
+
+def build_system(data: dict, base_dir: Path | None = None) -> System:
+    system = System(data.get("dim", 3))
+    for i, spec in enumerate(data.get("particles", [])):
+        with _at(f"particles[{i}]"):
+            system.add_particles(spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []),
+                                 name=spec["name"])
+    for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
+        for i, spec in enumerate(data.get(table, [])):
+            before = len(system.forces)
+            with _at(f"{table}[{i}]"):
+                add(system, **spec)
+            for force in system.forces[before:]:
+                force.scene_key = f"{table}[{i}]"
+    for i, spec in enumerate(data.get("cloud", [])):
+        with _at(f"cloud[{i}]"):
+            spec = dict(spec)
+            box, ball = spec.pop("box", None), spec.pop("ball", None)
+            bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
+                             ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
+    for i, spec in enumerate(data.get("forces", [])):
+        with _at(f"forces[{i}]"):
+            force = system.add_force(_build_force(system, spec, base_dir))
+            force.scene_key = f"forces[{i}]"
+    return system.finalize()
+
+
+def resolve(data: dict, name: str | None = None) -> dict:
+    """Validate a scene dict and fill in defaults (``run`` settings, ``dim``, ``name``)."""
+    if not isinstance(data, dict):
+        raise SceneError("a scene must be a table (dict)")
+    bad = _nonfinite(data)
+    if bad is not None:
+        raise SceneError("must be a finite number (found NaN or infinity)", key=_key(bad))
+    err = _schema_error(data)
+    if err is not None:
+        raise err
+    out = copy.deepcopy(data)
+    out.setdefault("dim", 3)
+    out.setdefault("name", name or "scene")
+    out["run"] = {**RUN_DEFAULTS, **out.get("run", {})}
+    make_integrator(out["run"]["integrator"])  # unknown names and parameters fail here, with the list
+    if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
+        raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
+    return out
+
+
+def load_scene(source, overrides: dict | None = None) -> Scene:
+    """A Scene from a TOML path, a built-in scene name, or a dict with the same keys as the TOML file.
+
+    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation."""
+    file = None
+    text = None
+    base_dir = None
+    if isinstance(source, dict):
+        data, name = source, source.get("name")
+    else:
+        path = Path(source)
+        if not path.is_file():
+            builtins = builtin_scenes()
+            if str(source) in builtins:
+                path = builtins[str(source)]
+            else:
+                raise SceneError(f"no such scene file or built-in scene {str(source)!r}; built-in scenes: "
+                                 f"{', '.join(builtins)}")
+        file, base_dir, name = str(path), path.parent, path.stem
+        text = path.read_text()
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            m = re.search(r"line (\d+)", str(exc))
+            raise SceneError(f"TOML syntax error: {exc}", file=file, line=int(m.group(1)) if m else None) from None
+    if overrides:
+        data = copy.deepcopy(data)
+        data["run"] = {**data.get("run", {}), **{k: v for k, v in overrides.items() if v is not None}}
+    try:
+        resolved = resolve(data, name)
+        system = build_system(resolved, base_dir)
+    except SceneError as exc:
+        line = _locate(text, exc.key) if (text and exc.key) else None
+        raise SceneError(exc.message, key=exc.key, file=file, line=line) from None
+    return Scene(resolved["name"], resolved, system, resolved["run"], file)

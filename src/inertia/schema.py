@@ -1,0 +1,102 @@
+"""The JSON Schema of scene files (docs/scene.schema.json is generated from it: ``inertia schema``)."""
+from __future__ import annotations
+
+NUM = {"type": "number"}
+POS = {"type": "number", "exclusiveMinimum": 0}
+NONNEG = {"type": "number", "minimum": 0}
+VEC = {"type": "array", "items": NUM, "minItems": 2, "maxItems": 3, "description": "a 2-D or 3-D vector"}
+VECS = {"type": "array", "items": VEC, "minItems": 1}
+KEYFRAMES = {"type": "array", "minItems": 1, "description": "rows [t, x, y(, z)], times increasing",
+             "items": {"type": "array", "items": NUM, "minItems": 3, "maxItems": 4}}
+GROUP = {"type": "string", "description": "name of a particle group (default: every particle)"}
+REF = {"description": "[group, index], or a group name for all of its particles",
+       "oneOf": [{"type": "string"},
+                 {"type": "array", "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 0}],
+                  "minItems": 2, "maxItems": 2}]}
+PAIR = {"type": "array", "description": "[group_a, index_a, group_b, index_b]",
+        "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 0},
+                        {"type": "string"}, {"type": "integer", "minimum": 0}], "minItems": 4, "maxItems": 4}
+NUM_OR_LIST = {"oneOf": [NONNEG, {"type": "array", "items": NONNEG, "minItems": 1}]}
+DAMPING_MODEL = {"enum": ["along", "simple"],
+                 "description": "along: -D ((v - v0) . u)/L u; simple: -D (v - v0)"}
+INDEX_LIST = {"type": "array", "items": {"type": "integer", "minimum": 0}}
+
+
+def _obj(properties: dict, required=()) -> dict:
+    return {"type": "object", "properties": properties, "required": list(required),
+            "additionalProperties": False}
+
+
+FORCE_PARAMS = {
+    "gravity": _obj({"g": VEC, "group": GROUP}),
+    "point_gravity": _obj({"center": VEC, "GM": POS, "softening": NONNEG, "group": GROUP}, ["center", "GM"]),
+    "mutual_gravity": _obj({"G": POS, "softening": NONNEG, "group": GROUP}),
+    "drag": _obj({"D": NONNEG, "wind": {"oneOf": [VEC, KEYFRAMES]}, "cross_section": NUM_OR_LIST,
+                  "mass_proportional": {"type": "boolean"}, "group": GROUP}, ["D"]),
+    "springs": _obj({"pairs": {"type": "array", "items": PAIR, "minItems": 1}, "K": NUM_OR_LIST,
+                     "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
+                     "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["pairs", "K"]),
+    "anchor": _obj({"particles": {"type": "array", "items": REF, "minItems": 1}, "K": NUM_OR_LIST,
+                    "target": {"oneOf": [VEC, VECS]}, "keyframes": KEYFRAMES,
+                    "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
+                    "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["particles", "K"]),
+    "python": _obj({"class": {"type": "string", "pattern": r"^[\w.]+:\w+$",
+                              "description": "module:Class of a Force subclass (module found beside the scene)"},
+                    "params": {"type": "object"}}, ["class"]),
+}
+
+
+def _force_item() -> dict:
+    branches = []
+    for name, params in FORCE_PARAMS.items():
+        then = dict(params)
+        then["properties"] = {"type": {"const": name}, **params["properties"]}
+        branches.append({"if": {"properties": {"type": {"const": name}}, "required": ["type"]}, "then": then})
+    return {"type": "object", "required": ["type"],
+            "properties": {"type": {"enum": list(FORCE_PARAMS)}}, "allOf": branches}
+
+
+SCENE_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "inertia scene",
+    "type": "object",
+    "additionalProperties": False,
+    "properties": {
+        "dim": {"enum": [2, 3], "description": "dimension (default 3)"},
+        "name": {"type": "string"},
+        "description": {"type": "string"},
+        "run": _obj({
+            "integrator": {"oneOf": [{"type": "string"},
+                                     {"type": "object", "required": ["name"],
+                                      "properties": {"name": {"type": "string"}}}]},
+            "dt": POS, "duration": POS, "fps": POS,
+        }),
+        "particles": {"type": "array", "items": _obj({
+            "name": {"type": "string"}, "x": VECS, "v": VECS,
+            "mass": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 1}]},
+            "pinned": INDEX_LIST}, ["name", "x"])},
+        "grid": {"type": "array", "items": _obj({
+            "name": {"type": "string"}, "origin": VEC,
+            "size": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 2, "maxItems": 2}]},
+            "resolution": {"oneOf": [{"type": "integer", "minimum": 2},
+                                     {"type": "array", "items": {"type": "integer", "minimum": 2},
+                                      "minItems": 2, "maxItems": 2}]},
+            "plane": {"enum": ["xz", "xy", "yz"]}, "mass": POS,
+            "stiffness": _obj({"structural": NONNEG, "shear": NONNEG, "bending": NONNEG}),
+            "damping": NONNEG, "damping_model": DAMPING_MODEL,
+            "pinned": {"type": "array", "items": {"oneOf": [{"type": "integer", "minimum": 0},
+                                                             {"type": "array", "items": {"type": "integer"},
+                                                              "minItems": 2, "maxItems": 2}]}},
+        }, ["name", "origin", "size", "resolution"])},
+        "chain": {"type": "array", "items": _obj({
+            "name": {"type": "string"}, "start": VEC, "end": VEC, "count": {"type": "integer", "minimum": 2},
+            "mass": POS, "stiffness": NONNEG, "bending": NONNEG, "damping": NONNEG,
+            "damping_model": DAMPING_MODEL, "pinned": INDEX_LIST}, ["name", "start", "end", "count"])},
+        "cloud": {"type": "array", "items": _obj({
+            "name": {"type": "string"}, "count": {"type": "integer", "minimum": 1},
+            "box": _obj({"min": VEC, "max": VEC}, ["min", "max"]),
+            "ball": _obj({"center": VEC, "radius": POS}, ["center", "radius"]),
+            "mass": POS, "seed": {"type": "integer"}, "velocity": VEC}, ["name", "count"])},
+        "forces": {"type": "array", "items": _force_item()},
+    },
+}

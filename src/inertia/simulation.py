@@ -1,0 +1,105 @@
+"""The simulation loop: fixed step, frames at exact multiples of 1/fps, divergence detection."""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import DivergenceError, SceneError
+from .integrators import Integrator, make_integrator
+from .stability import explain_limits
+from .system import State, System
+
+#: a run has diverged when |E - E0| exceeds this many times the initial energy scale
+ENERGY_GROWTH = 1e6
+
+
+@dataclass
+class RunResult:
+    state: State
+    steps: int
+    frames: int
+    wall_s: float
+    diverged: bool
+    message: str | None
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """Frames at t = k / fps for k = 0 .. floor(duration fps), the first at t = 0."""
+    return int(math.floor(duration * fps + 1e-9)) + 1
+
+
+def _energy_scale(system: System, state: State) -> float:
+    """KE + sum of |potential| of each force at the start, floored at 1 J/kg of moving mass."""
+    scale = system.kinetic_energy(state.v)
+    for f in system.forces:
+        e = f.energy(state.x, state.t)
+        if e is not None:
+            scale += abs(e)
+    return max(scale, float(np.sum(system.mass[system.free])) * 1.0, 1e-300)
+
+
+class Simulation:
+    """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
+    ``fps``. A step is shortened where needed to land exactly on a frame time."""
+
+    def __init__(self, system: System, integrator, dt: float, duration: float, fps: float):
+        for key, value in (("run.dt", dt), ("run.duration", duration), ("run.fps", fps)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise SceneError(f"must be a positive finite number, got {value!r}", key=key)
+        self.system = system.finalize()
+        self.integrator: Integrator = make_integrator(integrator)
+        self.dt, self.duration, self.fps = float(dt), float(duration), float(fps)
+
+    def run(self, recorder, progress: bool | None = None, state: State | None = None) -> RunResult:
+        system, integ, dt = self.system, self.integrator, self.dt
+        if progress is None:
+            progress = sys.stderr.isatty()
+        frames = frame_count(self.duration, self.fps)
+        state = integ.start(system, system.initial_state() if state is None else state)
+        ke, pe = system.energy(state)
+        e0, scale = ke + pe, _energy_scale(system, state)
+        recorder.append(state, ke, pe)
+        steps = 0
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=frames - 1, unit="frame", desc=integ.name, file=sys.stderr, leave=False)
+        start = time.perf_counter()
+        message = None
+        try:
+            for k in range(1, frames):
+                target = k / self.fps
+                while state.t < target:
+                    remaining = target - state.t
+                    last = remaining <= dt * (1.0 + 1e-9)
+                    state = integ.step(system, state, remaining if last else dt)
+                    if last:
+                        state.t = target
+                    steps += 1
+                    if not (math.isfinite(float(np.sum(state.x))) and math.isfinite(float(np.sum(state.v)))):
+                        message = "positions or velocities became non-finite (NaN or infinity)"
+                        break
+                if message is None:
+                    ke, pe = system.energy(state)
+                    if not math.isfinite(ke + pe):
+                        message = "the energy became non-finite"
+                    elif abs(ke + pe - e0) > ENERGY_GROWTH * scale:
+                        message = (f"the energy grew by orders of magnitude (from {e0:.4g} J to "
+                                   f"{ke + pe:.4g} J)")
+                if message is not None:
+                    raise DivergenceError(
+                        f"diverged at step {steps} (t = {state.t:.6g} s) with {integ.name}: {message}. "
+                        + explain_limits(system, integ, dt) + " Reduce dt or choose a more stable integrator.",
+                        step=steps, t=state.t, integrator=integ.name)
+                recorder.append(state, ke, pe)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - start
+        return RunResult(state, steps, frames, wall, False, None)

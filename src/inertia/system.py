@@ -1,0 +1,193 @@
+"""The static model (System) and the changing state (State) of a particle system."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._checks import per_item
+from .errors import SceneError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .forces.base import Force
+
+
+@dataclass
+class State:
+    """t, positions x (N, dim) and velocities v (N, dim), float64; plus what a staggered method carries.
+
+    ``carried`` holds per-method data (a half-step velocity, the previous step length, ...). Integrators read
+    a State and return a new one, so a run can be checkpointed and restarted bit-identically.
+    """
+
+    t: float
+    x: np.ndarray
+    v: np.ndarray
+    carried: dict = field(default_factory=dict)
+
+    def copy(self) -> "State":
+        return State(self.t, self.x.copy(), self.v.copy(),
+                     {k: (c.copy() if isinstance(c, np.ndarray) else c) for k, c in self.carried.items()})
+
+    def with_(self, **changes) -> "State":
+        return replace(self, **changes)
+
+
+class System:
+    """What does not change during a run: dimension, masses (inverse mass 0 = pinned), groups, forces.
+
+    Build it with :meth:`add_particles` (or the generators in :mod:`inertia.bodies`) and :meth:`add_force`,
+    then :meth:`finalize` validates it once and lets each force precompute its index arrays.
+    """
+
+    def __init__(self, dim: int = 3):
+        if dim not in (2, 3):
+            raise SceneError(f"dim must be 2 or 3, got {dim!r}", key="dim")
+        self.dim = dim
+        self._x: list[np.ndarray] = []
+        self._v: list[np.ndarray] = []
+        self._m: list[np.ndarray] = []
+        self._pinned: list[np.ndarray] = []
+        self.groups: dict[str, np.ndarray] = {}
+        self.forces: list[Force] = []
+        self.colliders: list = []
+        self.n = 0
+        self.finalized = False
+
+    # ---- building -------------------------------------------------------------------------------------
+    def add_particles(self, x, v=None, mass=1.0, pinned=(), name: str | None = None) -> np.ndarray:
+        """Add particles; returns their global indices. ``mass`` is per particle (scalar or one each);
+        ``pinned`` are local indices given infinite mass (inverse mass 0)."""
+        if self.finalized:
+            raise SceneError("cannot add particles after finalize()")
+        x = np.array(x, dtype=float, ndmin=2)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise SceneError(f"positions must be a list of {self.dim}-vectors, got shape {x.shape}", key="x")
+        count = len(x)
+        if count == 0:
+            raise SceneError("a particle group needs at least one particle", key="x")
+        v = np.zeros_like(x) if v is None else np.array(v, dtype=float, ndmin=2)
+        if v.shape != x.shape:
+            raise SceneError(f"velocities must have the shape of positions {x.shape}, got {v.shape}", key="v")
+        m = per_item(mass, count, "mass", positive=True, what="particle")
+        for label, arr in (("x", x), ("v", v)):
+            if not np.all(np.isfinite(arr)):
+                raise SceneError("must be finite numbers (found NaN or infinity)", key=label)
+        pin = np.zeros(count, dtype=bool)
+        pinned = np.asarray(pinned, dtype=int).ravel()
+        if pinned.size and (pinned.min() < -count or pinned.max() >= count):
+            raise SceneError(f"pinned index out of range for {count} particles", key="pinned")
+        pin[pinned] = True
+        idx = np.arange(self.n, self.n + count)
+        if name is not None:
+            if name in self.groups:
+                raise SceneError(f"group name {name!r} is used twice", key="name")
+            self.groups[name] = idx
+        self._x.append(x)
+        self._v.append(v)
+        self._m.append(m)
+        self._pinned.append(pin)
+        self.n += count
+        return idx
+
+    def add_force(self, force: "Force") -> "Force":
+        if self.finalized:
+            raise SceneError("cannot add forces after finalize()")
+        self.forces.append(force)
+        return force
+
+    def add_collider(self, collider) -> None:
+        if self.finalized:
+            raise SceneError("cannot add colliders after finalize()")
+        self.colliders.append(collider)
+
+    def group(self, name: str) -> np.ndarray:
+        """Global indices of a named group (raises a SceneError naming the known groups)."""
+        try:
+            return self.groups[name]
+        except KeyError:
+            raise SceneError(f"no particle group named {name!r}; groups are {sorted(self.groups)}") from None
+
+    def finalize(self) -> "System":
+        """Validate once and precompute derived data; idempotent."""
+        if self.finalized:
+            return self
+        if self.n == 0:
+            raise SceneError("the system has no particles")
+        self.x0 = np.ascontiguousarray(np.concatenate(self._x))
+        self.v0 = np.ascontiguousarray(np.concatenate(self._v))
+        self.mass = np.concatenate(self._m)
+        self.pinned = np.concatenate(self._pinned)
+        self.inv_mass = np.where(self.pinned, 0.0, 1.0 / self.mass)
+        self.free = ~self.pinned
+        for f in self.forces:
+            try:
+                f.bind(self)
+            except SceneError as exc:
+                where = getattr(f, "scene_key", None)  # set by the scene loader: forces[i]
+                if where is None:
+                    raise
+                raise SceneError(exc.message, key=f"{where}.{exc.key}" if exc.key else where) from None
+        self.finalized = True
+        return self
+
+    # ---- evaluation -----------------------------------------------------------------------------------
+    def initial_state(self) -> State:
+        self.finalize()
+        return State(0.0, self.x0.copy(), self.v0.copy())
+
+    @property
+    def linear_in_v(self) -> bool:
+        """True when every force is F0(x, t) + C(x, t) v: the mixed methods then need one linear solve."""
+        return all(f.linear_in_v for f in self.forces)
+
+    def force(self, x, v, t, out=None) -> np.ndarray:
+        """Total force on every particle, summed force by force in a fixed order."""
+        if out is None:
+            out = np.zeros_like(x)
+        else:
+            out[...] = 0.0
+        for f in self.forces:
+            f.add_forces(x, v, t, out)
+        return out
+
+    def acceleration(self, x, v, t, out=None) -> np.ndarray:
+        """a = M^-1 F (pinned particles get zero)."""
+        out = self.force(x, v, t, out)
+        out *= self.inv_mass[:, None]
+        return out
+
+    def kinetic_energy(self, v) -> float:
+        return 0.5 * float(np.einsum("i,ij,ij->", self.mass * self.free, v, v))
+
+    def potential_energy(self, x, t) -> float:
+        """Sum of the potentials of the conservative forces (dissipative ones contribute nothing)."""
+        total = 0.0
+        for f in self.forces:
+            e = f.energy(x, t)
+            if e is not None:
+                total += e
+        return total
+
+    def energy(self, state: State) -> tuple[float, float]:
+        return self.kinetic_energy(state.v), self.potential_energy(state.x, state.t)
+
+    def jacobians(self, x, v, t) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """dF/dx and dF/dv of the total force, (N dim, N dim) sparse, row-major by particle."""
+        size = self.n * self.dim
+        dfdx = sp.csr_matrix((size, size))
+        dfdv = sp.csr_matrix((size, size))
+        for f in self.forces:
+            jx, jv = f.jacobians(x, v, t)
+            if jx is not None:
+                dfdx = dfdx + jx
+            if jv is not None:
+                dfdv = dfdv + jv
+        return dfdx.tocsr(), dfdv.tocsr()
+
+    def describe(self) -> dict:
+        return {"dim": self.dim, "particles": self.n, "pinned": int(self.pinned.sum()),
+                "groups": {k: int(len(v)) for k, v in self.groups.items()},
+                "forces": [f.describe() for f in self.forces]}
