@@ -17,7 +17,7 @@ MAX_LINES = 30000
 def _sizes(mass, pinned):
     m = np.asarray(mass, dtype=float)
     s = 4.0 + 36.0 * (m / m.max()) ** (1.0 / 3.0) if m.max() > 0 else np.full(len(m), 8.0)
-    return s * (1.0 if len(m) < 2000 else 0.3)
+    return s * min(1.0, 20.0 / len(m))
 
 
 def draw_frame(ax, traj, k: int = -1) -> None:

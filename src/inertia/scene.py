@@ -130,7 +130,23 @@ def _schema_error(data: dict) -> SceneError | None:
     if err.validator == "type":
         return SceneError(f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}",
                           key=_key(path))
+    if err.validator == "oneOf":
+        return SceneError(f"got {json.dumps(err.instance)[:60]}; expected "
+                          + " or ".join(_expected(b) for b in err.validator_value), key=_key(path))
     return SceneError(err.message, key=_key(path))
+
+
+def _expected(schema: dict) -> str:
+    """A short phrase for what a schema branch accepts ("a number >= 0", "an array", ...)."""
+    if "const" in schema:
+        return json.dumps(schema["const"])
+    kind = schema.get("type", "value")
+    phrase = {"array": "an array", "integer": "an integer", "object": "a table"}.get(kind, f"a {kind}")
+    if "minimum" in schema:
+        phrase += f" >= {schema['minimum']}"
+    if "exclusiveMinimum" in schema:
+        phrase += f" > {schema['exclusiveMinimum']}"
+    return phrase
 
 
 @contextlib.contextmanager
