@@ -135,13 +135,36 @@ def mutual_gravity(x, m, idx, G, eps2, out):
     kernel(x, m, idx, G, eps2, out)
 
 
-@njit(cache=True)
-def axpy2(x, v, f, inv_mass, h, x_out, v_out):
+def _symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
     """Symplectic Euler's update, fused: v1 = v + h M^-1 f; x1 = x + h v1."""
     n, dim = x.shape
-    for i in range(n):
+    for i in prange(n):
         w = h * inv_mass[i]
         for k in range(dim):
             vk = v[i, k] + w * f[i, k]
             v_out[i, k] = vk
             x_out[i, k] = x[i, k] + h * vk
+
+
+def _drag_add(v, idx, coeff, wind, out):
+    """F_i = -c_i (v_i - w) for i in idx."""
+    dim = v.shape[1]
+    for a in prange(idx.shape[0]):
+        i = idx[a]
+        for k in range(dim):
+            out[i, k] -= coeff[a] * (v[i, k] - wind[k])
+
+
+PARALLEL_MIN_PARTICLES = 8192
+_se_serial = njit(cache=True)(_symplectic_euler_update)
+_se_parallel = njit(cache=True, parallel=True)(_symplectic_euler_update)
+_drag_serial = njit(cache=True)(_drag_add)
+_drag_parallel = njit(cache=True, parallel=True)(_drag_add)
+
+
+def symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
+    (_se_parallel if x.shape[0] >= PARALLEL_MIN_PARTICLES else _se_serial)(x, v, f, inv_mass, h, x_out, v_out)
+
+
+def drag_add(v, idx, coeff, wind, out):
+    (_drag_parallel if idx.shape[0] >= PARALLEL_MIN_PARTICLES else _drag_serial)(v, idx, coeff, wind, out)

@@ -6,6 +6,7 @@ import numpy as np
 from .._checks import per_item
 from ..errors import SceneError
 from ..keyframes import Keyframes, constant_or_keyframes
+from . import _kernels
 from .base import Force, blocks_to_csr
 
 
@@ -28,8 +29,7 @@ class Drag(Force):
     def bind(self, system):
         super().bind(system)
         dim = system.dim
-        self.idx = self._indices(system, self.group)
-        self.sel = self._selector(self.idx, system.n)
+        self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
         self.wind: Keyframes = constant_or_keyframes(np.zeros(dim) if self._wind is None else self._wind, dim)
         if self.wind.dim != dim:
             raise SceneError(f"wind must have {dim} components", key="wind")
@@ -37,12 +37,9 @@ class Drag(Force):
         if self.mass_proportional:
             c = c * system.mass[self.idx]
         self.coeff = self.Dcoef * c
-        self._coeff_col = self.coeff[:, None]
 
     def add_forces(self, x, v, t, out):
-        rel = np.subtract(v[self.sel], self.wind.value(t))  # v - w
-        rel *= self._coeff_col
-        out[self.sel] -= rel
+        _kernels.drag_add(v, self.idx, self.coeff, self.wind.value(t), out)
 
     def jacobians(self, x, v, t):
         n, dim = x.shape

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..forces._kernels import axpy2
+from ..forces._kernels import symplectic_euler_update
 from ..system import State
 from .base import NEVER, Integrator, TestProperties, register
 
@@ -30,10 +30,13 @@ class SymplecticEuler(Integrator):
     properties = TestProperties(False, 2.0, "none", 2.0, 1.0)
 
     def step(self, system, state, h):
-        f = system.force(state.x, state.v, state.t)
+        buf = getattr(self, "_f", None)
+        if buf is None or buf.shape != state.x.shape:
+            buf = self._f = np.empty_like(state.x)  # the force is used only within the step: reuse it
+        f = system.force(state.x, state.v, state.t, out=buf)
         x1 = np.empty_like(state.x)
         v1 = np.empty_like(state.v)
-        axpy2(state.x, state.v, f, system.inv_mass, h, x1, v1)
+        symplectic_euler_update(state.x, state.v, f, system.inv_mass, h, x1, v1)
         return State(state.t + h, x1, v1)
 
 
