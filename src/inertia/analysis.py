@@ -164,6 +164,7 @@ def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0) -> floa
     state = integ.start(system, system.initial_state())
     for _ in range(n):
         state = integ.step(system, state, h)
+    state = integ.synchronize(system, state)
     exact_x, exact_v = math.cos(omega * T), -omega * math.sin(omega * T)
     return float(math.hypot(state.x[0, 0] - exact_x, (state.v[0, 0] - exact_v) / omega))
 

@@ -52,7 +52,7 @@ def cmd_scenes(args) -> int:
 
 def cmd_integrators(args) -> int:
     from .integrators import INTEGRATORS
-    rows = [cls.describe() for cls in INTEGRATORS.values()]
+    rows = [cls().describe() for cls in INTEGRATORS.values()]
     if args.json:
         print(json.dumps(rows, indent=2, default=lambda z: "inf" if math.isinf(z) else z))
         return EXIT_OK

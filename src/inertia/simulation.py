@@ -60,6 +60,7 @@ class Simulation:
             progress = sys.stderr.isatty()
         frames = frame_count(self.duration, self.fps)
         state = integ.start(system, system.initial_state() if state is None else state)
+        state = integ.synchronize(system, state)
         ke, pe = system.energy(state)
         e0, scale = ke + pe, _energy_scale(system, state)
         recorder.append(state, ke, pe)
@@ -84,6 +85,7 @@ class Simulation:
                         message = "positions or velocities became non-finite (NaN or infinity)"
                         break
                 if message is None:
+                    state = integ.synchronize(system, state)
                     ke, pe = system.energy(state)
                     if not math.isfinite(ke + pe):
                         message = "the energy became non-finite"

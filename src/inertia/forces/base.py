@@ -37,9 +37,22 @@ class Force:
         """Potential energy whose negative gradient is the conservative part of the force; None if none."""
         return None
 
-    def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
-        """(dF/dx, dF/dv) as sparse (N dim, N dim) matrices; None stands for zero."""
+    def jacobian_blocks(self, x: np.ndarray, v: np.ndarray, t: float, mode: str = "exact"):
+        """Analytic Jacobians as (dim x dim) blocks: ``(rows, cols, dFdx, dFdv)``, where block k is the
+        derivative of F[rows[k]] with respect to x[cols[k]] (resp. v[cols[k]]); either may be None (zero).
+        ``rows`` and ``cols`` must be the same on every call (the solvers reuse the sparsity pattern).
+
+        ``mode`` = "exact"; "symmetric" (the non-symmetric part, the position derivative of damping, left
+        out, so Cholesky and CG apply); "definite" (symmetric, and -dF/dx positive semi-definite: the
+        definiteness fix, e.g. a compressed spring drops the negative part of its block)."""
         raise NotImplementedError(f"{type(self).__name__} gives no analytic Jacobian")
+
+    def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
+        """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero."""
+        rows, cols, bx, bv = self.jacobian_blocks(x, v, t)
+        n, dim = x.shape
+        return (None if bx is None else blocks_to_csr(rows, cols, bx, n, dim),
+                None if bv is None else blocks_to_csr(rows, cols, bv, n, dim))
 
     def describe(self) -> dict:
         return {"type": self.type_name}
@@ -76,9 +89,11 @@ def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     return sp.coo_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(n * dim, n * dim)).tocsr()
 
 
-def pair_blocks(i, j, block_ii):
-    """Blocks of a pair law F_i = f(x_i - x_j, v_i - v_j), F_j = -F_i, from dF_i/dd."""
-    rows = np.concatenate([i, i, j, j])
-    cols = np.concatenate([i, j, j, i])
-    blocks = np.concatenate([block_ii, -block_ii, block_ii, -block_ii])
-    return rows, cols, blocks
+def pair_structure(i, j):
+    """Block positions of a pair law F_i = f(x_i - x_j, v_i - v_j), F_j = -F_i: (i,i), (i,j), (j,j), (j,i)."""
+    return np.concatenate([i, i, j, j]), np.concatenate([i, j, j, i])
+
+
+def pair_blocks(block_ii):
+    """The four blocks at :func:`pair_structure` positions from dF_i/dd: B, -B, B, -B."""
+    return None if block_ii is None else np.concatenate([block_ii, -block_ii, block_ii, -block_ii])

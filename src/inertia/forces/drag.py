@@ -7,7 +7,7 @@ from .._checks import per_item
 from ..errors import SceneError
 from ..keyframes import Keyframes, constant_or_keyframes
 from . import _kernels
-from .base import Force, blocks_to_csr
+from .base import Force
 
 
 class Drag(Force):
@@ -41,10 +41,9 @@ class Drag(Force):
     def add_forces(self, x, v, t, out):
         _kernels.drag_add(v, self.idx, self.coeff, self.wind.value(t), out)
 
-    def jacobians(self, x, v, t):
-        n, dim = x.shape
-        blocks = -self.coeff[:, None, None] * np.eye(dim)[None]
-        return None, blocks_to_csr(self.idx, self.idx, blocks, n, dim)
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        blocks = -self.coeff[:, None, None] * np.eye(x.shape[1])[None]
+        return self.idx, self.idx, None, blocks
 
     def describe(self):
         return {"type": self.type_name, "D": self.Dcoef, "mass_proportional": self.mass_proportional}

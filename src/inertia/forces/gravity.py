@@ -6,7 +6,7 @@ import numpy as np
 from .._checks import finite_vector
 from ..errors import SceneError
 from . import _kernels
-from .base import Force, blocks_to_csr
+from .base import Force
 
 
 def inverse_square_jacobian(r, coeff, eps2):
@@ -16,6 +16,12 @@ def inverse_square_jacobian(r, coeff, eps2):
     s3 = s2 * np.sqrt(s2)
     rr = r[:, :, None] * r[:, None, :]
     return -coeff[:, None, None] * (np.eye(dim)[None] / s3[:, None, None] - 3.0 * rr / (s2 * s3)[:, None, None])
+
+
+def _negative_semidefinite(blocks):
+    """Each symmetric block with its positive eigenvalues set to zero (the definiteness fix)."""
+    w, q = np.linalg.eigh(blocks)
+    return np.einsum("mab,mb,mcb->mac", q, np.minimum(w, 0.0), q)
 
 
 class Gravity(Force):
@@ -41,8 +47,8 @@ class Gravity(Force):
     def energy(self, x, t):
         return -float(np.sum(self._mg * x[self.idx]))
 
-    def jacobians(self, x, v, t):
-        return None, None
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), None, None
 
     def describe(self):
         return {"type": self.type_name, "g": self.g.tolist()}
@@ -82,10 +88,11 @@ class PointGravity(Force):
         r = self._r(x)
         return -float(np.sum(self._coeff / np.sqrt(np.einsum("ij,ij->i", r, r) + self.eps2)))
 
-    def jacobians(self, x, v, t):
-        n, dim = x.shape
+    def jacobian_blocks(self, x, v, t, mode="exact"):
         blocks = inverse_square_jacobian(self._r(x), self._coeff, self.eps2)
-        return blocks_to_csr(self.idx, self.idx, blocks, n, dim), None
+        if mode == "definite":  # -dF/dx = GM m (I/s^3 - 3 r r^T/s^5) has a negative radial part: drop it
+            blocks = _negative_semidefinite(blocks)
+        return self.idx, self.idx, blocks, None
 
     def describe(self):
         return {"type": self.type_name, "GM": self.GM, "center": self.center.tolist()}
@@ -123,8 +130,8 @@ class MutualGravity(Force):
             total -= self.G * mi[a] * float(np.sum(mi[a + 1:] / np.sqrt(np.einsum("ij,ij->i", r, r) + self.eps2)))
         return total
 
-    def jacobians(self, x, v, t):
-        """Dense in the group: N^2 blocks (the implicit solvers use matrix-free products for large N)."""
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        """Dense in the group: N^2 blocks."""
         n, dim = x.shape
         k = len(self.idx)
         a, b = np.nonzero(~np.eye(k, dtype=bool))
@@ -135,7 +142,10 @@ class MutualGravity(Force):
         np.add.at(diag, i, -off)
         rows = np.concatenate([i, self.idx])
         cols = np.concatenate([j, self.idx])
-        return blocks_to_csr(rows, cols, np.concatenate([off, diag[self.idx]]), n, dim), None
+        blocks = np.concatenate([off, diag[self.idx]])
+        if mode == "definite":  # self-gravity has no definite part worth keeping: the solvers treat it explicitly
+            blocks = np.zeros_like(blocks)
+        return rows, cols, blocks, None
 
     def describe(self):
         return {"type": self.type_name, "G": self.G, "particles": int(len(self.idx))}

@@ -13,7 +13,7 @@ from .._checks import per_item
 from ..errors import SceneError
 from ..keyframes import Keyframes
 from . import _kernels
-from .base import Force, blocks_to_csr, pair_blocks
+from .base import Force, pair_blocks, pair_structure
 
 DAMPING_MODELS = ("along", "simple")
 
@@ -26,12 +26,14 @@ def spring_energy(l, K, L):
     return float(np.sum(e))
 
 
-def spring_jacobian_blocks(d, dv, K, L, D, simple: bool):
+def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
     """dF_i/dd and dF_i/d(dv) for m springs, shape (m, dim, dim), d = x_i - x_j, dv = v_i - v_j.
 
     L > 0: dF/dd = -(K/L) [(1 - L/l) I + (L/l) u u^T]; L = 0: -K I.
     along damping c = D/L: dF/dd = -(c/l) [u (P dv)^T + (u . dv) P], P = I - u u^T; dF/ddv = -c u u^T.
     simple damping: dF/ddv = -D I.
+    mode "symmetric" drops the damping's dF/dd (the non-symmetric part); "definite" also clamps 1 - L/l at 0
+    (a compressed spring keeps only its axial stiffness), so -dF/dd is positive semi-definite.
     """
     m, dim = d.shape
     eye = np.eye(dim)[None]
@@ -43,17 +45,20 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool):
     Ls = np.where(pos, L, 1.0)
     ratio = np.where(pos & (l > 0), L / safe_l, 0.0)
     k = np.where(pos, K / Ls, K)
-    jx = -k[:, None, None] * ((1.0 - ratio)[:, None, None] * eye + ratio[:, None, None] * uu)
+    lateral = np.maximum(1.0 - ratio, 0.0) if mode == "definite" else 1.0 - ratio
+    jx = -k[:, None, None] * (lateral[:, None, None] * eye + ratio[:, None, None] * uu)
     jv = np.zeros((m, dim, dim))
     if np.any(D != 0):
         if simple:
             jv = -D[:, None, None] * np.broadcast_to(eye, (m, dim, dim))
         else:
             c = np.where(l > 0, D / Ls, 0.0)
-            proj = eye - uu
-            pdv = np.einsum("mab,mb->ma", proj, dv)
-            udv = np.einsum("ma,ma->m", u, dv)
-            jx = jx - (c / safe_l)[:, None, None] * (u[:, :, None] * pdv[:, None, :] + udv[:, None, None] * proj)
+            if mode == "exact":
+                proj = eye - uu
+                pdv = np.einsum("mab,mb->ma", proj, dv)
+                udv = np.einsum("ma,ma->m", u, dv)
+                jx = jx - (c / safe_l)[:, None, None] * (u[:, :, None] * pdv[:, None, :]
+                                                         + udv[:, None, None] * proj)
             jv = -c[:, None, None] * uu
     return jx, jv
 
@@ -172,13 +177,11 @@ class Springs(_SpringLaw):
         d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
         return spring_energy(np.linalg.norm(d, axis=1), self.K, self.L)
 
-    def jacobians(self, x, v, t):
+    def jacobian_blocks(self, x, v, t, mode="exact"):
         i, j = self.pairs[:, 0], self.pairs[:, 1]
-        jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple)
-        n, dim = x.shape
-        rx, cx, bx = pair_blocks(i, j, jx)
-        rv, cv, bv = pair_blocks(i, j, jv)
-        return blocks_to_csr(rx, cx, bx, n, dim), blocks_to_csr(rv, cv, bv, n, dim)
+        jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple, mode)
+        rows, cols = pair_structure(i, j)
+        return rows, cols, pair_blocks(jx), pair_blocks(jv if np.any(self.D) else None)
 
     def strain(self, x) -> np.ndarray:
         """|x_i - x_j|/L - 1 per spring with L > 0."""
@@ -242,12 +245,11 @@ class Anchor(_SpringLaw):
         xt, _ = self.target(t)
         return spring_energy(np.linalg.norm(x[self.particles] - xt, axis=1), self.K, self.L)
 
-    def jacobians(self, x, v, t):
+    def jacobian_blocks(self, x, v, t, mode="exact"):
         xt, vt = self.target(t)
         p = self.particles
-        jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple)
-        n, dim = x.shape
-        return blocks_to_csr(p, p, jx, n, dim), blocks_to_csr(p, p, jv, n, dim)
+        jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple, mode)
+        return p, p, jx, (jv if np.any(self.D) else None)
 
 
 __all__ = ["Springs", "Anchor", "critical_damping", "spring_energy", "spring_jacobian_blocks"]

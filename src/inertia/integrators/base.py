@@ -33,6 +33,8 @@ class SolverStats:
     newton_iterations: int = 0
     linear_solves: int = 0
     linear_iterations: int = 0
+    definite_fallbacks: int = 0
+    factorizations: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -62,6 +64,9 @@ class Integrator:
                              key=f"run.integrator.{unknown[0]}")
         self.params = {**self.parameters, **params}
         self.stats = SolverStats()
+        self.output_solves = 0
+        from ..solve import SolveSettings
+        self.solve_settings = SolveSettings()
 
     def start(self, system: System, state: State) -> State:
         """Prepare what the method carries between steps (nothing by default)."""
@@ -70,10 +75,14 @@ class Integrator:
     def step(self, system: System, state: State, h: float) -> State:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    @classmethod
-    def describe(cls) -> dict:
-        return {"name": cls.name, "order": cls.order, "family": cls.family, "staggered": cls.staggered,
-                "equations": cls.equations, **cls.properties.as_dict()}
+    def synchronize(self, system: System, state: State) -> State:
+        """The state with v at the whole step, for recording (a method that keeps v at half steps computes
+        it here; by default v already is)."""
+        return state
+
+    def describe(self) -> dict:
+        return {"name": self.name, "order": self.order, "family": self.family, "staggered": self.staggered,
+                "equations": self.equations, **self.properties.as_dict()}
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {}

@@ -1,0 +1,81 @@
+"""hang-1s of reference/benchmark-scenes.md: the drape cloth pinned at grid (0, 0) and (n-1, 0), no obstacles,
+1 simulated second from rest. Pass: no NaN and max spring strain at the end <= 0.07.
+
+    python bench/hang.py --n 64 --integrator backward_euler [--dt 0.0166667] [--linear-solver cholesky]
+    python bench/hang.py --n 64          # each implicit and mixed method at its best step, one row each
+
+Prints one JSON object per run: wall_s (the whole second, compilation excluded: a 1-step warm-up run on the
+same scene first), pass, max_strain, steps and the solver counts."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+import inertia  # noqa: E402
+from drape import drape_system  # noqa: E402
+from inertia.stability import stiffness_rates  # noqa: E402
+from inertia.trajectory import MemoryRecorder  # noqa: E402
+
+#: the step each method passes at (mixed methods are explicit in position: omega h <= 2)
+BEST = {"backward_euler": 1 / 30, "implicit_compromise": 1 / 60, "trapezoidal": 1 / 240,
+        "central_differencing": None, "staggered_implicit_explicit": None}
+
+
+def hang(n, integrator, dt, linear_solver="auto"):
+    n_pin = [[0, 0], [n - 1, 0]]
+    system = drape_system(n, pinned=n_pin)
+    springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
+    omega, rate = stiffness_rates(system)
+    if dt is None:  # explicit in position: 0.9 of the omega h <= 2 limit
+        dt = 0.9 * 2.0 / omega
+    integ = inertia.make_integrator(integrator)
+    integ.solve_settings.linear_solver = linear_solver
+    warm = inertia.Simulation(system, integ, dt, dt, 1.0 / dt)  # compile and warm up
+    warm.run(MemoryRecorder(system, {}, {}), progress=False)
+    integ = inertia.make_integrator(integrator)
+    integ.solve_settings.linear_solver = linear_solver
+    sim = inertia.Simulation(system, integ, dt, 1.0, 1.0)
+    rec = MemoryRecorder(system, {}, {})
+    t0 = time.perf_counter()
+    error = None
+    try:
+        result = sim.run(rec, progress=False)
+        state, steps = result.state, result.steps
+    except inertia.InertiaError as exc:
+        error, state, steps = str(exc)[:300], None, getattr(exc, "step", None)
+    wall = time.perf_counter() - t0
+    ok = state is not None and bool(np.all(np.isfinite(state.x)))
+    strain = float(np.max(np.abs(springs.strain(state.x)))) if ok else math.inf
+    return {"scene": "hang-1s", "n": n, "particles": system.n, "springs": springs.count, "integrator": integ.name,
+            "dt": dt, "steps": steps, "wall_s": round(wall, 3), "pass": bool(ok and strain <= 0.07),
+            "max_strain": strain, "newton_iterations": integ.stats.newton_iterations,
+            "linear_solves": integ.stats.linear_solves, "linear_iterations": integ.stats.linear_iterations,
+            "output_linear_solves": integ.output_solves, "linear_solver": linear_solver,
+            "omega_max": omega, "damping_rate_max": rate, "error": error}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, nargs="+", default=[32])
+    p.add_argument("--integrator")
+    p.add_argument("--dt", type=float)
+    p.add_argument("--linear-solver", default="auto")
+    args = p.parse_args(argv)
+    for n in args.n:
+        runs = [(args.integrator, args.dt)] if args.integrator else list(BEST.items())
+        for name, dt in runs:
+            print(json.dumps(hang(n, name, dt if dt is not None or args.integrator else BEST[name],
+                                  args.linear_solver)), flush=True)
+
+
+if __name__ == "__main__":
+    main()

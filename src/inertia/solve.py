@@ -1,0 +1,326 @@
+"""The one Newton + sparse linear solve module shared by every implicit and mixed integrator.
+
+Every implicit velocity update of the methods in reference/integrators.md has the form
+
+    find u:   R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) = 0,        x = x_b + alpha u
+
+(u the new velocity; c and alpha the method's weights: backward Euler c = alpha = h; trapezoidal c = h/2,
+alpha = h/4 ...). Newton's Jacobian is dR/du = M - c dF/dv - c alpha dF/dx, assembled on the free
+particles only (pinned ones are eliminated: their u is u_b) from each force's analytic blocks into a
+sparsity pattern built once. When alpha = 0 and every force is linear in v, R is affine in u and one linear
+solve gives the exact answer: no Newton iteration (the mixed methods' fast path).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numba import njit
+
+from .errors import InertiaError, SceneError
+
+LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_block_jacobi", "cg_amg")
+JACOBIANS = ("auto", "exact", "symmetric", "definite")
+#: "auto" uses MKL PARDISO (the optional extra inertia[pardiso]) from this many unknowns, SuperLU below
+PARDISO_MIN_DOFS = 20_000
+
+
+class SolverError(InertiaError):
+    """Newton or the linear solver failed; the message says where and what to change."""
+
+
+class NotPositiveDefinite(ArithmeticError):
+    """Cholesky met a non-positive pivot."""
+
+
+@dataclass
+class SolveSettings:
+    linear_solver: str = "auto"
+    jacobian: str = "auto"
+    newton_rtol: float = 1e-8
+    newton_max_iterations: int = 25
+    cg_rtol: float = 1e-10
+    cg_max_iterations: int = 2000
+    #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
+    #: iterations; past it the current Jacobian is factorised afresh
+    reuse_max_iterations: int = 8
+
+    def __post_init__(self):
+        self.check()
+
+    def check(self):
+        if self.linear_solver not in LINEAR_SOLVERS:
+            raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
+                             f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
+        if self.jacobian not in JACOBIANS:
+            raise SceneError(f"jacobian must be one of {', '.join(JACOBIANS)}", key="run.jacobian")
+        if self.jacobian == "exact" and self.linear_solver not in ("auto", "lu", "pardiso"):
+            raise SceneError("the exact Jacobian is not symmetric: use linear_solver = \"lu\" or \"pardiso\"",
+                             key="run.jacobian")
+
+
+@njit(cache=True)
+def _scatter(data, pos, blocks, weight):
+    """data[pos[k]] += weight * blocks[k] for pos[k] >= 0 (serial: a fixed summation order)."""
+    dim = blocks.shape[1]
+    for k in range(pos.shape[0]):
+        p = pos[k]
+        if p >= 0:
+            for a in range(dim):
+                for b in range(dim):
+                    data[p, a, b] += weight * blocks[k, a, b]
+
+
+class Assembler:
+    """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
+    pattern (the union of every force's block positions and the diagonal) is computed once."""
+
+    def __init__(self, system):
+        self.system = system
+        n, dim = system.n, system.dim
+        self.dim = dim
+        self.free = np.flatnonzero(system.free)
+        self.nf = len(self.free)
+        fidx = np.full(n, -1, dtype=np.int64)
+        fidx[self.free] = np.arange(self.nf)
+        x, v = system.x0, system.v0
+        keys, per_force = [np.arange(self.nf) * (self.nf + 1)], []
+        for f in system.forces:
+            rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
+            r, c = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
+            ok = (r >= 0) & (c >= 0)
+            key = np.where(ok, r * self.nf + c, -1)
+            per_force.append(key)
+            keys.append(key[ok])
+        unique = np.unique(np.concatenate(keys))
+        self.indices = (unique % self.nf).astype(np.int32)
+        row_of = unique // self.nf
+        self.indptr = np.zeros(self.nf + 1, dtype=np.int32)
+        np.cumsum(np.bincount(row_of, minlength=self.nf), out=self.indptr[1:])
+        self.pos = [np.where(k >= 0, np.searchsorted(unique, k), -1).astype(np.int64) for k in per_force]
+        self.diag_pos = np.searchsorted(unique, np.arange(self.nf) * (self.nf + 1))
+        self.mass_blocks = system.mass[self.free][:, None, None] * np.eye(dim)[None]
+        self.nnzb = len(unique)
+
+    def jacobian(self, x, v, t, c, alpha, mode) -> sp.bsr_matrix:
+        data = np.zeros((self.nnzb, self.dim, self.dim))
+        data[self.diag_pos] += self.mass_blocks
+        for f, pos in zip(self.system.forces, self.pos):
+            _, _, bx, bv = f.jacobian_blocks(x, v, t, mode)
+            if bv is not None:
+                _scatter(data, pos, np.ascontiguousarray(bv), -c)
+            if bx is not None and alpha != 0.0:
+                _scatter(data, pos, np.ascontiguousarray(bx), -c * alpha)
+        return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)
+
+
+class ImplicitSolver:
+    """Newton on R(u) = 0 with the linear solver chosen by size (or by ``linear_solver``)."""
+
+    def __init__(self, system, stats, settings: SolveSettings | None = None):
+        self.system = system
+        self.stats = stats
+        self.settings = settings or SolveSettings()
+        self.settings.check()
+        self.assembler = Assembler(system)
+        choice = self.settings.linear_solver
+        if choice == "auto":
+            dofs = self.assembler.nf * system.dim
+            choice = "pardiso" if dofs >= PARDISO_MIN_DOFS and _has_pardiso() else "lu"
+        self.method = choice
+        mode = self.settings.jacobian
+        if mode == "auto":  # the factorisations take the exact Jacobian: true Newton, quadratic
+            mode = "exact" if choice in ("lu", "pardiso") else "symmetric"
+        self.mode = mode
+        self._free = self.assembler.free
+        self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
+
+    # ---- linear algebra ---------------------------------------------------------------------------------
+    def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray) -> np.ndarray:
+        self.stats.linear_solves += 1
+        if self.method in ("lu", "pardiso"):
+            return self._factored_solve(J, b)
+        if self.method == "cholesky":
+            return _cholesky_solve(J, b)
+        A = J.tocsr()
+        M = self._preconditioner(J, A)
+        iterations = 0
+
+        def count(_):
+            nonlocal iterations
+            iterations += 1
+
+        u, info = spla.cg(A, b, rtol=self.settings.cg_rtol, maxiter=self.settings.cg_max_iterations, M=M,
+                          callback=count)
+        self.stats.linear_iterations += iterations
+        if info != 0:
+            raise SolverError(f"conjugate gradients ({self.method}) did not converge in {iterations} "
+                              f"iterations; try linear_solver = \"lu\" or a smaller dt")
+        return u
+
+    def _factored_solve(self, J: sp.bsr_matrix, b: np.ndarray) -> np.ndarray:
+        """Solve with a factorisation, reusing an earlier one: it preconditions GMRES on the current J,
+        which then converges in a few iterations while the Jacobian changes slowly; past
+        ``reuse_max_iterations`` the current J is factorised."""
+        A = J.tocsr()
+        if self._factor is not None:
+            iterations = 0
+
+            def count(_):
+                nonlocal iterations
+                iterations += 1
+
+            M = spla.LinearOperator(A.shape, matvec=self._factor, dtype=float)
+            limit = self.settings.reuse_max_iterations
+            u, info = spla.gmres(A, b, rtol=self.settings.cg_rtol, restart=limit, maxiter=1, M=M,
+                                 callback=count, callback_type="pr_norm")
+            self.stats.linear_iterations += iterations
+            if info == 0:
+                return u
+        self.stats.factorizations += 1
+        if self.method == "pardiso":
+            if getattr(self, "_pardiso", None) is None:  # constructing one searches the disk for MKL: once
+                import pypardiso
+                self._pardiso = pypardiso.PyPardisoSolver()
+                self._pardiso.set_matrix_type(11)  # real, non-symmetric
+            solver = self._pardiso
+            A.sort_indices()
+            solver.factorize(A)
+            A_fixed = A.copy()
+            self._factor = lambda r: solver.solve(A_fixed, np.asarray(r, dtype=float))
+        else:
+            lu = spla.splu(A.tocsc())
+            self._factor = lu.solve
+        return self._factor(b)
+
+    def _preconditioner(self, J, A):
+        if self.method in ("cg", "cg_jacobi"):
+            d = A.diagonal()
+            return spla.LinearOperator(A.shape, matvec=lambda r: r / d)
+        if self.method == "cg_block_jacobi":
+            dim = self.system.dim
+            blocks = J.data[self.assembler.diag_pos]
+            inv = np.linalg.inv(blocks)
+            return spla.LinearOperator(A.shape, matvec=lambda r: np.einsum(
+                "nab,nb->na", inv, r.reshape(-1, dim)).ravel())
+        import pyamg  # cg_amg
+        ml = pyamg.smoothed_aggregation_solver(A, B=np.kron(np.ones((A.shape[0] // self.system.dim, 1)),
+                                                              np.eye(self.system.dim)), max_coarse=500)
+        return ml.aspreconditioner(cycle="V")
+
+    # ---- Newton ------------------------------------------------------------------------------------------
+    def residual(self, u, ub, c, xb, alpha, t):
+        x = xb + alpha * u if alpha != 0.0 else xb
+        F = self.system.force(x, u, t)
+        return (self.system.mass[:, None] * (u - ub) - c * F)[self._free]
+
+    def solve(self, ub, c, xb, alpha, t, guess=None) -> np.ndarray:
+        """The u with R(u) = 0 (see the module docstring), starting Newton from ``guess`` (default u_b)."""
+        system, s = self.system, self.settings
+        u = (ub if guess is None else guess).copy()
+        u[~system.free] = ub[~system.free]
+        if self.assembler.nf == 0:
+            return u
+        dim = system.dim
+        affine = alpha == 0.0 and system.linear_in_v
+        R = self.residual(u, ub, c, xb, alpha, t)
+        scale = self._scale(u, ub, c, xb, alpha, t)
+        norms = [float(np.linalg.norm(R))]
+        for k in range(s.newton_max_iterations + 1):
+            if norms[-1] <= s.newton_rtol * scale:
+                break
+            if k == s.newton_max_iterations:
+                raise SolverError(
+                    f"Newton did not converge in {k} iterations at t = {t:.6g} s (relative residual "
+                    f"{norms[-1] / scale:.3g}, wanted {s.newton_rtol:g}); reduce dt or raise newton_max_iterations")
+            x = xb + alpha * u if alpha != 0.0 else xb
+            J = self.assembler.jacobian(x, u, t, c, alpha, self.mode)
+            du = np.zeros_like(u)
+            try:
+                du[self._free] = self._linear_solve(J, -R.ravel()).reshape(-1, dim)
+            except NotPositiveDefinite:
+                # compressed springs made J indefinite: the definiteness fix, for this iteration
+                self.stats.definite_fallbacks += 1
+                J = self.assembler.jacobian(x, u, t, c, alpha, "definite")
+                du[self._free] = self._linear_solve(J, -R.ravel()).reshape(-1, dim)
+            if affine:  # R is affine in u and J exact: one solve is the answer
+                u += du
+                break
+            self.stats.newton_iterations += 1
+            u, R = self._line_search(u, du, R, norms[-1], ub, c, xb, alpha, t)
+            norms.append(float(np.linalg.norm(R)))
+            if not math.isfinite(norms[-1]):
+                raise SolverError(f"Newton diverged (non-finite residual) at t = {t:.6g} s; reduce dt")
+            self.last_residuals = norms
+        self.last_residuals = norms
+        return u
+
+    def _scale(self, u, ub, c, xb, alpha, t) -> float:
+        """What the residual is measured against: c sum_f |F_f| (each force on its own, so the scale does not
+        vanish when forces balance at equilibrium) plus |M (u - u_b)|."""
+        x = xb + alpha * u if alpha != 0.0 else xb
+        total = float(np.linalg.norm(self.system.mass[self._free, None] * (u - ub)[self._free]))
+        out = np.zeros_like(u)
+        for f in self.system.forces:
+            out[...] = 0.0
+            f.add_forces(x, u, t, out)
+            total += c * float(np.linalg.norm(out[self._free]))
+        return max(total, 1e-300)
+
+    def _line_search(self, u, du, R, norm, ub, c, xb, alpha, t, halvings=12):
+        """Step length along the Newton direction d.
+
+        Exact Jacobian: d is a descent direction of |R|^2 (grad . d = -2 |R|^2), so backtrack (Armijo) on
+        |R| from the full step. Symmetric or definite Jacobian: R is, up to the x-dependence of damping,
+        the gradient of the incremental potential Phi of the method and d (an SPD system's solution) a
+        descent direction of Phi, so take the step where g(s) = d . R(u + s d) changes sign, the 1-D minimum
+        of Phi. Near the solution both take the full step and Newton stays quadratic."""
+        d = du[self._free]
+        trial = u + du
+        R1 = self.residual(trial, ub, c, xb, alpha, t)
+        if self.mode == "exact":
+            step = 1.0
+            for _ in range(halvings):
+                if float(np.linalg.norm(R1)) <= (1.0 - 1e-4 * step) * norm:
+                    return trial, R1
+                step *= 0.5
+                trial = u + step * du
+                R1 = self.residual(trial, ub, c, xb, alpha, t)
+            return trial, R1
+        if float(np.vdot(d, R1)) <= 0.0:
+            return trial, R1
+        lo, hi = 0.0, 1.0
+        for _ in range(halvings):
+            mid = 0.5 * (lo + hi)
+            if float(np.vdot(d, self.residual(u + mid * du, ub, c, xb, alpha, t))) <= 0.0:
+                lo = mid
+            else:
+                hi = mid
+        step = lo if lo > 0.0 else 0.5 * hi
+        return u + step * du, self.residual(u + step * du, ub, c, xb, alpha, t)
+
+
+def _has_pardiso() -> bool:
+    try:
+        import pypardiso  # noqa: F401  (optional: pip install inertia[pardiso])
+    except ImportError:
+        return False
+    return True
+
+
+def _cholesky_solve(J: sp.bsr_matrix, b: np.ndarray) -> np.ndarray:
+    """Sparse Cholesky (CHOLMOD through cholespy) of the symmetric positive definite J."""
+    from cholespy import CholeskySolverD, MatrixType
+    A = J.tocsr()
+    A.sort_indices()
+    try:
+        solver = CholeskySolverD(A.shape[0], A.indptr.astype(np.int32), A.indices.astype(np.int32),
+                                 np.ascontiguousarray(A.data), MatrixType.CSR)
+    except ValueError as exc:
+        raise NotPositiveDefinite(str(exc)) from None
+    out = np.zeros_like(b)
+    solver.solve(np.ascontiguousarray(b), out)
+    return out

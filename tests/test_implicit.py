@@ -1,0 +1,235 @@
+"""Implicit and mixed integrators against reference/integrators.md, and the shared Newton/linear solver."""
+import math
+
+import numpy as np
+import pytest
+
+import inertia
+from inertia import analysis
+from inertia.integrators import ALWAYS, INTEGRATORS, NEVER
+from inertia.solve import ImplicitSolver, SolveSettings
+
+# name -> (order, exact on a = g, omega h limit, D h stable, D h monotone, damping of a = -Kx)
+TABLE = {
+    "backward_euler": (1, False, ALWAYS, ALWAYS, ALWAYS, "strong"),
+    "trapezoidal": (2, True, ALWAYS, ALWAYS, 2.0, "none"),
+    "central_differencing": (2, True, 2.0, ALWAYS, 2.0, "none"),
+    "staggered_implicit_explicit": (2, True, 2.0, ALWAYS, ALWAYS, "none"),
+    "implicit_compromise": (2, True, ALWAYS, ALWAYS, ALWAYS, "none"),
+    "newmark": (2, True, ALWAYS, ALWAYS, 2.0, "none"),  # default beta = 1/4, gamma = 1/2
+}
+IMPLICIT = [n for n, c in INTEGRATORS.items() if c.family != "explicit"]
+
+
+def _close(measured, expected, rel=0.01):
+    if expected in (ALWAYS, NEVER):
+        return measured == expected
+    return abs(measured - expected) <= rel * expected
+
+
+def test_every_implicit_and_mixed_method_is_in_the_table():
+    assert set(IMPLICIT) == set(TABLE)
+
+
+@pytest.mark.parametrize("name", IMPLICIT)
+def test_convergence_order(name):
+    assert abs(analysis.convergence_order(name) - TABLE[name][0]) < 0.1
+
+
+@pytest.mark.parametrize("name", IMPLICIT)
+def test_constant_acceleration(name):
+    err = analysis.constant_acceleration_error(name)
+    assert (err < 1e-12) if TABLE[name][1] else (err > 1e-3)
+
+
+@pytest.mark.parametrize("name", IMPLICIT)
+def test_stability_and_monotonicity_limits(name):
+    """Measured by the lab out to omega h = D h = 1e3 (ALWAYS = stable there everywhere)."""
+    assert _close(analysis.stability_limit_omega_h(name), TABLE[name][2])
+    assert _close(analysis.stability_limit_Dh(name), TABLE[name][3])
+    assert _close(analysis.monotonicity_limit_Dh(name), TABLE[name][4])
+    integ = inertia.make_integrator(name)
+    p = integ.properties
+    assert _close(p.stability_omega_h, TABLE[name][2]) and _close(p.stability_Dh, TABLE[name][3])
+    assert _close(p.monotone_Dh, TABLE[name][4]) and p.damping == TABLE[name][5]
+
+
+@pytest.mark.parametrize("name", ["trapezoidal", "implicit_compromise", "central_differencing",
+                                  "staggered_implicit_explicit"])
+def test_no_numerical_damping_below_the_limit(name):
+    for z in (0.3, 1.0, 1.9):
+        assert analysis.damping_per_period(name, z) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_backward_euler_spectral_radius():
+    for z in (0.1, 1.0, 10.0, 1e3):
+        assert analysis.spectral_radius("backward_euler", "spring", z) == pytest.approx(1 / math.sqrt(1 + z * z),
+                                                                                        rel=1e-9)
+
+
+@pytest.mark.parametrize("beta,gamma,limit", [(0.25, 0.5, ALWAYS), (1 / 6, 0.5, math.sqrt(12.0)),
+                                              (1 / 12, 0.5, math.sqrt(6.0)), (0.0, 0.5, 2.0), (0.3, 0.6, ALWAYS)])
+def test_newmark_family_limits(beta, gamma, limit):
+    spec = {"name": "newmark", "beta": beta, "gamma": gamma}
+    assert _close(analysis.stability_limit_omega_h(spec), limit)
+    assert _close(inertia.make_integrator(spec).properties.stability_omega_h, limit)
+
+
+def test_newmark_gamma_above_half_damps_and_is_first_order():
+    spec = {"name": "newmark", "beta": 0.3025, "gamma": 0.6}
+    assert analysis.damping_per_period(spec, 1.0) < 0.9
+    assert abs(analysis.convergence_order(spec) - 1.0) < 0.1
+
+
+def test_newmark_presets():
+    assert inertia.make_integrator({"name": "newmark", "preset": "linear_acceleration"}).beta == pytest.approx(1 / 6)
+    with pytest.raises(inertia.SceneError, match="preset"):
+        inertia.make_integrator({"name": "newmark", "preset": "wilson"})
+    with pytest.raises(inertia.SceneError, match="beta"):
+        inertia.make_integrator({"name": "newmark", "beta": 0.7})
+
+
+def _cloth(n=6, damping=0.5, drag=True):
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [n, n], mass=0.5,
+                     stiffness={"structural": 200, "shear": 200, "bending": 20}, damping=damping, pinned=[[0, 0]])
+    s.add_force(inertia.Gravity())
+    if drag:
+        s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    return s.finalize()
+
+
+def _run(system, spec, h, steps):
+    integ = inertia.make_integrator(spec)
+    state = integ.start(system, system.initial_state())
+    for _ in range(steps):
+        state = integ.step(system, state, h)
+    return integ, integ.synchronize(system, state)
+
+
+def test_newmark_beta_zero_equals_central_differencing():
+    s = _cloth()
+    _, a = _run(s, {"name": "newmark", "beta": 0.0, "gamma": 0.5}, 2e-3, 50)
+    _, b = _run(s, "central_differencing", 2e-3, 50)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["central_differencing", "staggered_implicit_explicit",
+                                  {"name": "newmark", "beta": 0.0, "gamma": 0.5}])
+def test_mixed_methods_do_one_linear_solve_and_no_newton(name):
+    s = _cloth()
+    assert s.linear_in_v
+    integ, state = _run(s, name, 1e-3, 40)
+    assert integ.stats.newton_iterations == 0
+    assert integ.stats.linear_solves == 40
+    assert np.all(np.isfinite(state.x))
+
+
+def test_mixed_method_through_the_cli_counts_prove_the_fast_path(tmp_path):
+    scene = {"dim": 2, "run": {"integrator": "staggered_implicit_explicit", "dt": 1e-3, "duration": 0.1, "fps": 20},
+             "chain": [{"name": "r", "start": [0, 0], "end": [1, 0], "count": 8, "stiffness": 100.0,
+                        "damping": 2.0, "pinned": [0]}],
+             "forces": [{"type": "gravity"}, {"type": "drag", "D": 0.3}]}
+    inertia.run(scene, out=tmp_path)
+    import json
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["newton_iterations"] == 0
+    assert summary["linear_solves"] == summary["steps"] == 100
+    assert summary["output_linear_solves"] == summary["frames"] - 1
+
+
+def test_staggered_implicit_explicit_changing_step_stays_second_order():
+    def error(h):
+        system = analysis.test_system("spring", 1.0)
+        integ = inertia.make_integrator("staggered_implicit_explicit")
+        state = integ.start(system, system.initial_state())
+        T, k = 2.0, 0
+        while state.t < T - 1e-12:
+            state = integ.step(system, state, min(h if k % 2 == 0 else h / 3, T - state.t))
+            k += 1
+        state = integ.synchronize(system, state)
+        return math.hypot(state.x[0, 0] - math.cos(T), state.v[0, 0] + math.sin(T))
+
+    hs = np.array([0.1, 0.05, 0.025, 0.0125])
+    order = np.polyfit(np.log(hs), np.log([error(h) for h in hs]), 1)[0]
+    assert abs(order - 2.0) < 0.15, order
+
+
+def test_staggered_implicit_explicit_is_monotone_for_huge_damping():
+    system = analysis.test_system("drag", 1e4, x0=(0.0, 0.0), v0=(1.0, 0.0))
+    integ = inertia.make_integrator("staggered_implicit_explicit")
+    state = integ.start(system, system.initial_state())
+    last = 1.0
+    for _ in range(20):
+        state = integ.synchronize(system, integ.step(system, state, 0.1))  # D h = 1000
+        assert 0.0 <= state.v[0, 0] <= last
+        last = state.v[0, 0]
+
+
+def test_newton_converges_quadratically_on_a_nonlinear_spring():
+    s = inertia.System(3)
+    s.add_particles([[0, 0, 0], [1.5, 0.2, 0.0], [1.5, 1.4, 0.3]], mass=[1.0, 0.5, 0.7], pinned=[0])
+    s.add_force(inertia.Springs([[0, 1], [1, 2]], K=[300.0, 200.0], rest_length=[1.0, 1.0]))
+    s.finalize()
+    integ = inertia.make_integrator("backward_euler")
+    solver = ImplicitSolver(s, integ.stats, SolveSettings(newton_rtol=1e-14, newton_max_iterations=30))
+    h = 0.05
+    solver.solve(s.v0, h, s.x0, h, h, guess=s.v0)
+    r = np.array(solver.last_residuals)
+    r = r[r > 1e-11 * r[0]]
+    ratios = np.log(r[2:]) / np.log(r[1:-1])  # e_{k+1} ~ e_k^2: ratio of logs -> 2
+    assert len(r) >= 4 and ratios[-1] > 1.7, r
+
+
+def test_newton_failure_is_a_clear_error():
+    s = _cloth(4)
+    integ = inertia.make_integrator("backward_euler")
+    integ.solve_settings.newton_max_iterations = 1
+    integ.solve_settings.newton_rtol = 1e-15
+    state = integ.start(s, s.initial_state())
+    with pytest.raises(inertia.InertiaError, match="Newton did not converge in 1 iterations at t = "):
+        integ.step(s, state, 0.05)
+
+
+@pytest.mark.parametrize("solver", ["lu", "cholesky", "cg", "cg_block_jacobi", "cg_amg"])
+def test_linear_solvers_agree(solver):
+    s = _cloth(8)
+    ref = _run(s, {"name": "implicit_compromise"}, 5e-3, 5)[1]
+    integ = inertia.make_integrator("implicit_compromise")
+    integ.solve_settings.linear_solver = solver
+    integ.solve_settings.jacobian = "auto"
+    state = integ.start(s, s.initial_state())
+    for _ in range(5):
+        state = integ.step(s, state, 5e-3)
+    np.testing.assert_allclose(state.x, ref.x, atol=1e-8)
+    if solver.startswith("cg"):
+        assert integ.stats.linear_iterations > 0
+
+
+def test_pinned_particles_are_eliminated():
+    s = _cloth(5)
+    integ, state = _run(s, "backward_euler", 1e-2, 10)
+    np.testing.assert_array_equal(state.x[0], s.x0[0])
+    assert ImplicitSolver(s, integ.stats).assembler.nf == s.n - 1
+
+
+def test_implicit_method_runs_stiff_cloth_far_past_the_explicit_limit():
+    s = _cloth(8)
+    from inertia.stability import step_limits
+    lim = step_limits(s, inertia.make_integrator("symplectic_euler"))
+    h = 20 * min(lim["dt_spring"], lim["dt_damping"])
+    for name in ("backward_euler", "implicit_compromise"):
+        _, state = _run(s, name, h, 30)
+        assert np.all(np.isfinite(state.x)) and np.abs(state.x).max() < 3.0
+    with pytest.raises(inertia.DivergenceError):
+        inertia.Simulation(s, "symplectic_euler", h, 30 * h, 1 / h).run(
+            inertia.trajectory.MemoryRecorder(s, {}, {}), progress=False)
+
+
+def test_backward_euler_energy_decays_trapezoidal_keeps_it():
+    system = analysis.test_system("spring", 100.0)
+    e0 = sum(system.energy(system.initial_state()))
+    for name, check in (("backward_euler", lambda e: e < 0.5 * e0), ("trapezoidal", lambda e: abs(e - e0) < 1e-9 * e0)):
+        _, state = _run(system, name, 0.05, 200)
+        assert check(sum(system.energy(state)))
