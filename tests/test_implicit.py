@@ -222,9 +222,11 @@ def test_implicit_method_runs_stiff_cloth_far_past_the_explicit_limit():
     for name in ("backward_euler", "implicit_compromise"):
         _, state = _run(s, name, h, 30)
         assert np.all(np.isfinite(state.x)) and np.abs(state.x).max() < 3.0
+    from inertia.simulation import StabilityWarning
+    with pytest.warns(StabilityWarning, match="exceeds the estimated stability limit of symplectic_euler"):
+        sim = inertia.Simulation(s, "symplectic_euler", h, 30 * h, 1 / h)
     with pytest.raises(inertia.DivergenceError):
-        inertia.Simulation(s, "symplectic_euler", h, 30 * h, 1 / h).run(
-            inertia.trajectory.MemoryRecorder(s, {}, {}), progress=False)
+        sim.run(inertia.trajectory.MemoryRecorder(s, {}, {}), progress=False)
 
 
 def test_backward_euler_energy_decays_trapezoidal_keeps_it():

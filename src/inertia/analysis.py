@@ -174,3 +174,57 @@ def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0) -> flo
     hs = np.array([T / n for n in steps])
     errs = np.array([oscillator_error(spec, h, T) for h in hs])
     return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
+
+
+def period_error(spec, omega_h: float) -> float:
+    """Relative period error on a = -K x: T_numerical / T - 1, from the phase of the step map's oscillating
+    eigenvalue pair (nan where the method has no oscillating pair there)."""
+    lam = eigenvalues(spec, "spring", omega_h)
+    osc = lam[np.abs(lam.imag) > 1e-12]
+    if len(osc) == 0:
+        return float("nan")
+    theta = float(np.max(np.abs(np.angle(osc))))
+    return omega_h / theta - 1.0
+
+
+def measure(spec) -> dict:
+    """Everything the lab measures for one integrator, by running its own step code."""
+    return {
+        "order": convergence_order(spec),
+        "constant_acceleration_error": constant_acceleration_error(spec),
+        "stability_omega_h": stability_limit_omega_h(spec),
+        "stability_Dh": stability_limit_Dh(spec),
+        "monotone_Dh": monotonicity_limit_Dh(spec),
+        "damping_per_period": {z: damping_per_period(spec, z) for z in (0.1, 0.5, 1.0)},
+        "period_error": {z: period_error(spec, z) for z in (0.1, 0.5, 1.0)},
+    }
+
+
+def write_plots(spec, path, label: str | None = None) -> None:
+    """Spectral radius against omega h and D h; damping per period and period error against omega h."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    label = label or (spec if isinstance(spec, str) else spec.get("name", "integrator"))
+    z = np.geomspace(0.01, 100.0, 120)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    ax[0].loglog(z, [spectral_radius(spec, "spring", q) for q in z], label="a = -K x (omega h)")
+    ax[0].loglog(z, [spectral_radius(spec, "drag", q) for q in z], label="a = -D v (D h)")
+    ax[0].axhline(1.0, color="k", lw=0.8)
+    ax[0].set_xlabel("omega h, D h")
+    ax[0].set_ylabel("spectral radius")
+    ax[0].legend()
+    zs = z[z <= 3.0]
+    ax[1].semilogx(zs, [damping_per_period(spec, q) for q in zs])
+    ax[1].set_xlabel("omega h")
+    ax[1].set_ylabel("amplitude ratio per period")
+    ax[1].set_ylim(0, 1.5)
+    ax[2].semilogx(zs, [period_error(spec, q) for q in zs])
+    ax[2].set_xlabel("omega h")
+    ax[2].set_ylabel("relative period error")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(label)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -113,7 +113,14 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    import warnings
+
     from .errors import InertiaError
+
+    def show(message, category, *rest, **kw):
+        print(f"inertia: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
     try:
         return args.func(args)
     except InertiaError as exc:

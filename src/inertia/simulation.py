@@ -42,17 +42,53 @@ def _energy_scale(system: System, state: State) -> float:
     return max(scale, float(np.sum(system.mass[system.free])) * 1.0, 1e-300)
 
 
+class StabilityWarning(UserWarning):
+    """An explicit or mixed run's dt exceeds the scene's estimated stability limit."""
+
+
+SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations")
+
+
 class Simulation:
     """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
-    ``fps``. A step is shortened where needed to land exactly on a frame time."""
+    ``fps``. A step is shortened where needed to land exactly on a frame time.
 
-    def __init__(self, system: System, integrator, dt: float, duration: float, fps: float):
-        for key, value in (("run.dt", dt), ("run.duration", duration), ("run.fps", fps)):
+    ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
+    M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
+    limit warns (StabilityWarning) before it starts. ``solve`` sets the implicit solver (linear_solver,
+    jacobian, newton_rtol, newton_max_iterations)."""
+
+    def __init__(self, system: System, integrator, dt, duration: float, fps: float, solve: dict | None = None,
+                 safety: float = 0.5):
+        for key, value in (("run.duration", duration), ("run.fps", fps)) + \
+                (() if dt == "auto" else (("run.dt", dt),)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise SceneError(f"must be a positive finite number, got {value!r}", key=key)
         self.system = system.finalize()
         self.integrator: Integrator = make_integrator(integrator)
-        self.dt, self.duration, self.fps = float(dt), float(duration), float(fps)
+        for key, value in (solve or {}).items():
+            if key not in SOLVE_KEYS:
+                raise SceneError(f"unknown solver setting; known: {', '.join(SOLVE_KEYS)}", key=f"run.{key}")
+            setattr(self.integrator.solve_settings, key, value)
+        self.integrator.solve_settings.check()
+        self.duration, self.fps = float(duration), float(fps)
+        self.limits = None
+        props = self.integrator.properties
+        if dt == "auto" or math.isfinite(min(props.stability_omega_h, props.stability_Dh)):
+            from .stability import auto_step, eigen_rates, step_limits
+            self.limits = step_limits(self.system, self.integrator, eigen_rates(self.system))
+        if dt == "auto":
+            dt = auto_step(self.limits, self.fps, safety)
+            if dt <= 0.0:
+                raise SceneError(f"dt = \"auto\": {self.integrator.name} is unstable on this scene's springs "
+                                 f"for every step; choose another integrator", key="run.dt")
+        self.dt = float(dt)
+        if self.limits is not None and self.dt > self.limits["dt_stable"]:
+            import warnings
+            warnings.warn(f"dt = {self.dt:g} s exceeds the estimated stability limit of {self.integrator.name} on "
+                          f"this scene ({self.limits['dt_stable']:.3g} s: omega_max = "
+                          f"{self.limits['omega_max']:.4g} rad/s, damping rate {self.limits['damping_rate_max']:.4g}"
+                          f" 1/s); expect it to diverge", StabilityWarning, stacklevel=2)
 
     def run(self, recorder, progress: bool | None = None, state: State | None = None) -> RunResult:
         system, integ, dt = self.system, self.integrator, self.dt

@@ -89,7 +89,12 @@ class Assembler:
         x, v = system.x0, system.v0
         keys, per_force = [np.arange(self.nf) * (self.nf + 1)], []
         for f in system.forces:
-            rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
+            try:
+                rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
+            except NotImplementedError:
+                raise SceneError(f"force {type(f).__name__} gives no analytic Jacobian (jacobian_blocks), which "
+                                 f"implicit and mixed integrators need; use an explicit integrator or add it",
+                                 key=getattr(f, "scene_key", None)) from None
             r, c = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
             ok = (r >= 0) & (c >= 0)
             key = np.where(ok, r * self.nf + c, -1)

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .forces.drag import Drag
+from .errors import SceneError
 from .system import System
 
 
@@ -31,10 +32,50 @@ def stiffness_rates(system: System) -> tuple[float, float]:
     return omega, rate
 
 
-def step_limits(system: System, integrator) -> dict:
+def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, float]:
+    """(omega_max, damping_rate_max) at a state: the largest eigenvalues of M^-1 K and M^-1 C, with
+    K = -dF/dx and C = -dF/dv on the free particles (Lanczos on the symmetric M^-1/2 K M^-1/2); the cheap
+    per-particle estimate where Lanczos fails."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from .solve import Assembler
+    system.finalize()
+    x = system.x0 if x is None else x
+    v = system.v0 if v is None else v
+    try:
+        asm = Assembler(system)
+    except SceneError:  # a force without analytic Jacobians: the per-particle estimate
+        return stiffness_rates(system)
+    if asm.nf == 0:
+        return 0.0, 0.0
+    M = sp.diags(np.repeat(system.mass[asm.free], system.dim))
+    J_v = asm.jacobian(x, v, t, 1.0, 0.0, "symmetric").tocsr()  # M - dF/dv
+    J_xv = asm.jacobian(x, v, t, 1.0, 1.0, "symmetric").tocsr()  # M - dF/dv - dF/dx
+    scale = sp.diags(np.repeat(1.0 / np.sqrt(system.mass[asm.free]), system.dim))
+    rates = []
+    for A in (J_xv - J_v, J_v - M):  # K, C
+        A = (scale @ A @ scale).tocsr()
+        A = 0.5 * (A + A.T)
+        if A.nnz == 0 or abs(A).max() == 0.0:
+            rates.append(0.0)
+            continue
+        try:
+            if A.shape[0] <= 64:
+                lam = float(np.max(np.linalg.eigvalsh(A.toarray())))
+            else:
+                lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-6, maxiter=20000,
+                                       return_eigenvectors=False)[0])
+        except spla.ArpackNoConvergence:
+            return stiffness_rates(system)
+        rates.append(max(lam, 0.0))
+    return math.sqrt(rates[0]), rates[1]
+
+
+def step_limits(system: System, integrator, rates: tuple[float, float] | None = None) -> dict:
     """The largest stable step for ``integrator`` from its declared test-equation limits and the scene's
-    estimated omega_max and damping rate (inf where the method has no limit)."""
-    omega, rate = stiffness_rates(system)
+    omega_max and damping rate (the cheap estimate unless ``rates`` are given; inf where no limit)."""
+    omega, rate = stiffness_rates(system) if rates is None else rates
     props = integrator.properties
 
     def limit(z, scale):
@@ -42,9 +83,38 @@ def step_limits(system: System, integrator) -> dict:
             return math.inf
         return z / scale
 
-    return {"omega_max": omega, "damping_rate_max": rate,
-            "dt_spring": limit(props.stability_omega_h, omega),
-            "dt_damping": limit(props.stability_Dh, rate)}
+    out = {"omega_max": omega, "damping_rate_max": rate,
+           "dt_spring": limit(props.stability_omega_h, omega),
+           "dt_damping": limit(props.stability_Dh, rate),
+           "dt_monotone": limit(props.monotone_Dh, rate)}
+    out["dt_stable"] = min(out["dt_spring"], out["dt_damping"])
+    return out
+
+
+def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]:
+    """For every registered integrator: the largest stable step on this scene (from Lanczos estimates of
+    omega_max and the damping rate at the initial state) and the step that dt = "auto" takes: ``safety``
+    times the stable step, and for unconditionally stable methods a quarter frame (they pay off when the
+    stiff scales O(1/sqrt(K)) and O(1/D) need not be resolved)."""
+    from .integrators import INTEGRATORS
+    rates = eigen_rates(system)
+    rows = []
+    for name, cls in INTEGRATORS.items():
+        integ = cls()
+        lim = step_limits(system, integ, rates)
+        rows.append({"integrator": name, "family": integ.family, **lim,
+                     "dt_auto": auto_step(lim, fps, safety),
+                     "resolve_spring": 0.1 / rates[0] if rates[0] > 0 else math.inf,
+                     "resolve_damping": 0.1 / rates[1] if rates[1] > 0 else math.inf})
+    return rows
+
+
+def auto_step(limits: dict, fps: float, safety: float) -> float:
+    """What dt = "auto" takes given step_limits(): safety x the stable step, at most a quarter frame."""
+    quarter = 0.25 / fps
+    if limits["dt_stable"] == 0.0:
+        return 0.0
+    return min(safety * limits["dt_stable"], quarter)
 
 
 def explain_limits(system: System, integrator, dt: float) -> str:
