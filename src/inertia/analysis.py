@@ -176,6 +176,17 @@ def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0) -> flo
     return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
 
 
+def drag_factor(spec, Dh: float) -> float:
+    """The velocity's one-step factor on a = -D v (the step map's eigenvalue of largest modulus other than
+    the position's 1); negative means v flips sign from step to step."""
+    lam = eigenvalues(spec, "drag", Dh)
+    lam = lam[np.abs(lam - 1.0) > 1e-9]
+    if len(lam) == 0:
+        return 1.0
+    k = int(np.argmax(np.abs(lam)))
+    return float(lam[k].real) if abs(lam[k].imag) < 1e-12 else float(np.abs(lam[k]))
+
+
 def period_error(spec, omega_h: float) -> float:
     """Relative period error on a = -K x: T_numerical / T - 1, from the phase of the step map's oscillating
     eigenvalue pair (nan where the method has no oscillating pair there)."""
@@ -209,7 +220,7 @@ def write_plots(spec, path, label: str | None = None) -> None:
     z = np.geomspace(0.01, 100.0, 120)
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
     ax[0].loglog(z, [spectral_radius(spec, "spring", q) for q in z], label="a = -K x (omega h)")
-    ax[0].loglog(z, [spectral_radius(spec, "drag", q) for q in z], label="a = -D v (D h)")
+    ax[0].loglog(z, [abs(drag_factor(spec, q)) for q in z], label="a = -D v: |velocity factor| (D h)")
     ax[0].axhline(1.0, color="k", lw=0.8)
     ax[0].set_xlabel("omega h, D h")
     ax[0].set_ylabel("spectral radius")

@@ -67,6 +67,74 @@ def cmd_integrators(args) -> int:
     return EXIT_OK
 
 
+def _integrator_spec(args):
+    if args.beta is None and args.gamma is None:
+        return args.name
+    if args.name != "newmark":
+        raise SceneError_("--beta/--gamma apply to newmark only")
+    spec = {"name": "newmark"}
+    if args.beta is not None:
+        spec["beta"] = args.beta
+    if args.gamma is not None:
+        spec["gamma"] = args.gamma
+    return spec
+
+
+def SceneError_(message):
+    from .errors import SceneError
+    return SceneError(message)
+
+
+def cmd_analyze(args) -> int:
+    from . import analysis
+    from .integrators import INTEGRATORS, make_integrator
+    if not args.all and not args.name:
+        raise SceneError_("name an integrator or give --all")
+    specs = list(INTEGRATORS) if args.all else [_integrator_spec(args)]
+    out = Path(args.output) if args.output else Path("out") / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    head = (f"{'integrator':<30}{'order':>6}{'a=g err':>10}{'stable wh':>10}{'stable Dh':>10}{'monot. Dh':>10}"
+            f"{'damp/T @wh=.5':>14}{'dT/T @wh=.5':>12}")
+    print(head)
+    print("-" * len(head))
+    for spec in specs:
+        integ = make_integrator(spec)
+        label = integ.name if isinstance(spec, str) else f"newmark(beta={integ.beta:g}, gamma={integ.gamma:g})"
+        m = analysis.measure(spec)
+        rows.append({"integrator": label, **{k: v for k, v in m.items()}, "declared": integ.describe()})
+        print(f"{label:<30}{m['order']:>6.2f}{m['constant_acceleration_error']:>10.1e}{_limit(m['stability_omega_h']):>10}"
+              f"{_limit(m['stability_Dh']):>10}{_limit(m['monotone_Dh']):>10}{m['damping_per_period'][0.5]:>14.4f}"
+              f"{m['period_error'][0.5]:>12.4f}")
+        if not args.no_plots:
+            analysis.write_plots(spec, out / f"{label.replace(' ', '').replace(',', '_')}.png", label)
+    (out / "analysis.json").write_text(json.dumps(rows, indent=2, default=lambda z: str(z)))
+    print(f"wrote {out / 'analysis.json'}" + ("" if args.no_plots else " and one plot per integrator"))
+    return EXIT_OK
+
+
+def cmd_advise(args) -> int:
+    from .scene import load_scene
+    from .stability import advise
+    scene = load_scene(args.scene)
+    rows = advise(scene.system, fps=scene.run["fps"], safety=scene.run.get("safety", 0.5))
+    r0 = rows[0]
+    print(f"{scene.name}: omega_max = {r0['omega_max']:.4g} rad/s (period {_fmt(2 * math.pi / r0['omega_max'])} s), "
+          f"damping rate = {r0['damping_rate_max']:.4g} 1/s (time scale {_fmt(1 / r0['damping_rate_max'])} s); "
+          f"resolving them takes dt ~ {_fmt(r0['resolve_spring'])} s and {_fmt(r0['resolve_damping'])} s")
+    head = f"{'integrator':<30}{'family':<10}{'dt spring':>11}{'dt damping':>11}{'dt stable':>11}{'dt monotone':>12}{'dt auto':>10}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['integrator']:<30}{r['family']:<10}{_fmt(r['dt_spring']):>11}{_fmt(r['dt_damping']):>11}"
+              f"{_fmt(r['dt_stable']):>11}{_fmt(r['dt_monotone']):>12}{_fmt(r['dt_auto']):>10}")
+    return EXIT_OK
+
+
+def _fmt(z):
+    return "inf" if math.isinf(z) else ("never" if z == 0 else f"{z:.3g}")
+
+
 def cmd_schema(args) -> int:
     from .schema import SCENE_SCHEMA
     print(json.dumps(SCENE_SCHEMA, indent=2))
@@ -100,6 +168,17 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("integrators", help="list the integrators with their test-equation properties")
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=cmd_integrators)
+    a = sub.add_parser("analyze", help="measure an integrator on the seed's three test equations")
+    a.add_argument("name", nargs="?", help="integrator name (see `inertia integrators`)")
+    a.add_argument("--beta", type=float, help="Newmark beta")
+    a.add_argument("--gamma", type=float, help="Newmark gamma")
+    a.add_argument("--all", action="store_true", help="every integrator, one table")
+    a.add_argument("-o", "--output", help="folder for analysis.json and the plots (default out/analysis)")
+    a.add_argument("--no-plots", action="store_true")
+    a.set_defaults(func=cmd_analyze)
+    ad = sub.add_parser("advise", help="the largest stable step of every integrator on a scene")
+    ad.add_argument("scene")
+    ad.set_defaults(func=cmd_advise)
     sub.add_parser("schema", help="print the scene JSON Schema").set_defaults(func=cmd_schema)
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
