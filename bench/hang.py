@@ -3,6 +3,7 @@
 
     python bench/hang.py --n 64 --integrator backward_euler [--dt 0.0166667] [--linear-solver cholesky]
     python bench/hang.py --n 64          # each implicit and mixed method at its best step, one row each
+    python bench/hang.py --n 16 --integrator symplectic_euler     # explicit, at 0.9 of its stable step
 
 Prints one JSON object per run: wall_s (the whole second, compilation excluded: a 1-step warm-up run on the
 same scene first), pass, max_strain, steps and the solver counts."""
@@ -22,11 +23,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import inertia  # noqa: E402
 from drape import drape_system  # noqa: E402
-from inertia.stability import stiffness_rates  # noqa: E402
+from inertia.stability import eigen_rates, step_limits  # noqa: E402
 from inertia.trajectory import MemoryRecorder  # noqa: E402
 
-#: the step each method passes at (mixed methods are explicit in position: omega h <= 2)
-BEST = {"backward_euler": 1 / 30, "implicit_compromise": 1 / 60, "trapezoidal": 1 / 240,
+#: the largest step of a halving sweep from 1/60 at which each method passed at n = 16 (Newton converged);
+#: None: 0.9 of the method's stability limit on the scene (the mixed methods are explicit in position)
+BEST = {"backward_euler": 1 / 60, "implicit_compromise": 1 / 240, "trapezoidal": 1 / 240,
         "central_differencing": None, "staggered_implicit_explicit": None}
 
 
@@ -34,13 +36,15 @@ def hang(n, integrator, dt, linear_solver="auto"):
     n_pin = [[0, 0], [n - 1, 0]]
     system = drape_system(n, pinned=n_pin)
     springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
-    omega, rate = stiffness_rates(system)
-    if dt is None:  # explicit in position: 0.9 of the omega h <= 2 limit
-        dt = 0.9 * 2.0 / omega
+    omega, rate = eigen_rates(system)
     integ = inertia.make_integrator(integrator)
+    if dt is None:  # 0.9 of the estimated stability limit (position and damping)
+        dt = 0.9 * step_limits(system, integ, (omega, rate))["dt_stable"]
     integ.solve_settings.linear_solver = linear_solver
-    warm = inertia.Simulation(system, integ, dt, dt, 1.0 / dt)  # compile and warm up
-    warm.run(MemoryRecorder(system, {}, {}), progress=False)
+    try:  # compile and warm up on one step
+        inertia.Simulation(system, integ, dt, dt, 1.0 / dt).run(MemoryRecorder(system, {}, {}), progress=False)
+    except inertia.InertiaError:
+        pass
     integ = inertia.make_integrator(integrator)
     integ.solve_settings.linear_solver = linear_solver
     sim = inertia.Simulation(system, integ, dt, 1.0, 1.0)
@@ -59,6 +63,7 @@ def hang(n, integrator, dt, linear_solver="auto"):
             "dt": dt, "steps": steps, "wall_s": round(wall, 3), "pass": bool(ok and strain <= 0.07),
             "max_strain": strain, "newton_iterations": integ.stats.newton_iterations,
             "linear_solves": integ.stats.linear_solves, "linear_iterations": integ.stats.linear_iterations,
+            "factorizations": integ.stats.factorizations,
             "output_linear_solves": integ.output_solves, "linear_solver": linear_solver,
             "omega_max": omega, "damping_rate_max": rate, "error": error}
 

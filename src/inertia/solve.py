@@ -42,7 +42,7 @@ class SolveSettings:
     jacobian: str = "auto"
     newton_rtol: float = 1e-8
     newton_max_iterations: int = 25
-    cg_rtol: float = 1e-10
+    cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
     #: iterations; past it the current Jacobian is factorised afresh
@@ -144,10 +144,12 @@ class ImplicitSolver:
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
 
     # ---- linear algebra ---------------------------------------------------------------------------------
-    def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray) -> np.ndarray:
+    def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
+        """J u = b; iterative solves stop at the relative residual ``rtol`` (inexact Newton passes a loose
+        one while far from the solution)."""
         self.stats.linear_solves += 1
         if self.method in ("lu", "pardiso"):
-            return self._factored_solve(J, b)
+            return self._factored_solve(J, b, rtol)
         if self.method == "cholesky":
             return _cholesky_solve(J, b)
         A = J.tocsr()
@@ -158,15 +160,15 @@ class ImplicitSolver:
             nonlocal iterations
             iterations += 1
 
-        u, info = spla.cg(A, b, rtol=self.settings.cg_rtol, maxiter=self.settings.cg_max_iterations, M=M,
-                          callback=count)
+        u, info = spla.cg(A, b, rtol=max(rtol, self.settings.cg_rtol), maxiter=self.settings.cg_max_iterations,
+                          M=M, callback=count)
         self.stats.linear_iterations += iterations
         if info != 0:
             raise SolverError(f"conjugate gradients ({self.method}) did not converge in {iterations} "
                               f"iterations; try linear_solver = \"lu\" or a smaller dt")
         return u
 
-    def _factored_solve(self, J: sp.bsr_matrix, b: np.ndarray) -> np.ndarray:
+    def _factored_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float) -> np.ndarray:
         """Solve with a factorisation, reusing an earlier one: it preconditions GMRES on the current J,
         which then converges in a few iterations while the Jacobian changes slowly; past
         ``reuse_max_iterations`` the current J is factorised."""
@@ -180,7 +182,7 @@ class ImplicitSolver:
 
             M = spla.LinearOperator(A.shape, matvec=self._factor, dtype=float)
             limit = self.settings.reuse_max_iterations
-            u, info = spla.gmres(A, b, rtol=self.settings.cg_rtol, restart=limit, maxiter=1, M=M,
+            u, info = spla.gmres(A, b, rtol=rtol, restart=limit, maxiter=1, M=M,
                                  callback=count, callback_type="pr_norm")
             self.stats.linear_iterations += iterations
             if info == 0:
@@ -244,13 +246,16 @@ class ImplicitSolver:
             x = xb + alpha * u if alpha != 0.0 else xb
             J = self.assembler.jacobian(x, u, t, c, alpha, self.mode)
             du = np.zeros_like(u)
+            # inexact Newton (Eisenstat-Walker-like forcing): a loose linear tolerance far from the solution,
+            # tight near it; the affine fast path solves to round-off
+            rtol = 1e-12 if affine else min(1e-2, max(1e-10, 0.1 * norms[-1] / scale))
             try:
-                du[self._free] = self._linear_solve(J, -R.ravel()).reshape(-1, dim)
+                du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
             except NotPositiveDefinite:
                 # compressed springs made J indefinite: the definiteness fix, for this iteration
                 self.stats.definite_fallbacks += 1
                 J = self.assembler.jacobian(x, u, t, c, alpha, "definite")
-                du[self._free] = self._linear_solve(J, -R.ravel()).reshape(-1, dim)
+                du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
             if affine:  # R is affine in u and J exact: one solve is the answer
                 u += du
                 break
