@@ -49,12 +49,13 @@ def inverse_length(x, pairs):
     return out
 
 
-def _spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out):
-    """Pass 1, per spring: its force on its first particle, f[s]. Pass 2, per particle: gather
-    sum_s sign f[s] over its springs in a fixed order (sign -1 where it is the second particle).
+def _spring_forces(x, v, pairs, law, simple, f, offsets, incident, out):
+    """Pass 1, per spring s: its force on its first particle, f[s] (``law[s]`` = Kl, invL, Kz, dL of
+    spring_coefficients). Pass 2, per particle: gather over its incident springs in a fixed order, +f[s] as
+    first particle, -f[s] as second (``incident`` holds s, or -1 - s for the second particle).
 
-    Written out for 2-D and 3-D (the z terms vanish in 2-D) with register accumulators: twice as fast as
-    loops over the dimension."""
+    Written out for 2-D and 3-D (the z terms vanish in 2-D) with register accumulators, 32-bit indices and
+    the four constants of a spring side by side: half the memory traffic of the plain version."""
     m = pairs.shape[0]
     three = x.shape[1] == 3
     for s in prange(m):
@@ -67,7 +68,7 @@ def _spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, si
         w1 = v[i, 1] - v[j, 1]
         w2 = v[i, 2] - v[j, 2] if three else 0.0
         c_d, c_v = spring_coefficients(d0 * d0 + d1 * d1 + d2 * d2, d0 * w0 + d1 * w1 + d2 * w2,
-                                       Kl[s], invL[s], Kz[s], dL[s], simple)
+                                       law[s, 0], law[s, 1], law[s, 2], law[s, 3], simple)
         f[s, 0] = c_d * d0 + c_v * w0
         f[s, 1] = c_d * d1 + c_v * w1
         if three:
@@ -78,12 +79,18 @@ def _spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, si
         a1 = 0.0
         a2 = 0.0
         for p in range(offsets[i], offsets[i + 1]):
-            s = spring[p]
-            g = sign[p]
-            a0 += g * f[s, 0]
-            a1 += g * f[s, 1]
-            if three:
-                a2 += g * f[s, 2]
+            q = incident[p]
+            if q >= 0:
+                a0 += f[q, 0]
+                a1 += f[q, 1]
+                if three:
+                    a2 += f[q, 2]
+            else:
+                q = -1 - q
+                a0 -= f[q, 0]
+                a1 -= f[q, 1]
+                if three:
+                    a2 -= f[q, 2]
         out[i, 0] += a0
         out[i, 1] += a1
         if three:
@@ -140,9 +147,9 @@ mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
 mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
 
 
-def spring_forces(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out):
+def spring_forces(x, v, pairs, law, simple, f, offsets, incident, out):
     kernel = spring_forces_parallel if pairs.shape[0] >= PARALLEL_MIN_SPRINGS else spring_forces_serial
-    kernel(x, v, pairs, Kl, invL, Kz, dL, simple, f, offsets, spring, sign, out)
+    kernel(x, v, pairs, law, simple, f, offsets, incident, out)
 
 
 def mutual_gravity(x, m, idx, G, eps2, out):

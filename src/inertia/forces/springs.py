@@ -111,6 +111,7 @@ class _SpringLaw(Force):
         self._invL = np.ascontiguousarray(inv)
         self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))
         self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))
+        self._law = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
     def stiffness_per_particle(self, n: int) -> np.ndarray:
         """Sum over each particle's springs of the linear stiffness k = K/L (K for L = 0), in N/m."""
@@ -154,24 +155,23 @@ class Springs(_SpringLaw):
             raise SceneError(f"spring endpoint out of range for {system.n} particles", key="pairs")
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         self._resolve_rest(system.x0[i] - system.x0[j])
-        # CSR adjacency for the gather: for each particle, its springs in spring order, with the sign of
-        # the spring's force on it (+1 as first particle, -1 as second).
+        # CSR adjacency for the gather: for each particle, its springs in spring order, s where it is the
+        # first particle (force +f[s]) and -1 - s where it is the second (-f[s]).
         n = system.n
         m = len(self.pairs)
         owner = np.concatenate([i, j])
         spring = np.concatenate([np.arange(m), np.arange(m)])
-        sign = np.concatenate([np.ones(m), -np.ones(m)])
+        code = np.concatenate([np.arange(m), -1 - np.arange(m)])
         order = np.lexsort((spring, owner))
-        self._spring = np.ascontiguousarray(spring[order])
-        self._sign = np.ascontiguousarray(sign[order])
+        self._incident = np.ascontiguousarray(code[order], dtype=np.int32)
         self._offsets = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=n), out=self._offsets[1:])
-        self._pairs = np.ascontiguousarray(self.pairs)
+        self._pairs = np.ascontiguousarray(self.pairs, dtype=np.int32)
         self._f = np.zeros((m, system.dim))
 
     def add_forces(self, x, v, t, out):
-        _kernels.spring_forces(x, v, self._pairs, self._Kl, self._invL, self._Kz, self._dL, self.simple, self._f,
-                               self._offsets, self._spring, self._sign, out)
+        _kernels.spring_forces(x, v, self._pairs, self._law, self.simple, self._f, self._offsets,
+                               self._incident, out)
 
     def energy(self, x, t):
         d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
