@@ -140,19 +140,7 @@ def test_mixed_method_through_the_cli_counts_prove_the_fast_path(tmp_path):
 
 
 def test_staggered_implicit_explicit_changing_step_stays_second_order():
-    def error(h):
-        system = analysis.test_system("spring", 1.0)
-        integ = inertia.make_integrator("staggered_implicit_explicit")
-        state = integ.start(system, system.initial_state())
-        T, k = 2.0, 0
-        while state.t < T - 1e-12:
-            state = integ.step(system, state, min(h if k % 2 == 0 else h / 3, T - state.t))
-            k += 1
-        state = integ.synchronize(system, state)
-        return math.hypot(state.x[0, 0] - math.cos(T), state.v[0, 0] + math.sin(T))
-
-    hs = np.array([0.1, 0.05, 0.025, 0.0125])
-    order = np.polyfit(np.log(hs), np.log([error(h) for h in hs]), 1)[0]
+    order = analysis.convergence_order("staggered_implicit_explicit", alternate=1 / 3)
     assert abs(order - 2.0) < 0.15, order
 
 

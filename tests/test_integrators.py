@@ -112,20 +112,7 @@ def test_kepler_energy_grows_for_forward_euler():
 
 def test_staggered_changing_step_stays_second_order():
     """Alternating steps h and h/3 (the (t_{n+1} - t_{n-1})/2 factor at work): error still O(h^2)."""
-    def error(h):
-        system = analysis.test_system("spring", 1.0)
-        integ = inertia.make_integrator("staggered_symplectic_euler")
-        state = integ.start(system, system.initial_state())
-        T, k = 2.0, 0
-        while state.t < T - 1e-12:
-            step = min(h if k % 2 == 0 else h / 3, T - state.t)
-            state = integ.step(system, state, step)
-            k += 1
-        return math.hypot(state.x[0, 0] - math.cos(T), state.v[0, 0] + math.sin(T))
-
-    hs = np.array([0.1, 0.05, 0.025, 0.0125])
-    errs = np.array([error(h) for h in hs])
-    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    order = analysis.convergence_order("staggered_symplectic_euler", alternate=1 / 3)
     assert abs(order - 2.0) < 0.1, order
 
 
@@ -135,23 +122,11 @@ def test_staggered_without_the_factor_would_be_first_order():
         name = "naive_leapfrog"
 
         def step(self, system, state, h):
-            state.carried["h_prev"] = h  # (h + h)/2 = h
+            if state.carried["h_prev"] > 0.0:
+                state.carried["h_prev"] = h  # (h + h)/2 = h
             return super().step(system, state, h)
 
-    def error(h):
-        system = analysis.test_system("spring", 1.0)
-        integ = Naive()
-        state = integ.start(system, system.initial_state())
-        state.carried["h_prev"] = 0.0
-        T, k = 2.0, 0
-        while state.t < T - 1e-12:
-            state = integ.step(system, state, min(h if k % 2 == 0 else h / 3, T - state.t))
-            k += 1
-        return math.hypot(state.x[0, 0] - math.cos(T), state.v[0, 0] + math.sin(T))
-
-    hs = np.array([0.1, 0.05, 0.025, 0.0125])
-    order = np.polyfit(np.log(hs), np.log([error(h) for h in hs]), 1)[0]
-    assert order < 1.5
+    assert analysis.convergence_order(Naive, alternate=1 / 3) < 1.5
 
 
 def test_unknown_integrator_lists_known_ones():

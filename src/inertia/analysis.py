@@ -155,24 +155,31 @@ def constant_acceleration_error(spec, h: float = 0.1, steps: int = 20, g: float 
     return err
 
 
-def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0) -> float:
-    """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0, with ``round(T/h)`` steps."""
-    n = int(round(T / h))
-    h = T / n
+def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0, alternate: float = 1.0) -> float:
+    """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0. Steps of h (``round(T/h)`` of
+    them); with ``alternate`` != 1 the steps alternate between h and alternate * h (the last one shortened to
+    land on T): a changing step, which the staggered methods must take at second order."""
     system = test_system("spring", omega * omega)
     integ = _integrator(spec)
     state = integ.start(system, system.initial_state())
-    for _ in range(n):
-        state = integ.step(system, state, h)
+    if alternate == 1.0:
+        n = int(round(T / h))
+        for _ in range(n):
+            state = integ.step(system, state, T / n)
+    else:
+        k = 0
+        while state.t < T - 1e-12:
+            state = integ.step(system, state, min(h if k % 2 == 0 else alternate * h, T - state.t))
+            k += 1
     state = integ.synchronize(system, state)
     exact_x, exact_v = math.cos(omega * T), -omega * math.sin(omega * T)
     return float(math.hypot(state.x[0, 0] - exact_x, (state.v[0, 0] - exact_v) / omega))
 
 
-def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0) -> float:
-    """Slope of log error against log h on the undamped oscillator."""
+def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0, alternate: float = 1.0) -> float:
+    """Slope of log error against log h on the undamped oscillator (``alternate``: see oscillator_error)."""
     hs = np.array([T / n for n in steps])
-    errs = np.array([oscillator_error(spec, h, T) for h in hs])
+    errs = np.array([oscillator_error(spec, h, T, alternate=alternate) for h in hs])
     return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
 
 
