@@ -47,6 +47,9 @@ class SolveSettings:
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
     #: iterations; past it the current Jacobian is factorised afresh
     reuse_max_iterations: int = 8
+    #: "potential": bisect for the minimum of the incremental potential along the Newton direction;
+    #: "residual": Armijo backtracking on |R|
+    line_search: str = "potential"
 
     def __post_init__(self):
         self.check()
@@ -291,7 +294,7 @@ class ImplicitSolver:
         d = du[self._free]
         trial = u + du
         R1 = self.residual(trial, ub, c, xb, alpha, t)
-        if self.mode == "exact":
+        if self.mode == "exact" and self.settings.line_search == "residual":
             step = 1.0
             for _ in range(halvings):
                 if float(np.linalg.norm(R1)) <= (1.0 - 1e-4 * step) * norm:
