@@ -99,8 +99,9 @@ def _cloth(n=6, damping=0.5, drag=True):
     return s.finalize()
 
 
-def _run(system, spec, h, steps):
+def _run(system, spec, h, steps, rtol=1e-12):
     integ = inertia.make_integrator(spec)
+    integ.solve_settings.newton_rtol = rtol
     state = integ.start(system, system.initial_state())
     for _ in range(steps):
         state = integ.step(system, state, h)
@@ -208,7 +209,7 @@ def test_implicit_method_runs_stiff_cloth_far_past_the_explicit_limit():
     lim = step_limits(s, inertia.make_integrator("symplectic_euler"))
     h = 20 * min(lim["dt_spring"], lim["dt_damping"])
     for name in ("backward_euler", "implicit_compromise"):
-        _, state = _run(s, name, h, 30)
+        _, state = _run(s, name, h, 30, rtol=1e-8)
         assert np.all(np.isfinite(state.x)) and np.abs(state.x).max() < 3.0
     from inertia.simulation import StabilityWarning
     with pytest.warns(StabilityWarning, match="exceeds the estimated stability limit of symplectic_euler"):

@@ -35,7 +35,11 @@ def test_system(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0
 
 
 def _integrator(spec) -> Integrator:
-    return spec() if isinstance(spec, type) else make_integrator(spec)
+    """The integrator, its implicit solves tightened to round-off: the lab measures the method, not the
+    Newton tolerance."""
+    integ = spec() if isinstance(spec, type) else make_integrator(spec)
+    integ.solve_settings.newton_rtol = 1e-12
+    return integ
 
 
 def _vector_fields(state: State):

@@ -239,8 +239,11 @@ class ImplicitSolver:
         R = self.residual(u, ub, c, xb, alpha, t)
         scale = self._scale(u, ub, c, xb, alpha, t)
         norms = [float(np.linalg.norm(R))]
+        # round-off floor of R = M (u - u_b) - c F: a few ulps of the momenta it subtracts
+        floor = 64.0 * np.finfo(float).eps * float(np.linalg.norm(system.mass[self._free, None]
+                                                                  * (np.abs(u) + np.abs(ub))[self._free]))
         for k in range(s.newton_max_iterations + 1):
-            if norms[-1] <= s.newton_rtol * scale:
+            if norms[-1] <= s.newton_rtol * scale + floor:
                 break
             if k == s.newton_max_iterations:
                 raise SolverError(
