@@ -38,8 +38,9 @@ def hang(n, integrator, dt, linear_solver="auto"):
     springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
     omega, rate = eigen_rates(system)
     integ = inertia.make_integrator(integrator)
-    if dt is None:  # 0.9 of the estimated stability limit (position and damping)
+    if dt is None:  # 0.9 of the estimated stability limit (position and damping); 1/60 if there is none
         dt = 0.9 * step_limits(system, integ, (omega, rate))["dt_stable"]
+        dt = dt if math.isfinite(dt) else 1 / 60
     integ.solve_settings.linear_solver = linear_solver
     try:  # compile and warm up on one step
         inertia.Simulation(system, integ, dt, dt, 1.0 / dt).run(MemoryRecorder(system, {}, {}), progress=False)
@@ -78,8 +79,8 @@ def main(argv=None):
     for n in args.n:
         runs = [(args.integrator, args.dt)] if args.integrator else list(BEST.items())
         for name, dt in runs:
-            print(json.dumps(hang(n, name, dt if dt is not None or args.integrator else BEST[name],
-                                  args.linear_solver)), flush=True)
+            print(json.dumps(hang(n, name, dt if dt is not None else BEST.get(name), args.linear_solver)),
+                  flush=True)
 
 
 if __name__ == "__main__":
