@@ -58,6 +58,8 @@ class SolveSettings:
         if self.linear_solver not in LINEAR_SOLVERS:
             raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
                              f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
+        if self.line_search not in ("potential", "residual"):
+            raise SceneError("line_search must be \"potential\" or \"residual\"", key="run.line_search")
         if self.jacobian not in JACOBIANS:
             raise SceneError(f"jacobian must be one of {', '.join(JACOBIANS)}", key="run.jacobian")
         if self.jacobian == "exact" and self.linear_solver not in ("auto", "lu", "pardiso"):
