@@ -181,7 +181,7 @@ type = "gravity"
     rc = _cli("run", scene, "-o", tmp_path / "o", "-q")
     err = capsys.readouterr().err
     assert rc == 3
-    assert "diverged at step" in err and "symplectic_euler" in err and "omega = sqrt(k/m)" in err
+    assert "diverged at step" in err and "symplectic_euler" in err and "The stiffest spring has omega = sqrt(k/m)" in err
     # omega = sqrt(sum k / m): an inner particle has two springs of k = K/L = 1000 * 9, m = 0.01
     omega = math.sqrt(2 * 9000 / 0.01)
     assert f"{omega:.4g}" in err and f"dt <= {2 / omega:.3g}" in err

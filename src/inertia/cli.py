@@ -53,8 +53,9 @@ def cmd_scenes(args) -> int:
 def cmd_integrators(args) -> int:
     from .integrators import INTEGRATORS
     rows = [cls().describe() for cls in INTEGRATORS.values()]
-    if args.json:
-        print(json.dumps(rows, indent=2, default=lambda z: "inf" if math.isinf(z) else z))
+    if args.json:  # limits that do not exist are "inf" (JSON has no infinity)
+        print(json.dumps([{k: ("inf" if isinstance(v, float) and math.isinf(v) else v) for k, v in r.items()}
+                          for r in rows], indent=2))
         return EXIT_OK
     head = f"{'name':<28}{'order':>5}  {'family':<9}{'a=g exact':<10}{'stable wh':>10}{'damping':>9}" \
            f"{'stable Dh':>10}{'monot. Dh':>10}"

@@ -27,6 +27,10 @@ class RunResult:
     message: str | None
 
 
+def _capitalized(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
 def frame_count(duration: float, fps: float) -> int:
     """Frames at t = k / fps for k = 0 .. floor(duration fps), the first at t = 0."""
     return int(math.floor(duration * fps + 1e-9)) + 1
@@ -131,7 +135,8 @@ class Simulation:
                 if message is not None:
                     raise DivergenceError(
                         f"diverged at step {steps} (t = {state.t:.6g} s) with {integ.name}: {message}. "
-                        + explain_limits(system, integ, dt) + " Reduce dt or choose a more stable integrator.",
+                        + _capitalized(explain_limits(system, integ, dt))
+                        + " Reduce dt or choose a more stable integrator.",
                         step=steps, t=state.t, integrator=integ.name)
                 recorder.append(state, ke, pe)
                 if bar is not None:
