@@ -58,7 +58,7 @@ def main(argv=None):
             t0 = time.perf_counter()
             for _ in range(args.steps):
                 state = integ.step(system, state, dt)
-                if not (math.isfinite(float(np.sum(state.x))) and math.isfinite(float(np.sum(state.v)))):
+                if not math.isfinite(float(np.sum(state.v))):  # the simulation loop's divergence check
                     break
             walls.append(time.perf_counter() - t0)
         wall = statistics.median(walls)

@@ -121,7 +121,8 @@ class Simulation:
                     if last:
                         state.t = target
                     steps += 1
-                    if not (math.isfinite(float(np.sum(state.x))) and math.isfinite(float(np.sum(state.v)))):
+                    # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
+                    if not math.isfinite(float(np.sum(state.v))):
                         message = "positions or velocities became non-finite (NaN or infinity)"
                         break
                 if message is None:

@@ -157,16 +157,21 @@ class Springs(_SpringLaw):
         self._resolve_rest(system.x0[i] - system.x0[j])
         # CSR adjacency for the gather: for each particle, its springs in spring order, s where it is the
         # first particle (force +f[s]) and -1 - s where it is the second (-f[s]).
+        # The kernel sees the springs sorted by first particle (a particle's springs then sit together in
+        # both passes); the public order of pairs, K, L is unchanged.
         n = system.n
         m = len(self.pairs)
-        owner = np.concatenate([i, j])
+        perm = np.lexsort((j, i))
+        pi, pj = i[perm], j[perm]
+        owner = np.concatenate([pi, pj])
         spring = np.concatenate([np.arange(m), np.arange(m)])
         code = np.concatenate([np.arange(m), -1 - np.arange(m)])
         order = np.lexsort((spring, owner))
         self._incident = np.ascontiguousarray(code[order], dtype=np.int32)
         self._offsets = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=n), out=self._offsets[1:])
-        self._pairs = np.ascontiguousarray(self.pairs, dtype=np.int32)
+        self._pairs = np.ascontiguousarray(np.column_stack([pi, pj]), dtype=np.int32)
+        self._law = np.ascontiguousarray(self._law[perm])
         self._f = np.zeros((m, system.dim))
 
     def add_forces(self, x, v, t, out):
