@@ -164,13 +164,11 @@ def test_drag_relaxes_to_the_wind():
     s.add_particles([[0, 0, 0]], mass=2.0)
     s.add_force(inertia.Drag(4.0, wind=[1.0, 0.0, -2.0]))
     s.finalize()
-    traj = None
     integ = inertia.make_integrator("rk4")
     state = integ.start(s, s.initial_state())
     for _ in range(2000):  # rate D/m = 2/s, 4 s
         state = integ.step(s, state, 2e-3)
     np.testing.assert_allclose(state.v[0], [1.0, 0.0, -2.0], atol=1e-3)
-    assert traj is None
 
 
 def test_cross_section_scales_drag():

@@ -7,6 +7,8 @@ import math
 import sys
 from pathlib import Path
 
+from .errors import SceneError
+
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
 
 
@@ -72,7 +74,7 @@ def _integrator_spec(args):
     if args.beta is None and args.gamma is None:
         return args.name
     if args.name != "newmark":
-        raise SceneError_("--beta/--gamma apply to newmark only")
+        raise SceneError("--beta/--gamma apply to newmark only")
     spec = {"name": "newmark"}
     if args.beta is not None:
         spec["beta"] = args.beta
@@ -81,16 +83,11 @@ def _integrator_spec(args):
     return spec
 
 
-def SceneError_(message):
-    from .errors import SceneError
-    return SceneError(message)
-
-
 def cmd_analyze(args) -> int:
     from . import analysis
     from .integrators import INTEGRATORS, make_integrator
     if not args.all and not args.name:
-        raise SceneError_("name an integrator or give --all")
+        raise SceneError("name an integrator or give --all")
     specs = list(INTEGRATORS) if args.all else [_integrator_spec(args)]
     out = Path(args.output) if args.output else Path("out") / "analysis"
     out.mkdir(parents=True, exist_ok=True)

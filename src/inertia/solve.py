@@ -147,12 +147,17 @@ class ImplicitSolver:
         self.mode = mode
         self._free = self.assembler.free
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
+        self.for_output = False  # solves made only to report a state (not to advance it) are counted apart
+        self.output_solves = 0
 
     # ---- linear algebra ---------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
         """J u = b; iterative solves stop at the relative residual ``rtol`` (inexact Newton passes a loose
-        one while far from the solution)."""
-        self.stats.linear_solves += 1
+        one while far from the solution). Counted as linear_solves, or output_solves while ``for_output``."""
+        if self.for_output:
+            self.output_solves += 1
+        else:
+            self.stats.linear_solves += 1
         if self.method in ("lu", "pardiso"):
             return self._factored_solve(J, b, rtol)
         if self.method == "cholesky":
@@ -272,7 +277,7 @@ class ImplicitSolver:
             norms.append(float(np.linalg.norm(R)))
             if not math.isfinite(norms[-1]):
                 raise SolverError(f"Newton diverged (non-finite residual) at t = {t:.6g} s; reduce dt")
-            self.last_residuals = norms
+            self.last_residuals = norms  # kept per iteration: a failure's history stays inspectable
         self.last_residuals = norms
         return u
 

@@ -196,11 +196,12 @@ class StaggeredImplicitExplicit(_Implicit):
         if c["h"] == 0.0:
             return state
         solver = self._solver(system)
-        stats = solver.stats
-        before = stats.linear_solves
-        v1 = solver.solve(c["v_half"], 0.5 * c["h"], state.x, 0.0, state.t, guess=c["v_half"])
-        self.output_solves += stats.linear_solves - before
-        stats.linear_solves = before  # output-only solves are counted apart (summary: output_linear_solves)
+        solver.for_output = True  # counted as output_linear_solves, not as the step's one solve
+        try:
+            v1 = solver.solve(c["v_half"], 0.5 * c["h"], state.x, 0.0, state.t, guess=c["v_half"])
+        finally:
+            solver.for_output = False
+        self.output_solves = solver.output_solves
         return State(state.t, state.x, v1, dict(c))
 
 
