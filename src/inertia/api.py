@@ -56,6 +56,7 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
         "fps": sim.fps, "particles": scene.system.n, "frames": traj.frames, "steps": steps,
         "wall_s": wall, "diverged": failure is not None, "divergence": None if failure is None else str(failure),
         **sim.integrator.stats.as_dict(), "output_linear_solves": sim.integrator.output_solves,
+        **({"contact": dict(sim.contact_stage.counts)} if sim.contact_stage else {}),
         "energy_initial": float(traj.energy[0]), "energy_final": float(traj.energy[-1]),
         "platform": platform.platform(),
     }

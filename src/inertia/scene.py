@@ -18,8 +18,9 @@ from pathlib import Path
 import jsonschema
 
 from . import bodies
+from .colliders import build_collider
 from .errors import SceneError
-from .forces import Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Springs
+from .forces import Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Repulsion, Springs
 from .integrators import make_integrator
 from .keyframes import Keyframes
 from .schema import SCENE_SCHEMA
@@ -124,8 +125,8 @@ def _schema_error(data: dict) -> SceneError | None:
     if err.validator == "enum":
         return SceneError(f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
                           f"{json.dumps(err.instance)}", key=_key(path))
-    if err.validator in ("exclusiveMinimum", "minimum"):
-        op = ">" if err.validator == "exclusiveMinimum" else ">="
+    if err.validator in ("exclusiveMinimum", "minimum", "maximum"):
+        op = {"exclusiveMinimum": ">", "minimum": ">=", "maximum": "<="}[err.validator]
         return SceneError(f"must be {op} {err.validator_value}, got {err.instance!r}", key=_key(path))
     if err.validator == "type":
         return SceneError(f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}",
@@ -225,6 +226,11 @@ def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
                 path = Keyframes.from_rows(p["keyframes"], dim)
         return Anchor(particles, p["K"], p.get("target"), path, p.get("rest_length", 0.0),
                       p.get("damping", 0.0), p.get("damping_model", "along"))
+    if kind == "repulsion":
+        if p["collider"] >= len(system.colliders):
+            raise SceneError(f"no collider {p['collider']}: the scene has {len(system.colliders)}", key="collider")
+        return Repulsion(system.colliders[p["collider"]], p.get("law", "linear"), p["K"], p.get("D", 0.0),
+                         p.get("extent", 0.0), p.get("group"))
     if kind == "python":
         return _python_force(p, base_dir)
     raise SceneError(f"unknown force type {kind!r}", key="type")  # pragma: no cover - schema catches it
@@ -249,6 +255,9 @@ def build_system(data: dict, base_dir: Path | None = None) -> System:
             box, ball = spec.pop("box", None), spec.pop("ball", None)
             bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
                              ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
+    for i, spec in enumerate(data.get("colliders", [])):
+        with _at(f"colliders[{i}]"):
+            system.add_collider(build_collider(spec, system.dim, base_dir))
     for i, spec in enumerate(data.get("forces", [])):
         with _at(f"forces[{i}]"):
             force = system.add_force(_build_force(system, spec, base_dir))

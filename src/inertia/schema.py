@@ -40,20 +40,64 @@ FORCE_PARAMS = {
                     "target": {"oneOf": [VEC, VECS]}, "keyframes": KEYFRAMES,
                     "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
                     "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["particles", "K"]),
+    "repulsion": _obj({"collider": {"type": "integer", "minimum": 0,
+                                    "description": "index into [[colliders]] (its normal and distance)"},
+                       "law": {"enum": ["penalty", "linear", "inverse"],
+                               "description": "penalty: -K y (y < 0); linear: -K (y - y0) - D v_N; "
+                                              "inverse: K (1/y - 1/y0) - D v_N (y < y0)"},
+                       "K": NONNEG, "D": NONNEG, "extent": NONNEG, "group": GROUP}, ["collider", "K"]),
     "python": _obj({"class": {"type": "string", "pattern": r"^[\w.]+:\w+$",
                               "description": "module:Class of a Force subclass (module found beside the scene)"},
                     "params": {"type": "object"}}, ["class"]),
 }
 
 
-def _force_item() -> dict:
+MATERIAL = {
+    "restitution": {"type": "number", "minimum": 0, "maximum": 1,
+                    "description": "eps: v_N after = -eps v_N (0 inelastic, 1 elastic)"},
+    "friction": {**NONNEG, "description": "Coulomb mu (kinetic)"},
+    "friction_static": {**NONNEG, "description": "mu_static >= friction (default: friction)"},
+    "thickness": {**NONNEG, "description": "particles are kept this far outside the surface (m)"},
+    "detection": {"enum": ["continuous", "interference", "none"],
+                  "description": "continuous (default): time of impact along the path; interference: the "
+                                 "end-of-step test; none: only for repulsion forces"},
+    "velocity": {**VEC, "description": "constant translation velocity (m/s)"},
+    "angular_velocity": {"oneOf": [NUM, {**VEC, "minItems": 3}],
+                         "description": "rad/s about the collider's centre (a number in 2-D)"},
+    "keyframes": {**KEYFRAMES, "description": "rows [t, dx, dy(, dz)]: the collider's translation over time"},
+    "name": {"type": "string"},
+}
+ROTATION = {"oneOf": [NUM, {**VEC, "minItems": 3}],
+            "description": "axis-angle vector in radians (3-D) or an angle (2-D)"}
+PLANE = {"point": VEC, "normal": VEC}
+SPHERE = ({"center": VEC, "radius": POS}, ["center", "radius"])
+COLLIDER_PARAMS = {
+    "plane": _obj({**PLANE, **MATERIAL}),
+    "ground": _obj({**PLANE, **MATERIAL}),
+    "line": _obj({**PLANE, **MATERIAL}),
+    "sphere": _obj({**SPHERE[0], **MATERIAL}, SPHERE[1]),
+    "circle": _obj({**SPHERE[0], **MATERIAL}, SPHERE[1]),
+    "box": _obj({"center": VEC, "half_extents": {"type": "array", "items": POS, "minItems": 2, "maxItems": 3},
+                 "rotation": ROTATION, **MATERIAL}, ["center", "half_extents"]),
+    "capsule": _obj({"a": VEC, "b": VEC, "radius": POS, **MATERIAL}, ["a", "b", "radius"]),
+    "mesh": _obj({"path": {"type": "string", "description": "OBJ / PLY / STL file, relative to the scene"},
+                  "scale": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 3, "maxItems": 3}]},
+                  "position": VEC, "rotation": ROTATION, **MATERIAL}, ["path"]),
+}
+
+
+def _typed_item(table: dict) -> dict:
     branches = []
-    for name, params in FORCE_PARAMS.items():
+    for name, params in table.items():
         then = dict(params)
         then["properties"] = {"type": {"const": name}, **params["properties"]}
         branches.append({"if": {"properties": {"type": {"const": name}}, "required": ["type"]}, "then": then})
     return {"type": "object", "required": ["type"],
-            "properties": {"type": {"enum": list(FORCE_PARAMS)}}, "allOf": branches}
+            "properties": {"type": {"enum": list(table)}}, "allOf": branches}
+
+
+def _force_item() -> dict:
+    return _typed_item(FORCE_PARAMS)
 
 
 SCENE_SCHEMA = {
@@ -104,5 +148,6 @@ SCENE_SCHEMA = {
             "ball": _obj({"center": VEC, "radius": POS}, ["center", "radius"]),
             "mass": POS, "seed": {"type": "integer"}, "velocity": VEC}, ["name", "count"])},
         "forces": {"type": "array", "items": _force_item()},
+        "colliders": {"type": "array", "items": _typed_item(COLLIDER_PARAMS)},
     },
 }

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contact import CONTACT, ContactStage, Events
 from .errors import DivergenceError, SceneError
 from .integrators import Integrator, make_integrator
 from .stability import explain_limits
@@ -87,6 +88,7 @@ class Simulation:
                 raise SceneError(f"dt = \"auto\": {self.integrator.name} is unstable on this scene's springs "
                                  f"for every step; choose another integrator", key="run.dt")
         self.dt = float(dt)
+        self.contact_stage = ContactStage(self.system)
         if self.limits is not None and self.dt > self.limits["dt_stable"]:
             import warnings
             warnings.warn(f"dt = {self.dt:g} s exceeds the estimated stability limit of {self.integrator.name} on "
@@ -99,10 +101,15 @@ class Simulation:
         if progress is None:
             progress = sys.stderr.isatty()
         frames = frame_count(self.duration, self.fps)
+        stage = self.contact_stage
+        impacts: list = []  # collision and interference events since the last frame
+        touching = None  # the contact events of the last step
         state = integ.start(system, system.initial_state() if state is None else state)
         state = integ.synchronize(system, state)
         ke, pe = system.energy(state)
         e0, scale = ke + pe, _energy_scale(system, state)
+        if stage:
+            recorder.append_events(Events.empty(system.dim))
         recorder.append(state, ke, pe)
         steps = 0
         bar = None
@@ -117,7 +124,13 @@ class Simulation:
                 while state.t < target:
                     remaining = target - state.t
                     last = remaining <= dt * (1.0 + 1e-9)
-                    state = integ.step(system, state, remaining if last else dt)
+                    h = remaining if last else dt
+                    before = state
+                    state = integ.step(system, state, h)
+                    if stage:
+                        state, events = stage.apply(integ, before, state, h)
+                        impacts.append(events.without(CONTACT))
+                        touching = events.only(CONTACT)
                     if last:
                         state.t = target
                     steps += 1
@@ -127,6 +140,8 @@ class Simulation:
                         break
                 if message is None:
                     state = integ.synchronize(system, state)
+                    if stage and integ.stepping_velocity:  # State.v is an estimate there, not stepped
+                        state = stage.at_frame(state)
                     ke, pe = system.energy(state)
                     if not math.isfinite(ke + pe):
                         message = "the energy became non-finite"
@@ -139,6 +154,9 @@ class Simulation:
                         + _capitalized(explain_limits(system, integ, dt))
                         + " Reduce dt or choose a more stable integrator.",
                         step=steps, t=state.t, integrator=integ.name)
+                if stage:
+                    recorder.append_events(Events.concat(impacts + ([touching] if touching else []), system.dim))
+                    impacts = []
                 recorder.append(state, ke, pe)
                 if bar is not None:
                     bar.update(1)

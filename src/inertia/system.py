@@ -98,10 +98,14 @@ class System:
         self.forces.append(force)
         return force
 
-    def add_collider(self, collider) -> None:
+    def add_collider(self, collider):
+        """Add a collider (:mod:`inertia.colliders`); returns it."""
         if self.finalized:
             raise SceneError("cannot add colliders after finalize()")
+        if collider.dim != self.dim:
+            raise SceneError(f"a {collider.dim}-D collider in a {self.dim}-D scene", key="colliders")
         self.colliders.append(collider)
+        return collider
 
     def group(self, name: str) -> np.ndarray:
         """Global indices of a named group (raises a SceneError naming the known groups)."""

@@ -2,7 +2,10 @@
 
 Layout of ``trajectory.h5``: datasets ``t`` (F,), ``x`` (F, N, dim), ``v`` (F, N, dim), ``energy/kinetic``,
 ``energy/potential`` (F,); ``particles/mass``, ``particles/pinned``, ``topology/springs`` (S, 2) and
-``groups/<name>`` (indices); attributes ``scene`` (the resolved scene, JSON), ``settings`` (run settings,
+``groups/<name>`` (indices); with colliders, ``contacts/`` (one row per event: ``particle``, ``collider``,
+``time``, ``normal``, ``impulse``, ``kind`` 0 collision / 1 contact / 2 interference; ``frame_start`` (F + 1,)
+gives frame k's rows, the collisions since the previous frame and the contacts of its last step) and the
+attribute ``colliders`` (their descriptions, JSON); attributes ``scene`` (the resolved scene, JSON), ``settings`` (run settings,
 JSON), ``format`` and ``version``. The file is written as ``trajectory.h5.part`` and renamed when the run
 ends, so a failed run never replaces a trajectory the user already had; each frame is flushed, so a crash
 loses at most the frame in flight.
@@ -46,6 +49,16 @@ class Trajectory:
     scene: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
+    #: contact events, arrays of one row per event plus ``frame_start`` (F + 1,); empty without colliders
+    contacts: dict = field(default_factory=dict)
+    colliders: list = field(default_factory=list)
+
+    def frame_contacts(self, k: int) -> dict:
+        """The events recorded with frame k (collisions since frame k - 1, the contacts of its last step)."""
+        if not self.contacts:
+            return {}
+        a, b = self.contacts["frame_start"][k], self.contacts["frame_start"][k + 1]
+        return {key: val[a:b] for key, val in self.contacts.items() if key != "frame_start"}
 
     @property
     def frames(self) -> int:
@@ -77,7 +90,10 @@ class Trajectory:
                     mass=f["particles/mass"][()], pinned=f["particles/pinned"][()].astype(bool),
                     springs=f["topology/springs"][()],
                     groups={k: g[()] for k, g in f["groups"].items()} if "groups" in f else {},
-                    scene=json.loads(f.attrs["scene"]), settings=json.loads(f.attrs["settings"]))
+                    scene=json.loads(f.attrs["scene"]), settings=json.loads(f.attrs["settings"]),
+                    colliders=json.loads(f.attrs.get("colliders", "[]")))
+                if "contacts" in f:
+                    traj.contacts = {k: d[()] for k, d in f["contacts"].items()}
         except (OSError, KeyError) as exc:
             raise InertiaError(f"{path}: unreadable or corrupt trajectory file ({exc})") from None
         summary = path.with_name("summary.json")
@@ -92,6 +108,20 @@ class MemoryRecorder:
     def __init__(self, system: System, scene: dict, settings: dict):
         self.system, self.scene, self.settings = system, scene, settings
         self.t, self.x, self.v, self.ke, self.pe = [], [], [], [], []
+        self.events: list = []
+        self.colliders = [c.describe() for c in system.colliders]
+
+    def append_events(self, events) -> None:
+        """The contact events that belong to the frame appended next."""
+        self.events.append(events)
+
+    def _contacts(self) -> dict:
+        if not self.events:
+            return {}
+        from .contact import Events
+        out = Events.concat(self.events, self.system.dim).as_dict()
+        out["frame_start"] = np.concatenate([[0], np.cumsum([len(e) for e in self.events])]).astype(np.int64)
+        return out
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
         self.t.append(state.t)
@@ -107,7 +137,8 @@ class MemoryRecorder:
         s = self.system
         return Trajectory(np.array(self.t), np.array(self.x), np.array(self.v), np.array(self.ke),
                           np.array(self.pe), s.mass.copy(), s.pinned.copy(), spring_pairs(s),
-                          {k: v.copy() for k, v in s.groups.items()}, self.scene, self.settings)
+                          {k: v.copy() for k, v in s.groups.items()}, self.scene, self.settings,
+                          contacts=self._contacts(), colliders=self.colliders)
 
 
 class H5Recorder(MemoryRecorder):
@@ -123,6 +154,8 @@ class H5Recorder(MemoryRecorder):
         f.attrs["version"] = VERSION
         f.attrs["scene"] = json.dumps(scene)
         f.attrs["settings"] = json.dumps(settings)
+        f.attrs["colliders"] = json.dumps(self.colliders)
+        self.contact_rows = 0
         self.dt = f.create_dataset("t", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
         chunk = (1, n, dim)
         self.dx = f.create_dataset("x", (0, n, dim), maxshape=(None, n, dim), dtype="f8", chunks=chunk)
@@ -148,6 +181,27 @@ class H5Recorder(MemoryRecorder):
             ds[k] = arr
         self.frames += 1
         self.file.flush()
+
+    def append_events(self, events):
+        f = self.file
+        dim = self.system.dim
+        if "contacts" not in f:
+            g = f.create_group("contacts")
+            for name, shape, dtype in (("particle", (), "i8"), ("collider", (), "i8"), ("time", (), "f8"),
+                                       ("normal", (dim,), "f8"), ("impulse", (dim,), "f8"), ("kind", (), "i1")):
+                g.create_dataset(name, (0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                                 chunks=(4096,) + shape)
+            g.create_dataset("frame_start", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        g = f["contacts"]
+        k, m = self.contact_rows, len(events)
+        for name, arr in events.as_dict().items():
+            ds = g[name]
+            ds.resize((k + m,) + ds.shape[1:])
+            ds[k:k + m] = arr
+        self.contact_rows = k + m
+        fs = g["frame_start"]
+        fs.resize((len(fs) + 1,))
+        fs[-1] = self.contact_rows
 
     def close(self):
         if self.file:

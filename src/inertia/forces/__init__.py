@@ -2,10 +2,12 @@
 from .base import Force, blocks_to_csr
 from .drag import Drag
 from .gravity import Gravity, MutualGravity, PointGravity
+from .repulsion import Repulsion
 from .springs import Anchor, Springs, critical_damping
 
 #: scene ``type`` name -> class (the scene loader builds forces through its own schema-checked table)
-FORCE_TYPES = {cls.type_name: cls for cls in (Gravity, PointGravity, MutualGravity, Drag, Springs, Anchor)}
+FORCE_TYPES = {cls.type_name: cls for cls in (Gravity, PointGravity, MutualGravity, Drag, Springs, Anchor,
+                                                 Repulsion)}
 
-__all__ = ["Force", "Gravity", "PointGravity", "MutualGravity", "Drag", "Springs", "Anchor",
+__all__ = ["Force", "Gravity", "PointGravity", "MutualGravity", "Drag", "Springs", "Anchor", "Repulsion",
            "critical_damping", "blocks_to_csr", "FORCE_TYPES"]

@@ -55,6 +55,10 @@ class Integrator:
     equations: ClassVar[str] = ""
     #: accepted keyword parameters with their defaults
     parameters: ClassVar[dict] = {}
+    #: keys of ``State.carried`` that are velocities: a collision's velocity change is applied to them too
+    carried_velocities: ClassVar[tuple] = ()
+    #: the carried velocity the method steps, where State.v is only its synchronized estimate at frames
+    stepping_velocity: ClassVar[str | None] = None
 
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))

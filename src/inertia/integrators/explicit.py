@@ -52,6 +52,7 @@ class StaggeredSymplecticEuler(Integrator):
     """
 
     name = "staggered_symplectic_euler"
+    carried_velocities = ("v_half",)
     order = 2
     family = "explicit"
     staggered = True

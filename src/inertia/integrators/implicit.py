@@ -173,6 +173,8 @@ class StaggeredImplicitExplicit(_Implicit):
     (:meth:`synchronize`), so stepping costs exactly one solve."""
 
     name = "staggered_implicit_explicit"
+    carried_velocities = ("v_half",)
+    stepping_velocity = "v_half"
     order = 2
     family = "mixed"
     staggered = True
@@ -190,6 +192,10 @@ class StaggeredImplicitExplicit(_Implicit):
                                         guess=c["v_half"])
         # v is left at the half step until synchronize() is asked for the whole-step estimate
         return State(state.t + h, state.x + h * vh, vh, {"v_half": vh, "h_prev": h, "h": h})
+
+    def velocity_lags(self, s0, s1, h):
+        """v_half of a step's start and end are the velocities at t_n - h_prev/2 and t_{n+1} - h/2."""
+        return 0.5 * s0.carried.get("h_prev", 0.0), 0.5 * h
 
     def synchronize(self, system, state):
         c = state.carried

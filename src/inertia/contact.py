@@ -1,0 +1,368 @@
+"""The collision stage: after each integrator step, contact, collision and interference against colliders.
+
+One meaning for every integrator. The stage sees the step's start (x0, v0) and the integrator's end (x1, v1)
+and models the motion within the step as the path of constant acceleration through both ends:
+
+    x(tau) = x0 + u tau + a tau^2 / 2,   a = (v1 - v0) / h,   u = (x1 - x0) / h - a h / 2,
+
+whose velocity u + a tau is the particle's velocity within the step (exact for every method that is exact on
+constant acceleration, staggered ones included). Per particle, in this order:
+
+1. **Contact** (velocity continuous, not a stream of collisions): a particle on a collider's offset surface
+   (psi = phi - thickness <= skin), not separating, whose acceleration presses into it (a . n < 0) is held on
+   it: the normal acceleration is cancelled, giving the normal force per mass f_N = -a . n, and Coulomb
+   friction acts on the tangential velocity relative to the surface: static while |a_T| <= mu_static f_N
+   from rest, otherwise kinetic, a deceleration mu f_N against the sliding direction that stops the particle
+   exactly (the sliding distance is v^2 / (2 mu g) on flat ground).
+2. **Collision** (velocity jumps), for ``detection = "continuous"``: the first time of impact along the path
+   (:meth:`Collider.first_hit`), the seed's response there with velocities relative to the surface point,
+
+       v_N' = -eps v_N,    v_T' = max(0, 1 - mu (1 + eps) |v_N| / |v_T|) v_T,
+
+   and the rest of the step continued from the impact, for up to ``MAX_PASSES`` impacts per step (a ball in
+   a corner). A rebound lower than the contact skin becomes contact (no Zeno sequence of tiny bounces).
+3. **Interference**, for ``detection = "interference"`` (the seed's end-of-step test, fine while v h < w/2)
+   and as the safety net for every collider: a particle that ends inside is pushed out along the normal and
+   gets the same response.
+
+The stage returns the corrected end state and the events (:class:`Events`) of the step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .colliders import Collider, _dot, _norm
+from .system import State, System
+
+#: impacts handled per particle per step before the rest of the step is left to the interference test
+MAX_PASSES = 8
+#: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
+SKIN = 1e-9
+COLLISION, CONTACT, INTERFERENCE = 0, 1, 2
+KIND_NAMES = ("collision", "contact", "interference")
+
+
+@dataclass
+class Events:
+    """Contacts as data: one row per event. ``kind`` 0 = collision, 1 = contact, 2 = interference push-out;
+    ``time`` the time of impact (the step's end for contact); ``impulse`` m dv, the change the collider made."""
+
+    particle: np.ndarray
+    collider: np.ndarray
+    time: np.ndarray
+    normal: np.ndarray
+    impulse: np.ndarray
+    kind: np.ndarray
+
+    @classmethod
+    def empty(cls, dim: int) -> "Events":
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
+                   np.zeros((0, dim)), np.zeros(0, np.int8))
+
+    @classmethod
+    def concat(cls, items: list["Events"], dim: int) -> "Events":
+        if not items:
+            return cls.empty(dim)
+        return cls(*(np.concatenate([getattr(e, f) for e in items]) for f in
+                     ("particle", "collider", "time", "normal", "impulse", "kind")))
+
+    def __len__(self) -> int:
+        return len(self.particle)
+
+    def select(self, mask) -> "Events":
+        return Events(*(getattr(self, f)[mask] for f in
+                        ("particle", "collider", "time", "normal", "impulse", "kind")))
+
+    def only(self, kind: int) -> "Events":
+        return self.select(self.kind == kind)
+
+    def without(self, kind: int) -> "Events":
+        return self.select(self.kind != kind)
+
+    def as_dict(self) -> dict:
+        return {"particle": self.particle, "collider": self.collider, "time": self.time, "normal": self.normal,
+                "impulse": self.impulse, "kind": self.kind}
+
+
+def respond(w, n, vs, eps, mu):
+    """The seed's collision response on velocities w (k, dim) at normals n, surface velocities vs:
+    approaching particles (v_N < 0) get v_N' = -eps v_N and v_T' = max(0, 1 - mu (1 + eps)|v_N|/|v_T|) v_T."""
+    vrel = w - vs
+    vn = _dot(vrel, n)
+    vt = vrel - vn[:, None] * n
+    speed = _norm(vt)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        keep = np.where(speed > 0, np.maximum(0.0, 1.0 - mu * (1.0 + eps) * np.abs(vn) / speed), 0.0)
+    new = vs + (-eps * vn)[:, None] * n + keep[:, None] * vt
+    approaching = vn < 0.0
+    return np.where(approaching[:, None], new, w), approaching
+
+
+def slide(X, W, a, n, vs, mu, mus, r):
+    """Contact over time r from position X, velocity W under acceleration a, on a surface of normal n moving
+    at vs (k, dim each): the normal relative motion is removed, Coulomb friction acts on the tangential
+    relative velocity (static from rest while |a_T| <= mus f_N). Returns (X_end, W_end, f_N)."""
+    aN = _dot(a, n)
+    fN = np.maximum(-aN, 0.0)
+    aT = a - aN[:, None] * n
+    vrel = W - vs
+    vT = vrel - _dot(vrel, n)[:, None] * n
+    speed = _norm(vT)
+    disp = np.zeros_like(X)
+    vend = np.zeros_like(X)
+    r = np.broadcast_to(r, speed.shape).astype(float)
+    moving = speed > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uhat = np.where(moving[:, None], vT / speed[:, None], 0.0)
+        acc = aT - (mu * fN)[:, None] * uhat
+        dec = -_dot(acc, uhat)
+        ts = np.where(moving & (dec > 0.0), speed / dec, np.inf)
+    stops = moving & (ts < r)
+    go = moving & ~stops
+    disp[go] = vT[go] * r[go, None] + 0.5 * acc[go] * (r[go] ** 2)[:, None]
+    vend[go] = vT[go] + acc[go] * r[go, None]
+    disp[stops] = vT[stops] * ts[stops, None] + 0.5 * acc[stops] * (ts[stops] ** 2)[:, None]
+    # from rest (at the start, or after stopping within the step): static unless |a_T| > mus f_N
+    rest = ~moving | stops
+    r0 = np.where(stops, r - np.where(stops, ts, 0.0), r)
+    aTn = _norm(aT)
+    slip = rest & (aTn > mus * fN)
+    if np.any(slip):
+        acc2 = ((aTn[slip] - mu * fN[slip]) / aTn[slip])[:, None] * aT[slip]
+        disp[slip] += 0.5 * acc2 * (r0[slip] ** 2)[:, None]
+        vend[slip] = acc2 * r0[slip, None]
+    return X + vs * r[:, None] + disp, vs + vend, fN
+
+
+@dataclass
+class ContactStage:
+    """Applies the colliders of a System after each step (see the module docstring)."""
+
+    system: System
+    colliders: list[Collider] = field(init=False)
+    counts: dict = field(init=False)
+
+    def __post_init__(self):
+        self.colliders = [c for c in self.system.colliders if c.detection != "none"]
+        self.index = [self.system.colliders.index(c) for c in self.colliders]
+        self.counts = {"collisions": 0, "contacts": 0, "interference": 0, "split_paths": 0,
+                       "unresolved_impacts": 0}
+        self.mass = self.system.mass
+        self.free = np.nonzero(self.system.free)[0]
+
+    def __bool__(self) -> bool:
+        return bool(self.colliders)
+
+    def apply(self, integ, s0: State, s1: State, h: float) -> tuple[State, Events]:
+        """The end state of one step corrected for the colliders, and the step's events. Velocity-like data
+        the integrator carries (``carried_velocities``) receive the same velocity change. A method that
+        steps a velocity other than State.v (``stepping_velocity``, the half-step velocity of a staggered
+        method whose State.v is synchronized at frames) is seen through that velocity at both ends."""
+        key = getattr(integ, "stepping_velocity", None)
+        v0 = s0.carried[key] if key and key in s0.carried else s0.v
+        v1 = s1.carried[key] if key and key in s1.carried else s1.v
+        lags = integ.velocity_lags(s0, s1, h) if hasattr(integ, "velocity_lags") else (0.0, 0.0)
+        x, v, events = self.resolve(s0.t, h, s0.x, v0, s1.x, v1, lags)
+        if x is s1.x:
+            return s1, events
+        carried = dict(s1.carried)
+        dv = v - v1
+        for name in getattr(integ, "carried_velocities", ()):
+            if name in carried:
+                carried[name] = carried[name] + dv
+        return State(s1.t, x, s1.v + dv, carried), events
+
+    def at_frame(self, state: State) -> State:
+        """The recorded velocity of a particle held on a surface has no component into it. (A staggered
+        method estimates its whole-step velocity from the forces alone, which do not include contact.)"""
+        v = None
+        idx = self.free
+        for col in self.colliders:
+            phi, n = col.distance(state.x[idx], state.t)
+            touching = np.nonzero(phi - col.thickness <= SKIN * max(1.0, col.size))[0]
+            if touching.size == 0:
+                continue
+            cur = state.v if v is None else v
+            g = idx[touching]
+            vn = _dot(cur[g] - col.surface_velocity(state.x[g], state.t), n[touching])
+            inward = vn < 0.0
+            if np.any(inward):
+                v = cur.copy() if v is None else v
+                v[g[inward]] -= vn[inward, None] * n[touching][inward]
+        return state if v is None else State(state.t, state.x, v, state.carried)
+
+    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0)):
+        """(x, v, events) at the end of the step [t, t + h]; x is x1 itself when nothing touched anything.
+
+        ``lags`` (l0, l1): the velocities given are those at t - l0 and t + h - l1 (a staggered method's
+        half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1)."""
+        dim = x0.shape[1]
+        idx = self.free
+        a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
+        u = (x1[idx] - x0[idx]) / h - 0.5 * h * a
+        # the end velocity's offset from the path velocity there (-h/2 a for a half-step velocity, else ~0)
+        delta = v1[idx] - u - a * h
+        # the velocity contact starts from: the state's (u differs from it for methods not exact on a = g; a
+        # staggered method's lagging velocity is that of a particle held since the previous step)
+        vstart = v0[idx]
+        p0 = x0[idx]
+        xe, ve = x1[idx].copy(), v1[idx].copy()
+        changed = np.zeros(len(idx), dtype=bool)
+        contact = np.full(len(idx), -1)
+        ev: list[Events] = []
+        te = t + h
+
+        # 1. contact
+        for ci, col in enumerate(self.colliders):
+            cand = np.nonzero(contact < 0)[0]
+            if cand.size == 0:
+                break
+            phi, n = col.distance(p0[cand], t)
+            skin = SKIN * max(1.0, col.size)
+            near = phi - col.thickness <= skin
+            cand, n = cand[near], n[near]
+            if cand.size == 0:
+                continue
+            vs = col.surface_velocity(p0[cand], t)
+            vn = _dot(vstart[cand] - vs, n)
+            aN = _dot(a[cand], n)
+            press = (aN < 0.0) & ((vn <= 0.0) | (vn * vn <= -2.0 * aN * skin))
+            cand, n, vs = cand[press], n[press], vs[press]
+            if cand.size == 0:
+                continue
+            X, W, _ = slide(p0[cand], vstart[cand], a[cand], n, vs, col.friction, col.friction_static, h)
+            X = col.project(X, te, snap=True)
+            free_v = ve[cand].copy()
+            # held on the surface, the particle's velocity is the contact's (no offset of a lagging velocity)
+            xe[cand], ve[cand] = X, W
+            changed[cand] = True
+            contact[cand] = ci
+            ev.append(self._events(idx[cand], ci, np.full(cand.size, te), n, ve[cand] - free_v, CONTACT))
+
+        # 2. collisions along the path
+        ccd = [ci for ci, c in enumerate(self.colliders) if c.detection == "continuous"]
+        if ccd:
+            self._continuous(ccd, t, h, idx, p0, u, a, delta, xe, ve, changed, contact, ev)
+
+        # 3. interference (and the safety net of continuous detection)
+        for ci, col in enumerate(self.colliders):
+            phi, n = col.distance(xe, te)
+            tol = col.tolerance if col.detection == "continuous" else 0.0
+            inside = np.nonzero(phi - col.thickness < -tol)[0]
+            if inside.size == 0:
+                continue
+            n = n[inside]
+            vs = col.surface_velocity(xe[inside], te)
+            w = ve[inside] - delta[inside]
+            w2, _ = respond(w, n, vs, col.restitution, col.friction)
+            xe[inside] = col.project(xe[inside], te)
+            old = ve[inside].copy()
+            d = delta[inside]
+            ve[inside] = w2 + d - _dot(d, n)[:, None] * n
+            changed[inside] = True
+            ev.append(self._events(idx[inside], ci, np.full(inside.size, te), n, ve[inside] - old, INTERFERENCE))
+
+        events = Events.concat(ev, dim)
+        for kind, key in ((COLLISION, "collisions"), (CONTACT, "contacts"), (INTERFERENCE, "interference")):
+            self.counts[key] += int(np.sum(events.kind == kind))
+        if not np.any(changed):
+            return x1, v1, events
+        x, v = x1.copy(), v1.copy()
+        x[idx], v[idx] = xe, ve
+        return x, v, events
+
+    def _events(self, particles, ci, time, n, dv, kind) -> Events:
+        return Events(particles.astype(np.int64), np.full(len(particles), self.index[ci], np.int64),
+                      np.asarray(time, float), n.copy(), self.mass[particles, None] * dv,
+                      np.full(len(particles), kind, np.int8))
+
+    def _continuous(self, ccd, t, h, idx, p0, u, a, delta, xe, ve, changed, contact, ev):
+        """Time of impact, response, continue; up to MAX_PASSES impacts per particle per step."""
+        k = len(idx)
+        # the current segment of each particle: start offset s, position p, path velocity w, time left r
+        s = np.zeros(k)
+        p = p0.copy()
+        w = u.copy()
+        acc = a.copy()
+        # contact particles follow the contact-corrected path (through their new end, same construction)
+        c = contact >= 0
+        if np.any(c):
+            acc[c] = (ve[c] - delta[c] - u[c]) / h  # keeps the path through the contact-corrected end
+            w[c] = (xe[c] - p0[c]) / h - 0.5 * h * acc[c]
+        r = np.full(k, h)
+        active = np.arange(k)
+        for _ in range(MAX_PASSES):
+            if active.size == 0:
+                break
+            best = np.full(active.size, np.inf)
+            who = np.full(active.size, -1)
+            split = np.zeros(active.size, dtype=bool)
+            for ci in ccd:
+                col = self.colliders[ci]
+                sel = np.nonzero(contact[active] != ci)[0]
+                q = active[sel]
+                tau, sp = col.first_hit(p[q], w[q], acc[q], t + s[q], r[q])
+                better = tau < best[sel]
+                best[sel[better]] = tau[better]
+                who[sel[better]] = ci
+                split[sel[better]] = sp[better]
+            hit = np.isfinite(best)
+            if not np.any(hit):
+                break
+            q, tau, who, split = active[hit], best[hit], who[hit], split[hit]
+            X = p[q] + w[q] * tau[:, None] + 0.5 * acc[q] * (tau * tau)[:, None]
+            W = w[q] + acc[q] * tau[:, None]
+            self.counts["split_paths"] += int(np.sum(split))
+            nxt = []
+            for ci in np.unique(who):
+                m = who == ci
+                col = self.colliders[ci]
+                qq, Xm, Wm, tm = q[m], X[m], W[m], t + s[q[m]] + tau[m]
+                real = ~split[m]
+                Wn = Wm.copy()
+                if np.any(real):
+                    _, n = col.distance(Xm[real], tm[real])
+                    vs = col.surface_velocity(Xm[real], tm[real])
+                    Wr, appr = respond(Wm[real], n, vs, col.restitution, col.friction)
+                    Wn[real] = Wr
+                    Xm[real] = col.project(Xm[real], tm[real])
+                    rr = np.nonzero(real)[0]
+                    ev.append(self._events(idx[qq[rr[appr]]], ci, tm[real][appr], n[appr],
+                                           (Wr - Wm[real])[appr], COLLISION))
+                    # a rebound lower than the skin is contact for the rest of the step
+                    vn = _dot(Wr - vs, n)
+                    aN = _dot(acc[qq[rr]], n)
+                    skin = SKIN * max(1.0, col.size)
+                    rests = (aN < 0.0) & (vn * vn <= -2.0 * aN * skin)
+                    if np.any(rests):
+                        j = rr[rests]
+                        left = r[qq[j]] - tau[m][j]
+                        Xs, Ws, _ = slide(Xm[j], Wn[j], acc[qq[j]], n[rests], vs[rests], col.friction,
+                                          col.friction_static, left)
+                        Xs = col.project(Xs, tm[j] + left, snap=True)
+                        g = qq[j]
+                        xe[g], ve[g] = Xs, Ws
+                        changed[g] = True
+                        contact[g] = ci
+                        r[g] = 0.0
+                        keep = np.ones(m.sum(), dtype=bool)
+                        keep[j] = False
+                    else:
+                        keep = np.ones(m.sum(), dtype=bool)
+                else:
+                    keep = np.ones(m.sum(), dtype=bool)
+                g = qq[keep]
+                s[g] += tau[m][keep]
+                r[g] -= tau[m][keep]
+                p[g], w[g] = Xm[keep], Wn[keep]
+                # end of the rest of the step in free flight from the impact
+                rg = r[g][:, None]
+                xe[g] = p[g] + w[g] * rg + 0.5 * acc[g] * rg * rg
+                ve[g] = w[g] + acc[g] * rg + delta[g]
+                changed[g] = True
+                nxt.append(g[r[g] > 0.0])
+            active = np.concatenate(nxt) if nxt else np.zeros(0, np.int64)
+        else:
+            self.counts["unresolved_impacts"] += int(active.size)

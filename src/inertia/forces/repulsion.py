@@ -1,0 +1,106 @@
+"""Repulsion (penalty) forces along a collider's normal: the seed's three laws, with Jacobians."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import SceneError
+from .base import Force
+
+LAWS = ("penalty", "linear", "inverse")
+
+
+class Repulsion(Force):
+    """F = f(y, v_N) n at signed distance y = phi(x) - thickness from a collider, n its outward normal and
+    v_N = (v - v_surface) . n, with extent y0 (the seed's three laws):
+
+    - ``penalty``:  f = -K y            for y < 0 (only inside);
+    - ``linear``:   f = -K (y - y0) - D v_N       for y < y0;
+    - ``inverse``:  f = K (1/y - 1/y0) - D v_N    for 0 < y < y0 (infinite at the surface).
+
+    Potential energies: K y^2 / 2, K (y - y0)^2 / 2 and K (ln(y0 / y) - (y0 - y) / y0). Force objects like
+    any other, so implicit methods take them into their Newton solve (dF/dx uses the Hessian of phi)."""
+
+    type_name = "repulsion"
+    linear_in_v = True
+
+    def __init__(self, collider, law="linear", K=1.0, D=0.0, extent=0.0, group=None):
+        if law not in LAWS:
+            raise SceneError(f"must be one of {', '.join(LAWS)}, got {law!r}", key="law")
+        for key, value in (("K", K), ("D", D), ("extent", extent)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise SceneError(f"must be a number >= 0, got {value!r}", key=key)
+        if law != "penalty" and extent <= 0:
+            raise SceneError(f"the {law} law needs an extent > 0", key="extent")
+        self.collider, self.law = collider, law
+        self.K, self.D, self.y0 = float(K), float(D), float(extent)
+        self.group = group
+
+    def bind(self, system):
+        super().bind(system)
+        self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
+
+    def _law(self, y):
+        """(f, df/dy, active) of the elastic part."""
+        K, y0 = self.K, self.y0
+        if self.law == "penalty":
+            active = y < 0.0
+            return np.where(active, -K * y, 0.0), np.where(active, -K, 0.0), active
+        if self.law == "linear":
+            active = y < y0
+            return np.where(active, -K * (y - y0), 0.0), np.where(active, -K, 0.0), active
+        active = y < y0
+        ys = np.where(active, np.maximum(y, 1e-300), 1.0)
+        return np.where(active, K * (1.0 / ys - 1.0 / y0), 0.0), np.where(active, -K / ys ** 2, 0.0), active
+
+    def _geometry(self, x, v, t):
+        xi = x[self.idx]
+        phi, n = self.collider.distance(xi, t)
+        y = phi - self.collider.thickness
+        vrel = v[self.idx] - self.collider.surface_velocity(xi, t)
+        return xi, y, n, vrel
+
+    def add_forces(self, x, v, t, out):
+        _, y, n, vrel = self._geometry(x, v, t)
+        f, _, active = self._law(y)
+        if self.law != "penalty":
+            f = f - np.where(active, self.D * np.einsum("ij,ij->i", vrel, n), 0.0)
+        np.add.at(out, self.idx, f[:, None] * n)
+
+    def energy(self, x, t):
+        phi, _ = self.collider.distance(x[self.idx], t)
+        y = phi - self.collider.thickness
+        K, y0 = self.K, self.y0
+        if self.law == "penalty":
+            e = np.where(y < 0, 0.5 * K * y * y, 0.0)
+        elif self.law == "linear":
+            e = np.where(y < y0, 0.5 * K * (y - y0) ** 2, 0.0)
+        else:
+            ys = np.maximum(y, 1e-300)
+            e = np.where(y < y0, K * (np.log(y0 / ys) - (y0 - ys) / y0), 0.0)
+        return float(np.sum(e))
+
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        xi, y, n, vrel = self._geometry(x, v, t)
+        f, df, active = self._law(y)
+        H = self.collider.hessian(xi, t)
+        nn = n[:, :, None] * n[:, None, :]
+        D = self.D if self.law != "penalty" else 0.0
+        vn = np.einsum("ij,ij->i", vrel, n)
+        ftot = f - np.where(active, D * vn, 0.0)
+        # d/dx [f(y) n - D (vrel . n) n] = f' n n^T + (f - D v_N) H - D n (H vrel)^T
+        jx = df[:, None, None] * nn + ftot[:, None, None] * H
+        if D and mode == "exact":
+            jx = jx - D * n[:, :, None] * np.einsum("kij,kj->ki", H, vrel)[:, None, :]
+        jx = np.where(active[:, None, None], jx, 0.0)
+        if mode != "exact":
+            jx = 0.5 * (jx + jx.transpose(0, 2, 1))
+        if mode == "definite":  # keep -dF/dx positive semi-definite
+            w, q = np.linalg.eigh(-jx)
+            jx = -np.einsum("kij,kj,klj->kil", q, np.maximum(w, 0.0), q)
+        jv = np.where(active[:, None, None], -D * nn, 0.0) if D else None
+        return self.idx, self.idx, jx, jv
+
+    def describe(self):
+        return {"type": self.type_name, "law": self.law, "K": self.K, "D": self.D, "extent": self.y0}
