@@ -1,11 +1,13 @@
-"""Explicit throughput on the drape cloth of reference/benchmark-scenes.md (obstacles come with the contact
-issue; this is the throughput configuration, which stops before contact).
+"""The drape cloth of reference/benchmark-scenes.md: explicit throughput, and drape-1s time to solution.
 
-    python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3]
+    python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
+    python bench/drape.py --n 32 64 --seconds 1 [--integrator staggered_implicit_explicit] [--dt DT]
 
-Prints one JSON object per measurement; wall_s is the median over --repeat runs of --steps steps, timed
-through the library's own integrator step (forces, integration, divergence check), compilation excluded
-(reported as compile_s: the first step, which loads or builds the compiled kernels)."""
+Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
+timed through the library's own step (forces, integration, the collision stage, divergence check),
+compilation excluded (reported as compile_s: the first step, which loads or builds the compiled kernels).
+--seconds S: the whole simulated time through inertia.Simulation, with pass = the quality check (no NaN, no
+particle deeper than 1e-3 m in the sphere or below y = -1e-3, max y <= 1.01) and max strain <= 0.07."""
 from __future__ import annotations
 
 import argparse
@@ -21,43 +23,108 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import inertia  # noqa: E402
+from inertia.contact import ContactStage  # noqa: E402
 from inertia.stability import stiffness_rates  # noqa: E402
 
 
-def drape_system(n: int, pinned=()) -> inertia.System:
+SPHERE_CENTER, SPHERE_RADIUS = np.array([0.5, 0.3, 0.5]), 0.3
+
+
+def drape_system(n: int, pinned=(), obstacles: bool = True) -> inertia.System:
     """n x n cloth, 1 m x 1 m at y = 1, mass 0.5 kg, K 2000/2000/200 per unit strain, along-spring damping
-    0.5 N s, air drag F = -0.1 m v, gravity."""
+    0.5 N s, air drag F = -0.1 m v, gravity; with obstacles a fixed sphere and the ground (restitution 0,
+    friction 0.3)."""
     s = inertia.System(3)
     inertia.add_grid(s, "cloth", origin=[0.0, 1.0, 0.0], size=[1.0, 1.0], resolution=[n, n], plane="xz",
                      mass=0.5, stiffness={"structural": 2000.0, "shear": 2000.0, "bending": 200.0},
                      damping=0.5, pinned=pinned)
     s.add_force(inertia.Gravity())
     s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    if obstacles:
+        from inertia.colliders import Plane, Sphere
+        s.add_collider(Sphere(SPHERE_CENTER, SPHERE_RADIUS, restitution=0.0, friction=0.3))
+        s.add_collider(Plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], restitution=0.0, friction=0.3))
     return s.finalize()
+
+
+def max_strain(system, x) -> float:
+    return max(float(np.max(np.abs(f.strain(x)))) for f in system.forces if isinstance(f, inertia.Springs))
+
+
+def time_to_solution(n, seconds, integrator, dt):
+    """drape-S: run S simulated seconds; one JSON line."""
+    from inertia.simulation import Simulation
+    from inertia.trajectory import MemoryRecorder
+    system = drape_system(n)
+    omega, _ = stiffness_rates(system)
+    if dt is None:  # the mixed methods' position limit omega h < 2, with a margin
+        dt = 0.9 * 2.0 / omega
+    sim = Simulation(system, integrator, dt, seconds, 1.0 / seconds)
+    warm = Simulation(drape_system(4), integrator, 1e-3, 2e-3, 1000.0)  # compile the kernels first
+    t0 = time.perf_counter()
+    warm.run(MemoryRecorder(warm.system, {}, {}), progress=False)
+    compile_s = time.perf_counter() - t0
+    rec = MemoryRecorder(system, {}, {})
+    t0 = time.perf_counter()
+    error = None
+    try:
+        result = sim.run(rec, progress=False)
+        steps = result.steps
+    except inertia.DivergenceError as exc:
+        error, steps = str(exc).split(".")[0], exc.step
+    wall = time.perf_counter() - t0
+    x = rec.x[-1]
+    finite = bool(np.all(np.isfinite(x)))
+    depth = float(np.min(np.linalg.norm(x - SPHERE_CENTER, axis=1)) - SPHERE_RADIUS) if finite else None
+    strain = max_strain(system, x) if finite else None
+    quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
+        and float(x[:, 1].max()) <= 1.01
+    return {"tool": "inertia", "scene": f"drape-{seconds:g}s", "n": n, "particles": system.n,
+            "integrator": sim.integrator.name, "dt": dt, "steps": steps, "wall_s": round(wall, 3),
+            "compile_s": round(compile_s, 3), "pass": bool(quality and strain <= 0.07),
+            "max_strain": strain, "min_sphere_distance": depth,
+            "min_y": float(x[:, 1].min()) if finite else None, "max_y": float(x[:, 1].max()) if finite else None,
+            **sim.integrator.stats.as_dict(), **sim.contact_stage.counts, "error": error}
+
+
+def _step(integ, stage, system, state, dt):
+    new = integ.step(system, state, dt)
+    return stage.apply(integ, state, new, dt)[0] if stage else new
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, nargs="+", default=[128])
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--integrator", default="symplectic_euler")
+    p.add_argument("--integrator", default=None,
+                   help="default: symplectic_euler for throughput, staggered_implicit_explicit for --seconds")
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--seconds", type=float, default=None, help="time to solution over S simulated seconds")
+    p.add_argument("--dt", type=float, default=None, help="--seconds: step (default 0.9 * 2 / omega_max)")
+    p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     args = p.parse_args(argv)
+    if args.seconds is not None:
+        for n in args.n:
+            print(json.dumps(time_to_solution(n, args.seconds, args.integrator or "staggered_implicit_explicit",
+                                              args.dt)), flush=True)
+        return
+    args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:
-        system = drape_system(n)
+        system = drape_system(n, obstacles=not args.no_obstacles)
+        stage = ContactStage(system)
         springs = sum(f.count for f in system.forces if isinstance(f, inertia.Springs))
         omega, _ = stiffness_rates(system)
         dt = 0.25 * 2.0 / omega
         integ = inertia.make_integrator(args.integrator)
         state = integ.start(system, system.initial_state())
         t0 = time.perf_counter()
-        state = integ.step(system, state, dt)
+        state = _step(integ, stage, system, state, dt)
         compile_s = time.perf_counter() - t0
         walls = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
             for _ in range(args.steps):
-                state = integ.step(system, state, dt)
+                state = _step(integ, stage, system, state, dt)
                 if not math.isfinite(float(np.sum(state.v))):  # the simulation loop's divergence check
                     break
             walls.append(time.perf_counter() - t0)
@@ -67,7 +134,7 @@ def main(argv=None):
                           "steps": args.steps, "dt": dt, "integrator": integ.name, "wall_s": round(wall, 4),
                           "walls": [round(w, 4) for w in walls],
                           "ns_per_spring_step": round(wall / (args.steps * springs) * 1e9, 2),
-                          "compile_s": round(compile_s, 3), "ok": ok}), flush=True)
+                          "compile_s": round(compile_s, 3), "obstacles": bool(stage), "ok": ok}), flush=True)
 
 
 if __name__ == "__main__":

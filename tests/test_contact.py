@@ -396,3 +396,20 @@ def test_bad_collider_tables_name_the_key_and_line(bad, key, text, tmp_path, cap
     assert main(["check", str(scene)]) == 2
     err = capsys.readouterr().err
     assert key in err and text in err and "bad.toml:" in err
+
+
+@pytest.mark.parametrize("integ, dt", [("symplectic_euler", 1e-4), ("staggered_symplectic_euler", 1e-4),
+                                       ("staggered_implicit_explicit", 4e-4), ("central_differencing", 4e-4),
+                                       ("backward_euler", 2e-3), ("implicit_compromise", 2e-3)])
+def test_drape_stays_outside_the_sphere_and_above_the_ground(integ, dt):
+    from inertia.scene import load_scene
+    data = inertia.load_scene("drape").data
+    data["grid"][0]["resolution"] = [8, 8]
+    scene = load_scene(data, {"integrator": integ, "dt": dt, "duration": 0.8, "fps": 10})
+    traj, summary, failure = inertia.simulate(scene)
+    assert failure is None
+    x = traj.x
+    depth = np.linalg.norm(x - np.array([0.5, 0.3, 0.5]), axis=2) - 0.3
+    assert depth.min() >= -1e-3 and x[..., 1].min() >= -1e-3
+    assert summary["contact"]["contacts"] > 0  # it did reach the sphere
+    assert np.abs(depth[-1]).min() < 1e-9  # and lies on it

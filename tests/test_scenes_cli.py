@@ -28,7 +28,10 @@ def test_every_builtin_scene_runs_and_reads_back(name, tmp_path):
     assert (tmp_path / "preview.png").stat().st_size > 10_000
     assert traj.frames == summary["frames"] == frame_count(0.2, traj.settings["fps"])
     assert summary["diverged"] is False and summary["steps"] > 0
-    assert summary["newton_iterations"] == summary["linear_solves"] == summary["linear_iterations"] == 0
+    # the built-in scenes are explicit or mixed: no Newton; a mixed method does one linear solve per step
+    family = inertia.make_integrator(traj.settings["integrator"]).family
+    assert summary["newton_iterations"] == 0
+    assert summary["linear_solves"] == (summary["steps"] if family == "mixed" else 0)
     assert np.all(np.isfinite(traj.x)) and traj.x.shape[1:] == (summary["particles"], traj.scene["dim"])
     # the resolved scene is embedded and can be run again to the same result
     again = inertia.run(traj.scene, duration=0.2)
