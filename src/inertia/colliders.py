@@ -267,6 +267,27 @@ class Collider:
             split[alive] = True
         return out, split
 
+    # ---- broad phase -----------------------------------------------------------------------------------
+    def bounding_radius(self) -> float:
+        """Radius of a ball about ``center`` that holds the shape (inf: unbounded)."""
+        return math.inf
+
+    def near(self, x0, x1, v0, v1, h: float, t: float, skin: float) -> np.ndarray:
+        """A boolean mask of the particles that may touch the collider during the step [t, t + h]: every
+        other particle stays farther than its path's reach (|x1 - x0| + |v1 - v0| h bounds how far the path
+        of constant acceleration gets from x0) plus the surface's motion."""
+        margin = skin + self.thickness + self.motion.max_translation_speed * h
+        if self.motion.omega is not None and not math.isfinite(self.bounding_radius()):
+            return np.ones(len(x0), dtype=bool)
+        c = self.center + self.motion.offset(np.array([t]))[0]
+        out = np.empty(len(x0), dtype=bool)
+        R = self.bounding_radius()
+        if math.isfinite(R):
+            _near_ball(x0, x1, v0, v1, h, c, R + margin, out)
+        else:
+            _near_halfspace(x0, x1, v0, v1, h, c, self.normal, margin, out)
+        return out
+
     # ---- description ---------------------------------------------------------------------------------
     def material(self) -> dict:
         return {"restitution": self.restitution, "friction": self.friction,
@@ -278,6 +299,33 @@ class Collider:
 
     def geometry(self) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+@numba.njit(cache=True)
+def _reach(x0, x1, v0, v1, h, i):
+    dx = dv = 0.0
+    for j in range(x0.shape[1]):
+        dx += (x1[i, j] - x0[i, j]) ** 2
+        dv += (v1[i, j] - v0[i, j]) ** 2
+    return math.sqrt(dx) + math.sqrt(dv) * h
+
+
+@numba.njit(cache=True)
+def _near_ball(x0, x1, v0, v1, h, c, R, out):
+    for i in range(x0.shape[0]):
+        d = 0.0
+        for j in range(x0.shape[1]):
+            d += (x0[i, j] - c[j]) ** 2
+        out[i] = math.sqrt(d) - R <= _reach(x0, x1, v0, v1, h, i)
+
+
+@numba.njit(cache=True)
+def _near_halfspace(x0, x1, v0, v1, h, p, n, margin, out):
+    for i in range(x0.shape[0]):
+        d = 0.0
+        for j in range(x0.shape[1]):
+            d += (x0[i, j] - p[j]) * n[j]
+        out[i] = d - margin <= _reach(x0, x1, v0, v1, h, i)
 
 
 class Plane(Collider):
@@ -357,6 +405,9 @@ class Sphere(Collider):
         eye = np.eye(self.dim)[None]
         return (eye - g[:, :, None] * g[:, None, :]) / np.maximum(r, 1e-300)[:, None, None]
 
+    def bounding_radius(self):
+        return self.radius
+
     def geometry(self):
         return {"center": self.center.tolist(), "radius": self.radius}
 
@@ -412,6 +463,9 @@ class Box(Collider):
             H[out] = (P - gl[out][:, :, None] * gl[out][:, None, :]) / phi[out][:, None, None]
         return np.einsum("ia,kab,jb->kij", self.R0, H, self.R0)
 
+    def bounding_radius(self):
+        return float(np.linalg.norm(self.half))
+
     def geometry(self):
         rot = self.rotation if self.dim == 2 else np.asarray(self.rotation).tolist()
         return {"center": self.center.tolist(), "half_extents": self.half.tolist(), "rotation": rot}
@@ -460,6 +514,9 @@ class Capsule(Collider):
             side = (s > 0) & (s < 1)
             H[side] -= np.outer(e, e)[None]
         return H / r[:, None, None]
+
+    def bounding_radius(self):
+        return self.size
 
     def geometry(self):
         return {"a": self.a.tolist(), "b": self.b.tolist(), "radius": self.radius}
@@ -593,6 +650,9 @@ class Mesh(Collider):
             e[j] = eps * max(1.0, self.size)
             H[:, :, j] = (self._sdf(X + e)[1] - self._sdf(X - e)[1]) / (2 * e[j])
         return 0.5 * (H + H.transpose(0, 2, 1))
+
+    def bounding_radius(self):
+        return self.size
 
     def geometry(self):
         return {"path": self.path, "scale": self.scale.tolist(), "position": self.position.tolist(),

@@ -199,7 +199,12 @@ class ContactStage:
         ``lags`` (l0, l1): the velocities given are those at t - l0 and t + h - l1 (a staggered method's
         half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1)."""
         dim = x0.shape[1]
-        idx = self.free
+        near = np.zeros(len(x0), dtype=bool)
+        for col in self.colliders:
+            near |= col.near(x0, x1, v0, v1, h, t, SKIN * max(1.0, col.size))
+        idx = self.free[near[self.free]]
+        if idx.size == 0:
+            return x1, v1, Events.empty(dim)
         a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
         u = (x1[idx] - x0[idx]) / h - 0.5 * h * a
         # the end velocity's offset from the path velocity there (-h/2 a for a half-step velocity, else ~0)
