@@ -224,3 +224,27 @@ def test_backward_euler_energy_decays_trapezoidal_keeps_it():
     for name, check in (("backward_euler", lambda e: e < 0.5 * e0), ("trapezoidal", lambda e: abs(e - e0) < 1e-9 * e0)):
         _, state = _run(system, name, 0.05, 200)
         assert check(sum(system.energy(state)))
+
+
+@pytest.mark.parametrize("mode", ["exact", "symmetric", "definite", "velocity"])
+def test_compiled_spring_assembly_equals_the_block_definition(mode):
+    """Springs.scatter_jacobian (one compiled pass) adds exactly what jacobian_blocks defines."""
+    from inertia.forces.base import Force
+    rng = np.random.default_rng(5)
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", origin=[0, 0, 0], size=[1, 1], resolution=[5, 5], plane="xz",
+                     stiffness={"structural": 50.0, "shear": 20.0, "bending": 5.0}, damping=0.3)
+    s.add_force(inertia.Springs([[0, 24], [3, 7]], K=[10.0, 4.0], rest_length=[0.0, 0.2], damping=0.1,
+                                damping_model="simple"))
+    s.finalize()
+    x = s.x0 + rng.normal(scale=0.05, size=s.x0.shape)  # stretched and compressed springs
+    v = rng.normal(size=x.shape)
+    for f in s.forces:
+        rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
+        pos = np.arange(len(rows))
+        pos[::7] = -1  # some blocks left out, as for pinned particles
+        a = np.zeros((len(rows), 3, 3))
+        b = np.zeros((len(rows), 3, 3))
+        f.scatter_jacobian(a, pos, x, v, 0.0, 0.3, -0.7, mode)
+        Force.scatter_jacobian(f, b, pos, x, v, 0.0, 0.3, -0.7, mode)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

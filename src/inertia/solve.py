@@ -67,18 +67,6 @@ class SolveSettings:
                              key="run.jacobian")
 
 
-@njit(cache=True)
-def _scatter(data, pos, blocks, weight):
-    """data[pos[k]] += weight * blocks[k] for pos[k] >= 0 (serial: a fixed summation order)."""
-    dim = blocks.shape[1]
-    for k in range(pos.shape[0]):
-        p = pos[k]
-        if p >= 0:
-            for a in range(dim):
-                for b in range(dim):
-                    data[p, a, b] += weight * blocks[k, a, b]
-
-
 class Assembler:
     """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
     pattern (the union of every force's block positions and the diagonal) is computed once."""
@@ -119,11 +107,7 @@ class Assembler:
         data = np.zeros((self.nnzb, self.dim, self.dim))
         data[self.diag_pos] += self.mass_blocks
         for f, pos in zip(self.system.forces, self.pos):
-            _, _, bx, bv = f.jacobian_blocks(x, v, t, mode)
-            if bv is not None:
-                _scatter(data, pos, np.ascontiguousarray(bv), -c)
-            if bx is not None and alpha != 0.0:
-                _scatter(data, pos, np.ascontiguousarray(bx), -c * alpha)
+            f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
         return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)
 
 
@@ -147,23 +131,25 @@ class ImplicitSolver:
         self.mode = mode
         self._free = self.assembler.free
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
+        self._affine_cg = True  # the linear-in-v path tries Jacobi CG first (see solve)
         self.for_output = False  # solves made only to report a state (not to advance it) are counted apart
         self.output_solves = 0
 
     # ---- linear algebra ---------------------------------------------------------------------------------
-    def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
+    def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
         """J u = b; iterative solves stop at the relative residual ``rtol`` (inexact Newton passes a loose
         one while far from the solution). Counted as linear_solves, or output_solves while ``for_output``."""
+        method = method or self.method
         if self.for_output:
             self.output_solves += 1
         else:
             self.stats.linear_solves += 1
-        if self.method in ("lu", "pardiso"):
+        if method in ("lu", "pardiso"):
             return self._factored_solve(J, b, rtol)
-        if self.method == "cholesky":
+        if method == "cholesky":
             return _cholesky_solve(J, b)
         A = J.tocsr()
-        M = self._preconditioner(J, A)
+        M = self._preconditioner(J, A, method)
         iterations = 0
 
         def count(_):
@@ -174,7 +160,7 @@ class ImplicitSolver:
                           M=M, callback=count)
         self.stats.linear_iterations += iterations
         if info != 0:
-            raise SolverError(f"conjugate gradients ({self.method}) did not converge in {iterations} "
+            raise SolverError(f"conjugate gradients ({method}) did not converge in {iterations} "
                               f"iterations; try linear_solver = \"lu\" or a smaller dt")
         return u
 
@@ -213,11 +199,11 @@ class ImplicitSolver:
             self._factor = lu.solve
         return self._factor(b)
 
-    def _preconditioner(self, J, A):
-        if self.method in ("cg", "cg_jacobi"):
+    def _preconditioner(self, J, A, method):
+        if method in ("cg", "cg_jacobi"):
             d = A.diagonal()
             return spla.LinearOperator(A.shape, matvec=lambda r: r / d)
-        if self.method == "cg_block_jacobi":
+        if method == "cg_block_jacobi":
             dim = self.system.dim
             blocks = J.data[self.assembler.diag_pos]
             inv = np.linalg.inv(blocks)
@@ -263,7 +249,16 @@ class ImplicitSolver:
             # tight near it; the affine fast path solves to round-off
             rtol = 1e-12 if affine else min(1e-2, max(1e-10, 0.1 * norms[-1] / scale))
             try:
-                du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
+                if affine and s.linear_solver == "auto" and self._affine_cg:
+                    # M - c dF/dv of the damping laws is symmetric positive definite and well conditioned
+                    # (c |C| / m is some tens at most): Jacobi CG beats a factorisation; LU if it fails
+                    try:
+                        du[self._free] = self._linear_solve(J, -R.ravel(), rtol, "cg_jacobi").reshape(-1, dim)
+                    except SolverError:
+                        self._affine_cg = False  # the failed attempt stays counted: it was made
+                        du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
+                else:
+                    du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
             except NotPositiveDefinite:
                 # compressed springs made J indefinite: the definiteness fix, for this iteration
                 self.stats.definite_fallbacks += 1

@@ -190,3 +190,81 @@ def symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
 
 def drag_add(v, idx, coeff, wind, out):
     (_drag_parallel if idx.shape[0] >= PARALLEL_MIN_PARTICLES else _drag_serial)(v, idx, coeff, wind, out)
+
+
+@njit(cache=True)
+def scatter_blocks(data, pos, blocks, weight):
+    """data[pos[k]] += weight * blocks[k] for pos[k] >= 0 (serial: a fixed summation order)."""
+    dim = blocks.shape[1]
+    for k in range(pos.shape[0]):
+        p = pos[k]
+        if p >= 0:
+            for a in range(dim):
+                for b in range(dim):
+                    data[p, a, b] += weight * blocks[k, a, b]
+
+
+@njit(cache=True)
+def spring_jacobian_scatter(data, pos, x, v, pairs, K, L, D, simple, mode, cx, cv):
+    """The blocks of springs.spring_jacobian_blocks, computed and added in one pass: for spring s with
+    blocks Bx = dF_i/dd, Bv = dF_i/ddv, adds cx Bx + cv Bv at the pair_structure positions pos[s] (i,i),
+    pos[m+s] (i,j) with the opposite sign, pos[2m+s] (j,j), pos[3m+s] (j,i) with the opposite sign.
+    mode: 0 exact, 1 symmetric, 2 definite, 3 velocity (Bx left out)."""
+    m = pairs.shape[0]
+    dim = x.shape[1]
+    B = np.zeros((dim, dim))
+    u = np.zeros(dim)
+    pdv = np.zeros(dim)
+    for s in range(m):
+        i, j = pairs[s, 0], pairs[s, 1]
+        l2 = 0.0
+        for a in range(dim):
+            u[a] = x[i, a] - x[j, a]
+            l2 += u[a] * u[a]
+        l = np.sqrt(l2)
+        if l > 0:
+            for a in range(dim):
+                u[a] /= l
+        Ls = L[s] if L[s] > 0 else 1.0
+        B[:, :] = 0.0
+        if mode != 3 and cx != 0.0:
+            if L[s] > 0:
+                k = K[s] / L[s]
+                ratio = L[s] / l if l > 0 else 0.0
+            else:
+                k = K[s]
+                ratio = 0.0
+            lateral = 1.0 - ratio
+            if mode == 2 and lateral < 0.0:
+                lateral = 0.0
+            for a in range(dim):
+                for b in range(dim):
+                    B[a, b] = -cx * k * ratio * u[a] * u[b]
+                B[a, a] -= cx * k * lateral
+            if mode == 0 and D[s] != 0.0 and not simple and l > 0:
+                c = D[s] / Ls
+                udv = 0.0
+                for a in range(dim):
+                    udv += u[a] * (v[i, a] - v[j, a])
+                for a in range(dim):
+                    pdv[a] = (v[i, a] - v[j, a]) - udv * u[a]
+                for a in range(dim):
+                    for b in range(dim):
+                        P = (1.0 if a == b else 0.0) - u[a] * u[b]
+                        B[a, b] -= cx * (c / l) * (u[a] * pdv[b] + udv * P)
+        if D[s] != 0.0 and cv != 0.0:
+            if simple:
+                for a in range(dim):
+                    B[a, a] -= cv * D[s]
+            elif l > 0:
+                c = D[s] / Ls
+                for a in range(dim):
+                    for b in range(dim):
+                        B[a, b] -= cv * c * u[a] * u[b]
+        for q in range(4):
+            p = pos[q * m + s]
+            if p >= 0:
+                sign = 1.0 if q % 2 == 0 else -1.0
+                for a in range(dim):
+                    for b in range(dim):
+                        data[p, a, b] += sign * B[a, b]

@@ -7,6 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SceneError
+from ._kernels import scatter_blocks
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..system import System
@@ -44,8 +45,19 @@ class Force:
 
         ``mode`` = "exact"; "symmetric" (the non-symmetric part, the position derivative of damping, left
         out, so Cholesky and CG apply); "definite" (symmetric, and -dF/dx positive semi-definite: the
-        definiteness fix, e.g. a compressed spring drops the negative part of its block)."""
+        definiteness fix, e.g. a compressed spring drops the negative part of its block); "velocity" (only
+        dF/dv is used: dF/dx may be None, so a force can skip computing it)."""
         raise NotImplementedError(f"{type(self).__name__} gives no analytic Jacobian")
+
+    def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
+        """Add cx dF/dx + cv dF/dv into BSR block data at the positions ``pos`` of the blocks of
+        :meth:`jacobian_blocks` (-1: left out). Forces may override it with a compiled loop; this one is
+        the definition."""
+        _, _, bx, bv = self.jacobian_blocks(x, v, t, mode if cx != 0.0 else "velocity")
+        if bv is not None and cv != 0.0:
+            scatter_blocks(data, pos, np.ascontiguousarray(bv, dtype=float), cv)
+        if bx is not None and cx != 0.0:
+            scatter_blocks(data, pos, np.ascontiguousarray(bx, dtype=float), cx)
 
     def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
         """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero."""

@@ -33,10 +33,20 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
     along damping c = D/L: dF/dd = -(c/l) [u (P dv)^T + (u . dv) P], P = I - u u^T; dF/ddv = -c u u^T.
     simple damping: dF/ddv = -D I.
     mode "symmetric" drops the damping's dF/dd (the non-symmetric part); "definite" also clamps 1 - L/l at 0
-    (a compressed spring keeps only its axial stiffness), so -dF/dd is positive semi-definite.
+    (a compressed spring keeps only its axial stiffness), so -dF/dd is positive semi-definite; "velocity"
+    gives dF/ddv only (dF/dd None).
     """
     m, dim = d.shape
     eye = np.eye(dim)[None]
+    if mode == "velocity":  # only dF/d(dv) is wanted
+        if not np.any(D != 0):
+            return None, None
+        if simple:
+            return None, -D[:, None, None] * np.broadcast_to(eye, (m, dim, dim))
+        l = np.linalg.norm(d, axis=1)
+        u = d / np.where(l > 0, l, 1.0)[:, None]
+        c = np.where(l > 0, D / np.where(L > 0, L, 1.0), 0.0)
+        return None, -c[:, None, None] * (u[:, :, None] * u[:, None, :])
     l = np.linalg.norm(d, axis=1)
     safe_l = np.where(l > 0, l, 1.0)
     u = d / safe_l[:, None]
@@ -61,6 +71,9 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
                                                          + udv[:, None, None] * proj)
             jv = -c[:, None, None] * uu
     return jx, jv
+
+
+SCATTER_MODES = {"exact": 0, "symmetric": 1, "definite": 2, "velocity": 3}
 
 
 def critical_damping(K: float, L: float, m1: float, m2: float = math.inf) -> float:
@@ -138,6 +151,11 @@ class Springs(_SpringLaw):
 
     type_name = "springs"
 
+    def scatter_jacobian(self, data, pos, x, v, t, cx, cv, mode="exact"):
+        """The blocks of jacobian_blocks, computed and added in one compiled pass."""
+        _kernels.spring_jacobian_scatter(data, pos, x, v, self._jac_pairs, self.K, self.L, self.D, self.simple,
+                                         SCATTER_MODES[mode], cx, cv)
+
     def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along", kind=None):
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         if np.any(pairs[:, 0] == pairs[:, 1]):
@@ -173,6 +191,8 @@ class Springs(_SpringLaw):
         self._pairs = np.ascontiguousarray(np.column_stack([pi, pj]), dtype=np.int32)
         self._law = np.ascontiguousarray(self._law[perm])
         self._f = np.zeros((m, system.dim))
+        self._jac_pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        self.K, self.L, self.D = (np.ascontiguousarray(a, dtype=float) for a in (self.K, self.L, self.D))
 
     def add_forces(self, x, v, t, out):
         _kernels.spring_forces(x, v, self._pairs, self._law, self.simple, self._f, self._offsets,
@@ -186,7 +206,7 @@ class Springs(_SpringLaw):
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple, mode)
         rows, cols = pair_structure(i, j)
-        return rows, cols, pair_blocks(jx), pair_blocks(jv if np.any(self.D) else None)
+        return rows, cols, pair_blocks(jx), pair_blocks(jv if jv is not None and np.any(self.D) else None)
 
     def strain(self, x) -> np.ndarray:
         """|x_i - x_j|/L - 1 per spring with L > 0."""
