@@ -34,11 +34,63 @@ def cmd_run(args) -> int:
         print(f"inertia: {failure}", file=sys.stderr)
         print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)
         return EXIT_DIVERGED
+    if not args.no_movie:
+        from .render import render
+        render(traj, out / "movie.mp4", progress=None if not args.quiet else False)
     if not args.quiet:
         print(f"{scene.name}: {summary['particles']} particles, {summary['steps']} steps of {summary['integrator']} "
               f"(dt {summary['dt']:g} s) in {summary['wall_s']:.2f} s; {summary['frames']} frames")
-        files = ["trajectory.h5", "summary.json"] + ([] if args.no_preview else ["preview.png"])
+        files = ["trajectory.h5", "summary.json"] + ([] if args.no_preview else ["preview.png"]) \
+            + ([] if args.no_movie else ["movie.mp4"])
         print("wrote " + ", ".join(str(out / f) for f in files))
+    return EXIT_OK
+
+
+def _size(text: str):
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise SceneError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+    return w, h
+
+
+def _read(path):
+    from .trajectory import Trajectory
+    return Trajectory.read(path)
+
+
+def cmd_render(args) -> int:
+    from .render import render
+    traj = _read(args.trajectory)
+    out = Path(args.output) if args.output else Path(args.trajectory).with_name("movie.mp4")
+    n = render(traj, out, fps=args.fps, size=_size(args.size), progress=None)
+    print(f"wrote {out} ({n} frames)")
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from .render import plot
+    traj = _read(args.trajectory)
+    out = Path(args.output) if args.output else Path(args.trajectory).with_name(f"{args.what}.png")
+    plot(traj, out, args.what, args.particles)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def cmd_view(args) -> int:
+    from .viewer import write_view
+    traj = _read(args.trajectory)
+    out = Path(args.output) if args.output else Path(args.trajectory).with_name("view.html")
+    write_view(traj, out)
+    print(f"wrote {out} (open it in a browser; no network needed)")
+    return EXIT_OK
+
+
+def cmd_export(args) -> int:
+    from .export import export
+    traj = _read(args.trajectory)
+    written = export(traj, args.output, args.format)
+    print(f"wrote {written}")
     return EXIT_OK
 
 
@@ -160,9 +212,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, help="override [run] duration (s)")
     r.add_argument("--fps", type=float, help="override [run] fps")
     r.add_argument("--no-preview", action="store_true", help="skip preview.png")
+    r.add_argument("--no-movie", action="store_true", help="skip movie.mp4")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
     r.set_defaults(func=cmd_run)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    rd = sub.add_parser("render", help="draw every frame of a trajectory into an MP4 (H.264) or a GIF")
+    rd.add_argument("trajectory", help="a trajectory.h5")
+    rd.add_argument("-o", "--output", help="movie.mp4 or movie.gif (default: movie.mp4 beside the trajectory)")
+    rd.add_argument("--fps", type=float, help="frame rate (default: the run's)")
+    rd.add_argument("--size", default="960x720", help="WIDTHxHEIGHT in pixels (default 960x720)")
+    rd.set_defaults(func=cmd_render)
+    pl = sub.add_parser("plot", help="plot energy, particle paths or contact counts of a trajectory")
+    pl.add_argument("trajectory")
+    pl.add_argument("--what", default="energy", choices=["energy", "paths", "contacts"])
+    pl.add_argument("--particles", type=int, nargs="+", help="paths: particle indices (default: 8 spread)")
+    pl.add_argument("-o", "--output", help="image file (default WHAT.png beside the trajectory)")
+    pl.set_defaults(func=cmd_plot)
+    vw = sub.add_parser("view", help="write a self-contained HTML viewer of a trajectory")
+    vw.add_argument("trajectory")
+    vw.add_argument("-o", "--output", help="HTML file (default view.html beside the trajectory)")
+    vw.set_defaults(func=cmd_view)
+    ex = sub.add_parser("export", help="export a trajectory to USD, VTK (ParaView), PLY frames or CSV")
+    ex.add_argument("trajectory")
+    ex.add_argument("--format", required=True, choices=["usd", "vtk", "ply", "csv"])
+    ex.add_argument("-o", "--output", required=True,
+                    help="a .usd/.usda/.usdc or .csv file; a folder for vtk (series.pvd + .vtu) and ply")
+    ex.set_defaults(func=cmd_export)
     i = sub.add_parser("integrators", help="list the integrators with their test-equation properties")
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=cmd_integrators)

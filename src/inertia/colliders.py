@@ -135,6 +135,27 @@ class Motion:
         R = _rotations(self.dim, self.omega, t)
         return np.einsum("kji,kj->ki", R, y) + self.center, R
 
+    def to_world(self, X: np.ndarray, t: float) -> np.ndarray:
+        """Rest-frame points X at time t: c + d(t) + R(t) (X - c)."""
+        if self.static:
+            return X
+        d = self.offset(np.array([t]))[0]
+        if self.omega is None:
+            return X + d
+        R = _rotations(self.dim, self.omega, np.array([t]))[0]
+        return self.center + d + (X - self.center) @ R.T
+
+    def describe(self) -> dict:
+        """The scene keys of the motion (none for a fixed collider)."""
+        out = {}
+        if self.velocity is not None:
+            out["velocity"] = self.velocity.tolist()
+        if self.path is not None:
+            out["keyframes"] = self.path.to_rows()
+        if self.omega is not None:
+            out["angular_velocity"] = float(self.omega) if self.dim == 2 else np.asarray(self.omega).tolist()
+        return out
+
     def surface_velocity(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Velocity of the collider's material point at world position x: d'(t) + omega x (x - c - d(t))."""
         if self.static:
@@ -295,7 +316,11 @@ class Collider:
                 "detection": self.detection}
 
     def describe(self) -> dict:
-        return {"type": self.type_name, **self.geometry(), **self.material()}
+        """Scene keys that rebuild this collider (:func:`build_collider`), as recorded in trajectory.h5."""
+        out = {"type": self.type_name, **self.geometry(), **self.material(), **self.motion.describe()}
+        if self.name is not None:
+            out["name"] = self.name
+        return out
 
     def geometry(self) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -656,7 +681,7 @@ class Mesh(Collider):
 
     def geometry(self):
         return {"path": self.path, "scale": self.scale.tolist(), "position": self.position.tolist(),
-                "rotation": self.rotation.tolist(), "triangles": int(len(self.faces))}
+                "rotation": self.rotation.tolist()}
 
 
 COLLIDER_TYPES = {cls.type_name: cls for cls in (Plane, Sphere, Box, Capsule, Mesh)}

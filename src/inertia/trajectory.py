@@ -60,6 +60,16 @@ class Trajectory:
         a, b = self.contacts["frame_start"][k], self.contacts["frame_start"][k + 1]
         return {key: val[a:b] for key, val in self.contacts.items() if key != "frame_start"}
 
+    def _repr_html_(self) -> str:
+        """Jupyter shows a trajectory as the browser viewer (self-contained, decimated when large)."""
+        from .viewer import html
+        return html(self, budget=1_000_000, full_html=False)
+
+    def animate(self, size=(640, 480)):
+        """A matplotlib FuncAnimation of the run (in Jupyter: ``HTML(traj.animate().to_jshtml())``)."""
+        from .render import animate
+        return animate(self, size)
+
     @property
     def frames(self) -> int:
         return len(self.t)

@@ -1,0 +1,182 @@
+"""Exports that renderers and analysis tools read: USD (usd-core), VTK series (.pvd + .vtu, meshio), PLY
+sequences (meshio), CSV.
+
+    export(traj, "run.usda", "usd")      # points with time samples, springs as curves, cloth as a mesh
+    export(traj, "vtk/", "vtk")          # series.pvd + frame_00000.vtu ... (ParaView)
+    export(traj, "ply/", "ply")          # frame_00000.ply ... (Blender / Houdini sequence import)
+    export(traj, "run.csv", "csv")       # frame, t, particle, x, y, z, vx, vy, vz
+
+A file export is written beside its target and renamed at the end; a folder export writes into a fresh
+temporary folder that replaces nothing the user had until it is complete."""
+from __future__ import annotations
+
+import csv
+import re
+import shutil
+import tempfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .drawing import Look
+from .errors import InertiaError
+from .trajectory import Trajectory
+
+FORMATS = ("usd", "vtk", "ply", "csv")
+
+
+def _points3(x: np.ndarray) -> np.ndarray:
+    """(N, 3) points: 2-D runs get z = 0."""
+    return x if x.shape[1] == 3 else np.column_stack([x, np.zeros(len(x))])
+
+
+def _cells(look: Look, n: int):
+    cells = []
+    if len(look.quads):
+        cells.append(("quad", look.quads))
+    if len(look.segments):
+        cells.append(("line", look.segments))
+    cells.append(("vertex", np.arange(n)[:, None]))
+    return cells
+
+
+def _folder(target: Path):
+    """A temporary folder next to target; renamed onto it by _publish."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+
+
+def _publish(tmp: Path, target: Path):
+    """Move the finished export onto target. An existing target is replaced only when it holds nothing but
+    an earlier export (frame_NNNNN.vtu / .ply, series.pvd): other files are never deleted."""
+    if target.exists():
+        if not target.is_dir() or not all(re.fullmatch(r"frame_\d+\.(vtu|ply)|series\.pvd", p.name)
+                                          for p in target.iterdir()):
+            shutil.rmtree(tmp)
+            raise InertiaError(f"{target}: exists and holds other files; export into a new or empty folder")
+        shutil.rmtree(target)
+    tmp.rename(target)
+
+
+def export_vtk(traj: Trajectory, folder: Path) -> Path:
+    import meshio
+    look = Look(traj)
+    tmp = _folder(folder)
+    try:
+        entries = []
+        cells = _cells(look, traj.x.shape[1])
+        for k in range(traj.frames):
+            name = f"frame_{k:05d}.vtu"
+            mesh = meshio.Mesh(_points3(traj.x[k]), cells,
+                               point_data={"velocity": _points3(traj.v[k]), "mass": traj.mass})
+            meshio.write(tmp / name, mesh, file_format="vtu", binary=True)
+            entries.append(f'    <DataSet timestep="{float(traj.t[k])!r}" part="0" file={quoteattr(name)}/>')
+        (tmp / "series.pvd").write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                                        "  <Collection>\n" + "\n".join(entries) + "\n  </Collection>\n"
+                                        "</VTKFile>\n")
+    except Exception:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _publish(tmp, folder)
+    return folder / "series.pvd"
+
+
+def export_ply(traj: Trajectory, folder: Path) -> Path:
+    import meshio
+    look = Look(traj)
+    tmp = _folder(folder)
+    try:
+        cells = [("quad", look.quads.astype(np.int32))] if len(look.quads) else []
+        for k in range(traj.frames):
+            mesh = meshio.Mesh(_points3(traj.x[k]), cells)
+            meshio.write(tmp / f"frame_{k:05d}.ply", mesh, file_format="ply", binary=True)
+    except Exception:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _publish(tmp, folder)
+    return folder
+
+
+def export_csv(traj: Trajectory, path: Path) -> Path:
+    dim = traj.dim
+    axes = "xyz"[:dim]
+    tmp = path.with_name(path.name + ".part")
+    n = traj.x.shape[1]
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "t", "particle", *axes, *(f"v{a}" for a in axes)])
+        for k in range(traj.frames):
+            block = np.column_stack([np.full(n, k), np.full(n, traj.t[k]), np.arange(n), traj.x[k], traj.v[k]])
+            for row in block:
+                w.writerow([int(row[0]), repr(float(row[1])), int(row[2]), *(repr(float(c)) for c in row[3:])])
+    tmp.replace(path)
+    return path
+
+
+def export_usd(traj: Trajectory, path: Path) -> Path:
+    """/Run/particles (UsdGeom.Points; positions and velocities time-sampled, widths by mass), /Run/springs
+    (BasisCurves, linear, two points each), /Run/cloth (Mesh of the grid quads); one time code per frame at
+    the trajectory's frame rate, time code k = frame k. Positions are also kept in double precision in the
+    primvar ``inertia:positions`` (point3d[])."""
+    try:
+        from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401
+    except ImportError:
+        raise InertiaError("USD export needs usd-core: pip install 'inertia[usd]'") from None
+    look = Look(traj)
+    fps = float(traj.settings.get("fps") or (1.0 / np.median(np.diff(traj.t)) if traj.frames > 1 else 24.0))
+    tmp = path.with_name(path.stem + ".part" + path.suffix)
+    stage = Usd.Stage.CreateNew(str(tmp))
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(traj.frames - 1)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    root = UsdGeom.Xform.Define(stage, "/Run")
+    stage.SetDefaultPrim(root.GetPrim())
+    root.GetPrim().SetCustomDataByKey("inertia:scene", traj.scene.get("name", ""))
+    pts = UsdGeom.Points.Define(stage, "/Run/particles")
+    widths = 0.01 * look.span * np.sqrt(traj.mass / traj.mass.max())
+    pts.CreateWidthsAttr(Vt.FloatArray.FromNumpy(widths.astype(np.float32)))
+    pos64 = pts.GetPrim().CreateAttribute("primvars:inertia:positions", Sdf.ValueTypeNames.Point3dArray)
+    springs = cloth = None
+    if len(look.segments):
+        springs = UsdGeom.BasisCurves.Define(stage, "/Run/springs")
+        springs.CreateTypeAttr(UsdGeom.Tokens.linear)
+        springs.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(look.segments), 2, np.int32)))
+        springs.CreateWidthsAttr(Vt.FloatArray([0.002 * look.span]))
+    if len(look.quads):
+        cloth = UsdGeom.Mesh.Define(stage, "/Run/cloth")
+        cloth.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(look.quads), 4, np.int32)))
+        cloth.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(look.quads.ravel().astype(np.int32)))
+        cloth.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    for k in range(traj.frames):
+        P = _points3(traj.x[k])
+        V = _points3(traj.v[k])
+        pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P.astype(np.float32)), k)
+        pts.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(V.astype(np.float32)), k)
+        pos64.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(P)), k)
+        if springs is not None:
+            springs.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P[look.segments].reshape(-1, 3)
+                                                                .astype(np.float32)), k)
+        if cloth is not None:
+            cloth.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P.astype(np.float32)), k)
+    stage.GetRootLayer().Save()
+    del stage
+    tmp.replace(path)
+    return path
+
+
+def export(traj: Trajectory, path, fmt: str) -> Path:
+    """Export a trajectory: ``fmt`` one of usd (path .usd/.usda/.usdc), vtk and ply (path a folder), csv."""
+    path = Path(path)
+    if fmt not in FORMATS:
+        raise InertiaError(f"unknown export format {fmt!r}; formats: {', '.join(FORMATS)}")
+    if fmt == "usd":
+        if path.suffix not in (".usd", ".usda", ".usdc"):
+            raise InertiaError(f"{path}: a USD export needs a .usd, .usda or .usdc file name")
+        return export_usd(traj, path)
+    if fmt == "csv":
+        return export_csv(traj, path)
+    return export_vtk(traj, path) if fmt == "vtk" else export_ply(traj, path)
