@@ -259,3 +259,17 @@ def test_grid_chain_cloud_generators_from_scene():
     assert np.all(np.linalg.norm(cloud - 5.0, axis=1) <= 0.5)
     corner = s.x0[s.group("c")[-1]]
     np.testing.assert_allclose(corner, [1.0, 1.0, 2.0])
+
+
+def test_a_failed_implicit_solve_ends_the_run_as_a_divergence(tmp_path, capsys):
+    """Newton giving up is reported like a blow-up (exit 3, frames so far kept), not as bad input."""
+    scene = tmp_path / "stiff.toml"
+    text = (inertia.scene.builtin_scenes()["rope"].read_text()
+            .replace('[run]', '[run]\nnewton_max_iterations = 1\nnewton_rtol = 1e-14'))
+    scene.write_text(text)
+    rc = main(["run", str(scene), "-o", str(tmp_path / "out"), "--integrator", "backward_euler", "--dt", "0.01",
+               "-q", "--no-movie", "--no-preview"])
+    assert rc == 3
+    assert "implicit solve failed" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["diverged"] is True

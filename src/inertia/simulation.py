@@ -11,6 +11,7 @@ import numpy as np
 from .contact import CONTACT, ContactStage, Events
 from .errors import DivergenceError, SceneError
 from .integrators import Integrator, make_integrator
+from .solve import SolverError
 from .stability import explain_limits
 from .system import State, System
 
@@ -126,7 +127,11 @@ class Simulation:
                     last = remaining <= dt * (1.0 + 1e-9)
                     h = remaining if last else dt
                     before = state
-                    state = integ.step(system, state, h)
+                    try:
+                        state = integ.step(system, state, h)
+                    except SolverError as exc:  # Newton or CG gave up: the run cannot go on from here
+                        message = f"the implicit solve failed: {exc}"
+                        break
                     if stage:
                         state, events = stage.apply(integ, before, state, h)
                         impacts.append(events.without(CONTACT))
