@@ -34,7 +34,7 @@ BEST = {"backward_euler": 1 / 60, "implicit_compromise": 1 / 240, "trapezoidal":
 
 def hang(n, integrator, dt, linear_solver="auto"):
     n_pin = [[0, 0], [n - 1, 0]]
-    system = drape_system(n, pinned=n_pin)
+    system = drape_system(n, pinned=n_pin, obstacles=False)
     springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
     omega, rate = eigen_rates(system)
     integ = inertia.make_integrator(integrator)
