@@ -111,6 +111,74 @@ class Assembler:
         return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)
 
 
+@njit(cache=True)
+def _bsr_matvec(indptr, indices, data, x, y):
+    """y = A x for a BSR matrix of 3x3 (or 2x2) blocks, unrolled over the block."""
+    if data.shape[1] == 3:
+        for i in range(indptr.shape[0] - 1):
+            y0 = y1 = y2 = 0.0
+            for k in range(indptr[i], indptr[i + 1]):
+                j = 3 * indices[k]
+                x0, x1, x2 = x[j], x[j + 1], x[j + 2]
+                y0 += data[k, 0, 0] * x0 + data[k, 0, 1] * x1 + data[k, 0, 2] * x2
+                y1 += data[k, 1, 0] * x0 + data[k, 1, 1] * x1 + data[k, 1, 2] * x2
+                y2 += data[k, 2, 0] * x0 + data[k, 2, 1] * x1 + data[k, 2, 2] * x2
+            y[3 * i], y[3 * i + 1], y[3 * i + 2] = y0, y1, y2
+    else:
+        for i in range(indptr.shape[0] - 1):
+            y0 = y1 = 0.0
+            for k in range(indptr[i], indptr[i + 1]):
+                j = 2 * indices[k]
+                x0, x1 = x[j], x[j + 1]
+                y0 += data[k, 0, 0] * x0 + data[k, 0, 1] * x1
+                y1 += data[k, 1, 0] * x0 + data[k, 1, 1] * x1
+            y[2 * i], y[2 * i + 1] = y0, y1
+
+
+@njit(cache=True)
+def _jacobi_cg(indptr, indices, data, b, rtol, maxiter):
+    """Conjugate gradients on the BSR matrix (indptr, indices, data) with the Jacobi (diagonal)
+    preconditioner, from x = 0, until |r| <= rtol |b|. Returns (x, iterations, converged)."""
+    n = b.shape[0]
+    dim = data.shape[1]
+    dinv = np.ones(n)
+    for i in range(indptr.shape[0] - 1):
+        for k in range(indptr[i], indptr[i + 1]):
+            if indices[k] == i:
+                for a in range(dim):
+                    dinv[i * dim + a] = 1.0 / data[k, a, a]
+    x = np.zeros(n)
+    r = b.copy()
+    z = r * dinv
+    p = z.copy()
+    q = np.empty(n)
+    rz = r @ z
+    target = rtol * np.sqrt(b @ b)
+    if np.sqrt(r @ r) <= target:
+        return x, 0, True
+    for it in range(1, maxiter + 1):
+        _bsr_matvec(indptr, indices, data, p, q)
+        pq = p @ q
+        if pq <= 0.0:  # not positive definite
+            return x, it, False
+        alpha = rz / pq
+        rr = 0.0
+        rz_new = 0.0
+        for m in range(n):
+            x[m] += alpha * p[m]
+            r[m] -= alpha * q[m]
+            z[m] = r[m] * dinv[m]
+            rr += r[m] * r[m]
+            rz_new += r[m] * z[m]
+        if np.sqrt(rr) <= target:
+            return x, it, True
+        beta = rz_new / rz
+        for m in range(n):
+            p[m] = z[m] + beta * p[m]
+        rz = rz_new
+    return x, maxiter, False
+
+
 class ImplicitSolver:
     """Newton on R(u) = 0 with the linear solver chosen by size (or by ``linear_solver``)."""
 
@@ -148,6 +216,14 @@ class ImplicitSolver:
             return self._factored_solve(J, b, rtol)
         if method == "cholesky":
             return _cholesky_solve(J, b)
+        if method == "cg_jacobi":  # compiled: the whole iteration in one call
+            u, iterations, ok = _jacobi_cg(J.indptr, J.indices, J.data, b, max(rtol, self.settings.cg_rtol),
+                                           self.settings.cg_max_iterations)
+            self.stats.linear_iterations += iterations
+            if not ok:
+                raise SolverError(f"conjugate gradients ({method}) did not converge in {iterations} "
+                                  f"iterations; try linear_solver = \"lu\" or a smaller dt")
+            return u
         A = J.tocsr()
         M = self._preconditioner(J, A, method)
         iterations = 0
@@ -246,8 +322,10 @@ class ImplicitSolver:
             J = self.assembler.jacobian(x, u, t, c, alpha, self.mode)
             du = np.zeros_like(u)
             # inexact Newton (Eisenstat-Walker-like forcing): a loose linear tolerance far from the solution,
-            # tight near it; the affine fast path solves to round-off
-            rtol = 1e-12 if affine else min(1e-2, max(1e-10, 0.1 * norms[-1] / scale))
+            # tight near it; the affine fast path solves exactly to Newton's own acceptance test
+            target = s.newton_rtol * scale + floor
+            rtol = min(0.5, max(1e-14, 0.5 * target / norms[-1])) if affine else \
+                min(1e-2, max(1e-10, 0.1 * norms[-1] / scale))
             try:
                 if affine and s.linear_solver == "auto" and self._affine_cg:
                     # M - c dF/dv of the damping laws is symmetric positive definite and well conditioned
