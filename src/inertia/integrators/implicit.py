@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..errors import SceneError
 from ..system import State
 from .base import ALWAYS, Integrator, TestProperties, register
@@ -184,14 +186,17 @@ class StaggeredImplicitExplicit(_Implicit):
 
     def start(self, system, state):
         super().start(system, state)
-        return State(state.t, state.x, state.v, {"v_half": state.v.copy(), "h_prev": 0.0, "h": 0.0})
+        return State(state.t, state.x, state.v, {"v_half": state.v.copy(), "h_prev": 0.0, "h": 0.0,
+                                                 "a": np.zeros_like(state.v)})
 
     def step(self, system, state, h):
         c = state.carried
-        vh = self._solver(system).solve(c["v_half"], 0.5 * (c["h_prev"] + h), state.x, 0.0, state.t,
-                                        guess=c["v_half"])
+        k = 0.5 * (c["h_prev"] + h)
+        # warm start: the previous step's velocity change per time, extrapolated (only a guess)
+        vh = self._solver(system).solve(c["v_half"], k, state.x, 0.0, state.t, guess=c["v_half"] + k * c["a"])
         # v is left at the half step until synchronize() is asked for the whole-step estimate
-        return State(state.t + h, state.x + h * vh, vh, {"v_half": vh, "h_prev": h, "h": h})
+        return State(state.t + h, state.x + h * vh, vh, {"v_half": vh, "h_prev": h, "h": h,
+                                                         "a": (vh - c["v_half"]) / k})
 
     def velocity_lags(self, s0, s1, h):
         """v_half of a step's start and end are the velocities at t_n - h_prev/2 and t_{n+1} - h/2."""
