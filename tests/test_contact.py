@@ -413,3 +413,20 @@ def test_drape_stays_outside_the_sphere_and_above_the_ground(integ, dt):
     assert depth.min() >= -1e-3 and x[..., 1].min() >= -1e-3
     assert summary["contact"]["contacts"] > 0  # it did reach the sphere
     assert np.abs(depth[-1]).min() < 1e-9  # and lies on it
+
+
+def test_compiled_sphere_advancement_equals_the_generic_one():
+    from inertia.colliders import Collider
+    rng = np.random.default_rng(7)
+    sphere = Sphere([0.1, 0.2, -0.1], 0.4, thickness=0.01)
+    k = 400
+    p = rng.uniform(-1, 1, (k, 3))
+    u = rng.normal(scale=3.0, size=(k, 3))
+    a = rng.normal(scale=10.0, size=(k, 3))
+    r = rng.uniform(0.01, 0.5, k)
+    t0 = np.zeros(k)
+    fast = sphere.first_hit(p, u, a, t0, r)
+    slow = Collider.first_hit(sphere, p, u, a, t0, r)
+    np.testing.assert_array_equal(fast[1], slow[1])
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15)
+    assert np.isfinite(fast[0]).sum() > 20  # many of the paths do hit

@@ -404,6 +404,57 @@ class Plane(Collider):
         return {"point": self.point.tolist(), "normal": self.normal.tolist()}
 
 
+@numba.njit(cache=True)
+def _sphere_advance(p, u, a, r, c, R, tol, max_iter, out, split):
+    """Collider.first_hit for a fixed sphere of radius R (thickness included), particle by particle."""
+    dim = p.shape[1]
+    X = np.empty(dim)
+    for i in range(p.shape[0]):
+        su = sa = sua = 0.0
+        for j in range(dim):
+            su += u[i, j] * u[i, j]
+            w = u[i, j] + a[i, j] * r[i]
+            sua += w * w
+            sa += a[i, j] * a[i, j]
+        speed = max(math.sqrt(su), math.sqrt(sua))
+        if speed < 1e-300:
+            speed = 1e-300
+        tau = 0.0
+        done = False
+        for _ in range(max_iter):
+            d2 = 0.0
+            vn = 0.0
+            for j in range(dim):
+                X[j] = p[i, j] + u[i, j] * tau + 0.5 * a[i, j] * tau * tau - c[j]
+                d2 += X[j] * X[j]
+            dist = math.sqrt(d2)
+            psi = dist - R
+            if dist > 0:
+                for j in range(dim):
+                    vn += (u[i, j] + a[i, j] * tau) * X[j] / dist
+            else:
+                vn = u[i, dim - 1] + a[i, dim - 1] * tau
+            near = psi <= tol
+            if near and vn < 0.0:
+                out[i] = tau
+                done = True
+                break
+            if near and vn <= 1e-9 * speed:
+                done = True
+                break
+            if near:
+                step = min(max(2.0 * tol / max(vn, 1e-300), r[i] * 2.0 ** -20), r[i] * 2.0 ** -10)
+            else:
+                step = psi / speed
+            tau += step
+            if tau >= r[i]:
+                done = True
+                break
+        if not done:
+            out[i] = tau
+            split[i] = True
+
+
 class Sphere(Collider):
     """A solid ball (a disc in 2-D)."""
 
@@ -432,6 +483,17 @@ class Sphere(Collider):
 
     def bounding_radius(self):
         return self.radius
+
+    def first_hit(self, p, u, a, t0, r):
+        """A fixed sphere: the same conservative advancement as Collider.first_hit, in one compiled loop."""
+        if not self.motion.static:
+            return super().first_hit(p, u, a, t0, r)
+        out = np.full(len(p), np.inf)
+        split = np.zeros(len(p), dtype=bool)
+        _sphere_advance(np.ascontiguousarray(p), np.ascontiguousarray(u), np.ascontiguousarray(a),
+                        np.ascontiguousarray(r, dtype=float), self.center, self.radius + self.thickness,
+                        self.tolerance, MAX_ADVANCE, out, split)
+        return out, split
 
     def geometry(self):
         return {"center": self.center.tolist(), "radius": self.radius}
