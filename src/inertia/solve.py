@@ -138,7 +138,8 @@ def _bsr_matvec(indptr, indices, data, x, y):
 @njit(cache=True)
 def _jacobi_cg(indptr, indices, data, b, rtol, maxiter):
     """Conjugate gradients on the BSR matrix (indptr, indices, data) with the Jacobi (diagonal)
-    preconditioner, from x = 0, until |r| <= rtol |b|. Returns (x, iterations, converged)."""
+    preconditioner, from x = 0, until |r| <= rtol |b|. Returns (x, iterations, status): 0 converged, 1 not
+    within maxiter, 2 the matrix is not positive definite (a direction of non-positive curvature)."""
     n = b.shape[0]
     dim = data.shape[1]
     dinv = np.ones(n)
@@ -155,12 +156,12 @@ def _jacobi_cg(indptr, indices, data, b, rtol, maxiter):
     rz = r @ z
     target = rtol * np.sqrt(b @ b)
     if np.sqrt(r @ r) <= target:
-        return x, 0, True
+        return x, 0, 0
     for it in range(1, maxiter + 1):
         _bsr_matvec(indptr, indices, data, p, q)
         pq = p @ q
-        if pq <= 0.0:  # not positive definite
-            return x, it, False
+        if pq <= 0.0:
+            return x, it, 2
         alpha = rz / pq
         rr = 0.0
         rz_new = 0.0
@@ -171,12 +172,12 @@ def _jacobi_cg(indptr, indices, data, b, rtol, maxiter):
             rr += r[m] * r[m]
             rz_new += r[m] * z[m]
         if np.sqrt(rr) <= target:
-            return x, it, True
+            return x, it, 0
         beta = rz_new / rz
         for m in range(n):
             p[m] = z[m] + beta * p[m]
         rz = rz_new
-    return x, maxiter, False
+    return x, maxiter, 1
 
 
 class ImplicitSolver:
@@ -217,10 +218,12 @@ class ImplicitSolver:
         if method == "cholesky":
             return _cholesky_solve(J, b)
         if method == "cg_jacobi":  # compiled: the whole iteration in one call
-            u, iterations, ok = _jacobi_cg(J.indptr, J.indices, J.data, b, max(rtol, self.settings.cg_rtol),
-                                           self.settings.cg_max_iterations)
+            u, iterations, status = _jacobi_cg(J.indptr, J.indices, J.data, b, max(rtol, self.settings.cg_rtol),
+                                               self.settings.cg_max_iterations)
             self.stats.linear_iterations += iterations
-            if not ok:
+            if status == 2:  # compressed springs: the caller applies the definiteness fix
+                raise NotPositiveDefinite("conjugate gradients met non-positive curvature")
+            if status != 0:
                 raise SolverError(f"conjugate gradients ({method}) did not converge in {iterations} "
                                   f"iterations; try linear_solver = \"lu\" or a smaller dt")
             return u
