@@ -296,7 +296,8 @@ class Collider:
     def near(self, x0, x1, v0, v1, h: float, t: float, skin: float) -> np.ndarray:
         """A boolean mask of the particles that may touch the collider during the step [t, t + h]: every
         other particle stays farther than its path's reach (|x1 - x0| + |v1 - v0| h bounds how far the path
-        of constant acceleration gets from x0) plus the surface's motion."""
+        of constant acceleration gets from x0; the test uses a cheaper bound of that) plus the surface's
+        motion."""
         margin = skin + self.thickness + self.motion.max_translation_speed * h
         if self.motion.omega is not None and not math.isfinite(self.bounding_radius()):
             return np.ones(len(x0), dtype=bool)
@@ -326,22 +327,26 @@ class Collider:
         raise NotImplementedError
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _reach(x0, x1, v0, v1, h, i):
-    dx = dv = 0.0
+    """sqrt(2 (|x1 - x0|^2 + h^2 |v1 - v0|^2)) >= |x1 - x0| + h |v1 - v0|: how far the path can get."""
+    s = 0.0
     for j in range(x0.shape[1]):
-        dx += (x1[i, j] - x0[i, j]) ** 2
-        dv += (v1[i, j] - v0[i, j]) ** 2
-    return math.sqrt(dx) + math.sqrt(dv) * h
+        dx = x1[i, j] - x0[i, j]
+        dv = v1[i, j] - v0[i, j]
+        s += dx * dx + h * h * dv * dv
+    return math.sqrt(2.0 * s)
 
 
 @numba.njit(cache=True)
 def _near_ball(x0, x1, v0, v1, h, c, R, out):
     for i in range(x0.shape[0]):
-        d = 0.0
+        d2 = 0.0
         for j in range(x0.shape[1]):
-            d += (x0[i, j] - c[j]) ** 2
-        out[i] = math.sqrt(d) - R <= _reach(x0, x1, v0, v1, h, i)
+            e = x0[i, j] - c[j]
+            d2 += e * e
+        lim = R + _reach(x0, x1, v0, v1, h, i)
+        out[i] = d2 <= lim * lim
 
 
 @numba.njit(cache=True)
