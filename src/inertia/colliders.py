@@ -165,13 +165,14 @@ class Motion:
             v = v + _cross(self.omega, x - self.center - self.offset(t))
         return v
 
-    def speed_bound(self, x: np.ndarray, reach: np.ndarray) -> np.ndarray:
-        """An upper bound of the surface speed near x (within ``reach`` of it) over the step."""
+    def speed_bound(self, x: np.ndarray, reach: np.ndarray, r: np.ndarray, t0: np.ndarray) -> np.ndarray:
+        """An upper bound of the surface speed near x (within ``reach`` of it) over [t0, t0 + r]: the
+        translation speed plus |omega| times the largest lever arm about the (moving) centre."""
         if self.static:
             return np.zeros(len(x))
         bound = np.full(len(x), self.max_translation_speed)
         if self.omega is not None:
-            lever = _norm(x - self.center) + reach + self.max_translation_speed * 1e3  # generous: any step
+            lever = _norm(x - self.center - self.offset(t0)) + reach + self.max_translation_speed * r
             bound = bound + self.omega_norm * lever
         return bound
 
@@ -258,7 +259,7 @@ class Collider:
             return out, split
         tol = self.tolerance
         reach = _norm(u) * r + 0.5 * _norm(a) * r * r
-        speed = np.maximum(_norm(u), _norm(u + a * r[:, None])) + self.motion.speed_bound(p, reach)
+        speed = np.maximum(_norm(u), _norm(u + a * r[:, None])) + self.motion.speed_bound(p, reach, r, t0)
         speed = np.maximum(speed, 1e-300)
         alive = np.arange(k)
         tau = np.zeros(k)
