@@ -123,12 +123,14 @@ def test_vtk_and_ply_read_back_with_meshio(name, runs, tmp_path):
     assert len(list((tmp_path / "ply").glob("*.ply"))) == traj.frames
 
 
-def test_csv_has_one_row_per_particle_per_frame(runs, tmp_path):
-    traj = inertia.read_trajectory(runs["nbody"] / "trajectory.h5")
+@pytest.mark.parametrize("name", BUILTINS)
+def test_csv_has_one_row_per_particle_per_frame(name, runs, tmp_path):
+    traj = inertia.read_trajectory(runs[name] / "trajectory.h5")
     out = tmp_path / "run.csv"
-    assert main(["export", str(runs["nbody"] / "trajectory.h5"), "--format", "csv", "-o", str(out)]) == 0
+    assert main(["export", str(runs[name] / "trajectory.h5"), "--format", "csv", "-o", str(out)]) == 0
     rows = list(csv.reader(out.open()))
-    assert rows[0] == ["frame", "t", "particle", "x", "y", "z", "vx", "vy", "vz"]
+    axes = "xyz"[:traj.dim]
+    assert rows[0] == ["frame", "t", "particle", *axes, *(f"v{a}" for a in axes)]
     assert len(rows) - 1 == traj.frames * traj.x.shape[1]
     last = rows[-1]
     assert float(last[3]) == traj.x[-1, -1, 0] and int(last[2]) == traj.x.shape[1] - 1
