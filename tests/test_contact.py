@@ -430,3 +430,31 @@ def test_compiled_sphere_advancement_equals_the_generic_one():
     np.testing.assert_array_equal(fast[1], slow[1])
     np.testing.assert_allclose(fast[0], slow[0], rtol=1e-12, atol=1e-15)
     assert np.isfinite(fast[0]).sum() > 20  # many of the paths do hit
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_exact_box_time_of_impact_equals_conservative_advancement(dim):
+    from inertia.colliders import Collider
+    rng = np.random.default_rng(11)
+    rot = 0.4 if dim == 2 else [0.3, -0.2, 0.5]
+    box = Box([0.1, -0.2, 0.3][:dim], [0.3, 0.2, 0.25][:dim], rotation=rot, velocity=[0.2, -0.1, 0.05][:dim])
+    k = 1000
+    p = rng.uniform(-1.2, 1.2, (k, dim))
+    r = rng.uniform(0.01, 0.4, k)
+    t0 = rng.uniform(0, 1, k)
+    # aimed near the box, with scatter and curvature: most paths hit a face, some an edge, some miss
+    aim = box.center + np.outer(t0 + 0.5 * r, box.motion.velocity) + rng.normal(scale=0.25, size=(k, dim))
+    u = (aim - p) / r[:, None] * rng.uniform(0.5, 2.0, (k, 1))
+    a = rng.normal(scale=10.0, size=(k, dim))
+    exact, _ = box.first_hit(p, u, a, t0, r)
+    ca, split = Collider.first_hit(box, p, u, a, t0, r)
+    outside = box.distance(p, t0)[0] > 1e-6
+    sel = outside & ~split
+    assert np.isfinite(exact[sel]).sum() > 200 and (~np.isfinite(exact[sel])).sum() > 50
+    np.testing.assert_array_equal(np.isfinite(exact[sel]), np.isfinite(ca[sel]))
+    hit = sel & np.isfinite(exact)
+    np.testing.assert_allclose(exact[hit], ca[hit], rtol=0, atol=1e-9)
+    # the exact hit lies on the surface
+    tau = exact[hit]
+    X = p[hit] + u[hit] * tau[:, None] + 0.5 * a[hit] * (tau ** 2)[:, None]
+    assert np.abs(box.distance(X, t0[hit] + tau)[0]).max() < 1e-12

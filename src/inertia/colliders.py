@@ -9,7 +9,8 @@ Shapes: ``Plane`` (a line in 2-D), ``Sphere`` (a circle in 2-D), ``Box`` (orient
 3-D, ``Mesh`` (a closed triangle mesh from OBJ / PLY / STL through trimesh). Each gives phi and its gradient
 in closed form, and the Hessian of phi (the derivative of the normal) that repulsion forces need for their
 Jacobians. Time of impact along a particle's path is found by :meth:`Collider.first_hit`: an exact root for
-planes moving at constant velocity, conservative advancement (never steps past a surface) for the rest.
+planes and (zero-thickness, non-spinning) boxes moving at constant velocity, conservative advancement (never
+steps past a surface) for the rest.
 
 The material (``restitution``, ``friction``, ``friction_static``, ``thickness``) has one meaning for every
 integrator; see :mod:`inertia.contact`.
@@ -558,6 +559,51 @@ class Box(Collider):
 
     def bounding_radius(self):
         return float(np.linalg.norm(self.half))
+
+    def first_hit(self, p, u, a, t0, r):
+        """Exact for a box of zero thickness moving at constant velocity (no spin): in the box's frame the
+        path is quadratic in each coordinate, q(tau) = q0 + w tau + alpha tau^2 / 2; the time of impact is
+        the earliest inward crossing of a face plane, q_k = +-h_k with q_k moving inward, at which the
+        other coordinates lie on the face. Other boxes: conservative advancement."""
+        if self.thickness != 0.0 or not self.motion.translating_uniformly or len(p) == 0:
+            return super().first_hit(p, u, a, t0, r)
+        V = np.zeros(self.dim) if self.motion.velocity is None else self.motion.velocity
+        q0 = (p - self.center - np.outer(t0, V)) @ self.R0
+        w = (u - V) @ self.R0
+        al = a @ self.R0
+        k = len(p)
+        phi0, _ = self._sdf(p - np.outer(t0, V))
+        start = phi0 <= self.tolerance
+        best = np.full(k, np.inf)
+        slack = 1e-12 * max(1.0, self.size)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for axis in range(self.dim):
+                for side in (1.0, -1.0):
+                    c0 = q0[:, axis] - side * self.half[axis]
+                    A, B = 0.5 * al[:, axis], w[:, axis]
+                    disc = B * B - 4.0 * A * c0
+                    sq = np.sqrt(np.maximum(disc, 0.0))
+                    qq = -0.5 * (B + np.copysign(sq, B))
+                    roots = [np.where(A != 0, qq / A, np.where(B != 0, -c0 / B, np.inf)),
+                             np.where(qq != 0, c0 / qq, np.inf)]
+                    for tau in roots:
+                        tau = np.where((disc >= 0) & np.isfinite(tau), tau, np.inf)
+                        inward = side * (B + 2.0 * A * tau) < 0.0
+                        ok = inward & (tau >= 0.0) & (tau <= r) & (tau < best)
+                        if not np.any(ok):
+                            continue
+                        qt = q0 + w * tau[:, None] + al * (0.5 * tau * tau)[:, None]
+                        on_face = np.ones(k, dtype=bool)
+                        for other in range(self.dim):
+                            if other != axis:
+                                on_face &= np.abs(qt[:, other]) <= self.half[other] + slack
+                        best = np.where(ok & on_face, tau, best)
+        out = best
+        split = np.zeros(k, dtype=bool)
+        if np.any(start):  # starting on (or within round-off of) the surface: the generic search decides
+            g, sp = super().first_hit(p[start], u[start], a[start], t0[start], r[start])
+            out[start], split[start] = g, sp
+        return out, split
 
     def geometry(self):
         rot = self.rotation if self.dim == 2 else np.asarray(self.rotation).tolist()
