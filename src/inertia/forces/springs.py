@@ -38,25 +38,18 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
     """
     m, dim = d.shape
     eye = np.eye(dim)[None]
-    if mode == "velocity":  # only dF/d(dv) is wanted
-        if not np.any(D != 0):
-            return None, None
-        if simple:
-            return None, -D[:, None, None] * np.broadcast_to(eye, (m, dim, dim))
-        l = np.linalg.norm(d, axis=1)
-        u = d / np.where(l > 0, l, 1.0)[:, None]
-        c = np.where(l > 0, D / np.where(L > 0, L, 1.0), 0.0)
-        return None, -c[:, None, None] * (u[:, :, None] * u[:, None, :])
     l = np.linalg.norm(d, axis=1)
     safe_l = np.where(l > 0, l, 1.0)
     u = d / safe_l[:, None]
     uu = u[:, :, None] * u[:, None, :]
     pos = L > 0
     Ls = np.where(pos, L, 1.0)
-    ratio = np.where(pos & (l > 0), L / safe_l, 0.0)
-    k = np.where(pos, K / Ls, K)
-    lateral = np.maximum(1.0 - ratio, 0.0) if mode == "definite" else 1.0 - ratio
-    jx = -k[:, None, None] * (lateral[:, None, None] * eye + ratio[:, None, None] * uu)
+    jx = None
+    if mode != "velocity":
+        ratio = np.where(pos & (l > 0), L / safe_l, 0.0)
+        k = np.where(pos, K / Ls, K)
+        lateral = np.maximum(1.0 - ratio, 0.0) if mode == "definite" else 1.0 - ratio
+        jx = -k[:, None, None] * (lateral[:, None, None] * eye + ratio[:, None, None] * uu)
     jv = np.zeros((m, dim, dim))
     if np.any(D != 0):
         if simple:
@@ -206,7 +199,7 @@ class Springs(_SpringLaw):
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple, mode)
         rows, cols = pair_structure(i, j)
-        return rows, cols, pair_blocks(jx), pair_blocks(jv if jv is not None and np.any(self.D) else None)
+        return rows, cols, pair_blocks(jx), pair_blocks(jv if np.any(self.D) else None)
 
     def strain(self, x) -> np.ndarray:
         """|x_i - x_j|/L - 1 per spring with L > 0."""
