@@ -232,18 +232,12 @@ class ContactStage:
                 continue
             vs = col.surface_velocity(p0[cand], t)
             vn = _dot(vstart[cand] - vs, n)
-            aN = _dot(a[cand], n)
-            press = (aN < 0.0) & ((vn <= 0.0) | (vn * vn <= -2.0 * aN * skin))
+            press = self._rests(np.maximum(vn, 0.0), _dot(a[cand], n), skin)
             cand, n, vs = cand[press], n[press], vs[press]
             if cand.size == 0:
                 continue
-            X, W, _ = slide(p0[cand], vstart[cand], a[cand], n, vs, col.friction, col.friction_static, h)
-            X = col.project(X, te, snap=True)
             free_v = ve[cand].copy()
-            # held on the surface, the particle's velocity is the contact's (no offset of a lagging velocity)
-            xe[cand], ve[cand] = X, W
-            changed[cand] = True
-            contact[cand] = ci
+            self._hold(ci, cand, p0[cand], vstart[cand], a[cand], n, vs, h, te, xe, ve, changed, contact)
             ev.append(self._events(idx[cand], ci, np.full(cand.size, te), n, ve[cand] - free_v, CONTACT))
 
         # 2. collisions along the path
@@ -277,6 +271,21 @@ class ContactStage:
         x, v = x1.copy(), v1.copy()
         x[idx], v[idx] = xe, ve
         return x, v, events
+
+    @staticmethod
+    def _rests(vn, aN, skin):
+        """Pressed into the surface (a . n < 0) and not leaving it faster than a rebound of height skin."""
+        return (aN < 0.0) & (vn * vn <= -2.0 * aN * skin)
+
+    def _hold(self, ci, g, X, W, acc, n, vs, r, t_end, xe, ve, changed, contact):
+        """Particles g held on collider ci for time r from (X, W): slide with friction, snap onto the
+        surface, and record the end state. Held on the surface, a particle's velocity is the contact's (no
+        offset of a lagging velocity)."""
+        col = self.colliders[ci]
+        Xs, Ws, _ = slide(X, W, acc, n, vs, col.friction, col.friction_static, r)
+        xe[g], ve[g] = col.project(Xs, t_end, snap=True), Ws
+        changed[g] = True
+        contact[g] = ci
 
     def _events(self, particles, ci, time, n, dv, kind) -> Events:
         return Events(particles.astype(np.int64), np.full(len(particles), self.index[ci], np.int64),
@@ -327,6 +336,7 @@ class ContactStage:
                 qq, Xm, Wm, tm = q[m], X[m], W[m], t + s[q[m]] + tau[m]
                 real = ~split[m]
                 Wn = Wm.copy()
+                keep = np.ones(m.sum(), dtype=bool)  # still in flight after this impact
                 if np.any(real):
                     _, n = col.distance(Xm[real], tm[real])
                     vs = col.surface_velocity(Xm[real], tm[real])
@@ -337,27 +347,15 @@ class ContactStage:
                     ev.append(self._events(idx[qq[rr[appr]]], ci, tm[real][appr], n[appr],
                                            (Wr - Wm[real])[appr], COLLISION))
                     # a rebound lower than the skin is contact for the rest of the step
-                    vn = _dot(Wr - vs, n)
-                    aN = _dot(acc[qq[rr]], n)
-                    skin = SKIN * max(1.0, col.size)
-                    rests = (aN < 0.0) & (vn * vn <= -2.0 * aN * skin)
+                    rests = self._rests(_dot(Wr - vs, n), _dot(acc[qq[rr]], n), SKIN * max(1.0, col.size))
                     if np.any(rests):
                         j = rr[rests]
-                        left = r[qq[j]] - tau[m][j]
-                        Xs, Ws, _ = slide(Xm[j], Wn[j], acc[qq[j]], n[rests], vs[rests], col.friction,
-                                          col.friction_static, left)
-                        Xs = col.project(Xs, tm[j] + left, snap=True)
                         g = qq[j]
-                        xe[g], ve[g] = Xs, Ws
-                        changed[g] = True
-                        contact[g] = ci
+                        left = r[g] - tau[m][j]
+                        self._hold(ci, g, Xm[j], Wn[j], acc[g], n[rests], vs[rests], left, tm[j] + left,
+                                   xe, ve, changed, contact)
                         r[g] = 0.0
-                        keep = np.ones(m.sum(), dtype=bool)
                         keep[j] = False
-                    else:
-                        keep = np.ones(m.sum(), dtype=bool)
-                else:
-                    keep = np.ones(m.sum(), dtype=bool)
                 g = qq[keep]
                 s[g] += tau[m][keep]
                 r[g] -= tau[m][keep]

@@ -66,7 +66,6 @@ class Look:
         from .colliders import build_collider
         from .errors import InertiaError
         for spec in t.colliders:
-            spec = {k: v for k, v in spec.items() if k not in ("name",)}
             try:
                 self.colliders.append(build_collider(spec, t.dim))
             except InertiaError:  # a mesh file that is not on this machine: not drawn

@@ -19,8 +19,7 @@ PLOTS = ("energy", "paths", "contacts")
 
 
 def _figure(size):
-    import matplotlib
-    matplotlib.use("Agg", force=False)
+    """A figure on its own Agg canvas (no pyplot, no backend switch)."""
     from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     w, h = size

@@ -200,7 +200,9 @@ class ImplicitSolver:
         self.mode = mode
         self._free = self.assembler.free
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
-        self._affine_cg = True  # the linear-in-v path tries Jacobi CG first (see solve)
+        # the linear-in-v path: M - c dF/dv of the damping laws is symmetric positive definite and well
+        # conditioned (c |C| / m is some tens at most), so with "auto" Jacobi CG beats a factorisation
+        self.affine_method = "cg_jacobi" if self.settings.linear_solver == "auto" else choice
         self.for_output = False  # solves made only to report a state (not to advance it) are counted apart
         self.output_solves = 0
 
@@ -330,15 +332,13 @@ class ImplicitSolver:
             rtol = min(0.5, max(1e-14, 0.5 * target / norms[-1])) if affine else \
                 min(1e-2, max(1e-10, 0.1 * norms[-1] / scale))
             try:
-                if affine and s.linear_solver == "auto" and self._affine_cg:
-                    # M - c dF/dv of the damping laws is symmetric positive definite and well conditioned
-                    # (c |C| / m is some tens at most): Jacobi CG beats a factorisation; LU if it fails
-                    try:
-                        du[self._free] = self._linear_solve(J, -R.ravel(), rtol, "cg_jacobi").reshape(-1, dim)
-                    except SolverError:
-                        self._affine_cg = False  # the failed attempt stays counted: it was made
-                        du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
-                else:
+                method = self.affine_method if affine else None
+                try:
+                    du[self._free] = self._linear_solve(J, -R.ravel(), rtol, method).reshape(-1, dim)
+                except SolverError:
+                    if method in (None, self.method):
+                        raise
+                    self.affine_method = self.method  # CG failed: factorise from now on (the try stays counted)
                     du[self._free] = self._linear_solve(J, -R.ravel(), rtol).reshape(-1, dim)
             except NotPositiveDefinite:
                 # compressed springs made J indefinite: the definiteness fix, for this iteration
