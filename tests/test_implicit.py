@@ -181,8 +181,10 @@ def test_newton_failure_is_a_clear_error():
         integ.step(s, state, 0.05)
 
 
-@pytest.mark.parametrize("solver", ["lu", "cholesky", "cg", "cg_block_jacobi", "cg_amg"])
+@pytest.mark.parametrize("solver", ["lu", "pardiso", "cholesky", "cg", "cg_block_jacobi", "cg_amg"])
 def test_linear_solvers_agree(solver):
+    if solver == "pardiso":
+        pytest.importorskip("pypardiso")
     s = _cloth(8)
     ref = _run(s, {"name": "implicit_compromise"}, 5e-3, 5)[1]
     integ = inertia.make_integrator("implicit_compromise")
@@ -248,3 +250,47 @@ def test_compiled_spring_assembly_equals_the_block_definition(mode):
         f.scatter_jacobian(a, pos, x, v, 0.0, 0.3, -0.7, mode)
         Force.scatter_jacobian(f, b, pos, x, v, 0.0, 0.3, -0.7, mode)
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_a_failed_implicit_solve_is_retried_in_halves():
+    """Newton capped at 3 iterations cannot do the 0.05 s step of the cloth but can do its halves: the run
+    completes with halved steps, and it is backward Euler still (close to the uncapped run at 0.05 s)."""
+    from inertia.simulation import Simulation
+    from inertia.trajectory import MemoryRecorder
+    s = _cloth(6)
+    capped = Simulation(s, "backward_euler", 0.05, 0.5, 10, solve={"newton_max_iterations": 3})
+    end = capped.run(MemoryRecorder(s, {}, {}), progress=False).state
+    assert capped.integrator.stats.halved_steps > 0
+    assert end.t == pytest.approx(0.5, abs=1e-12)
+    free = Simulation(s, "backward_euler", 0.05, 0.5, 10)
+    ref = free.run(MemoryRecorder(s, {}, {}), progress=False).state
+    assert free.integrator.stats.halved_steps == 0
+    fine = Simulation(s, "backward_euler", 0.05 / 16, 0.5, 10).run(MemoryRecorder(s, {}, {}), progress=False).state
+    # the halved steps are shorter, so the capped run is nearer the fine-step solution than the 0.05 s one
+    assert np.abs(end.x - fine.x).max() < np.abs(ref.x - fine.x).max()
+
+
+def test_a_solve_that_fails_at_every_halving_is_a_divergence():
+    from inertia.simulation import MAX_HALVINGS, Simulation
+    from inertia.trajectory import MemoryRecorder
+    s = _cloth(4)
+    sim = Simulation(s, "backward_euler", 0.05, 0.2, 10, solve={"newton_max_iterations": 0})
+    with pytest.raises(inertia.DivergenceError, match="the implicit solve failed: Newton did not converge"):
+        sim.run(MemoryRecorder(s, {}, {}), progress=False)
+    assert sim.integrator.stats.halved_steps == MAX_HALVINGS
+
+
+def test_pardiso_analyses_the_pattern_once():
+    pytest.importorskip("pypardiso")
+    s = _cloth(8)
+    integ, state = _run(s, "backward_euler", 0.02, 5, rtol=1e-10)
+    solver = integ._solver(s)
+    assert solver.method == "pardiso"  # auto picks it when installed
+    assert integ.stats.factorizations >= 5 and solver._pardiso.analyses == 1
+    lu = inertia.make_integrator("backward_euler")
+    lu.solve_settings.linear_solver = "lu"
+    lu.solve_settings.newton_rtol = 1e-10
+    ref = lu.start(s, s.initial_state())
+    for _ in range(5):
+        ref = lu.step(s, ref, 0.02)
+    np.testing.assert_allclose(state.x, ref.x, atol=1e-9)

@@ -17,6 +17,8 @@ from .system import State, System
 
 #: a run has diverged when |E - E0| exceeds this many times the initial energy scale
 ENERGY_GROWTH = 1e6
+#: a step whose implicit solve fails is retried as two halves, down to dt / 2**MAX_HALVINGS
+MAX_HALVINGS = 4
 
 
 @dataclass
@@ -58,6 +60,9 @@ SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations
 class Simulation:
     """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
     ``fps``. A step is shortened where needed to land exactly on a frame time.
+
+    A step whose implicit solve fails (Newton or CG gives up) is retried as two halves, down to dt/16,
+    and counted in the integrator's ``halved_steps``; the run goes back to dt after it.
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
@@ -127,10 +132,17 @@ class Simulation:
                     last = remaining <= dt * (1.0 + 1e-9)
                     h = remaining if last else dt
                     before = state
-                    try:
-                        state = integ.step(system, state, h)
-                    except SolverError as exc:  # Newton or CG gave up: the run cannot go on from here
-                        message = f"the implicit solve failed: {exc}"
+                    for halvings in range(MAX_HALVINGS + 1):
+                        try:
+                            state = integ.step(system, before, h)
+                            break
+                        except SolverError as exc:  # Newton or CG gave up: retry the first half of the step
+                            if halvings == MAX_HALVINGS:
+                                message = f"the implicit solve failed: {exc}"
+                                break
+                            integ.stats.halved_steps += 1
+                            h, last = 0.5 * h, False
+                    if message is not None:
                         break
                     if stage:
                         state, events = stage.apply(integ, before, state, h)

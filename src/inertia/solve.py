@@ -24,8 +24,12 @@ from .errors import InertiaError, SceneError
 
 LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_block_jacobi", "cg_amg")
 JACOBIANS = ("auto", "exact", "symmetric", "definite")
-#: "auto" uses MKL PARDISO (the optional extra inertia[pardiso]) from this many unknowns, SuperLU below
-PARDISO_MIN_DOFS = 20_000
+
+
+#: Newton gives up when its residual fell by less than STALL_RATIO over the last STALL_WINDOW iterations,
+#: (a local minimum of |R| or a buckling path: a shorter step is cheaper than waiting it out)
+#: while still STALL_FLOOR times above the acceptance test (slow progress just above it is round-off)
+STALL_WINDOW, STALL_RATIO, STALL_FLOOR = 4, 0.5, 100.0
 
 
 class SolverError(InertiaError):
@@ -45,8 +49,9 @@ class SolveSettings:
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
-    #: iterations; past it the current Jacobian is factorised afresh
-    reuse_max_iterations: int = 8
+    #: iterations; past it the current Jacobian is factorised afresh. None: 8 with SuperLU, 0 (off) with
+    #: PARDISO, whose refactorisation (symbolic analysis kept) costs less than the GMRES tries (measured)
+    reuse_max_iterations: int | None = None
     #: "potential": bisect for the minimum of the incremental potential along the Newton direction;
     #: "residual": Armijo backtracking on |R|
     line_search: str = "potential"
@@ -191,8 +196,7 @@ class ImplicitSolver:
         self.assembler = Assembler(system)
         choice = self.settings.linear_solver
         if choice == "auto":
-            dofs = self.assembler.nf * system.dim
-            choice = "pardiso" if dofs >= PARDISO_MIN_DOFS and _has_pardiso() else "lu"
+            choice = "pardiso" if _has_pardiso() else "lu"
         self.method = choice
         mode = self.settings.jacobian
         if mode == "auto":  # the factorisations take the exact Jacobian: true Newton, quadratic
@@ -250,7 +254,10 @@ class ImplicitSolver:
         which then converges in a few iterations while the Jacobian changes slowly; past
         ``reuse_max_iterations`` the current J is factorised."""
         A = J.tocsr()
-        if self._factor is not None:
+        limit = self.settings.reuse_max_iterations
+        if limit is None:
+            limit = 0 if self.method == "pardiso" else 8
+        if self._factor is not None and limit > 0:
             iterations = 0
 
             def count(_):
@@ -258,7 +265,6 @@ class ImplicitSolver:
                 iterations += 1
 
             M = spla.LinearOperator(A.shape, matvec=self._factor, dtype=float)
-            limit = self.settings.reuse_max_iterations
             u, info = spla.gmres(A, b, rtol=rtol, restart=limit, maxiter=1, M=M,
                                  callback=count, callback_type="pr_norm")
             self.stats.linear_iterations += iterations
@@ -266,18 +272,11 @@ class ImplicitSolver:
                 return u
         self.stats.factorizations += 1
         if self.method == "pardiso":
-            if getattr(self, "_pardiso", None) is None:  # constructing one searches the disk for MKL: once
-                import pypardiso
-                self._pardiso = pypardiso.PyPardisoSolver()
-                self._pardiso.set_matrix_type(11)  # real, non-symmetric
-            solver = self._pardiso
-            A.sort_indices()
-            solver.factorize(A)
-            A_fixed = A.copy()
-            self._factor = lambda r: solver.solve(A_fixed, np.asarray(r, dtype=float))
+            if getattr(self, "_pardiso", None) is None:
+                self._pardiso = PardisoFactor(symmetric=self.mode != "exact")
+            self._factor = self._pardiso.factor(A)
         else:
-            lu = spla.splu(A.tocsc())
-            self._factor = lu.solve
+            self._factor = superlu_factor(A)
         return self._factor(b)
 
     def _preconditioner(self, J, A, method):
@@ -353,6 +352,10 @@ class ImplicitSolver:
             norms.append(float(np.linalg.norm(R)))
             if not math.isfinite(norms[-1]):
                 raise SolverError(f"Newton diverged (non-finite residual) at t = {t:.6g} s; reduce dt")
+            if len(norms) > STALL_WINDOW and norms[-1] > STALL_RATIO * norms[-1 - STALL_WINDOW] \
+                    and norms[-1] > STALL_FLOOR * (s.newton_rtol * scale + floor):
+                raise SolverError(f"Newton stalled at t = {t:.6g} s (relative residual {norms[-1] / scale:.3g} "
+                                  f"after {k + 1} iterations, wanted {s.newton_rtol:g}); reduce dt")
             self.last_residuals = norms  # kept per iteration: a failure's history stays inspectable
         self.last_residuals = norms
         return u
@@ -400,6 +403,66 @@ class ImplicitSolver:
                 hi = mid
         step = lo if lo > 0.0 else 0.5 * hi
         return u + step * du, self.residual(u + step * du, ub, c, xb, alpha, t)
+
+
+class PardisoFactor:
+    """MKL PARDISO (pypardiso) with the symbolic analysis (phase 11: METIS ordering, the factor's pattern)
+    done once per sparsity pattern, and per matrix only the numeric factorisation (phase 22): the Jacobian's
+    pattern never changes, and the analysis costs as much as a factorisation. Symmetric matrices use the
+    symmetric indefinite factorisation (type -2, upper triangle), the exact Jacobian the general one (11)."""
+
+    def __init__(self, symmetric: bool):
+        import pypardiso
+        _point_pypardiso_at_mkl()
+        self.symmetric = symmetric
+        self.solver = pypardiso.PyPardisoSolver()
+        self.solver.set_matrix_type(-2 if symmetric else 11)
+        self.pattern = None
+        self.A = None
+        self.analyses = 0
+
+    def factor(self, A: sp.csr_matrix):
+        A = sp.triu(A, format="csr") if self.symmetric else A.copy()
+        A.sort_indices()
+        b = np.zeros(A.shape[0])
+        if self.pattern is None or not (np.array_equal(self.pattern[0], A.indptr)
+                                        and np.array_equal(self.pattern[1], A.indices)):
+            self.solver._check_A(A)  # sets the CSR flag; no empty rows
+            self.solver.set_phase(11)
+            self.solver._call_pardiso(A, b)
+            self.pattern = (A.indptr.copy(), A.indices.copy())
+            self.analyses += 1
+        self.solver.set_phase(22)
+        self.solver._call_pardiso(A, b)
+        self.A = A
+        return self.solve
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        self.solver.set_phase(33)
+        return self.solver._call_pardiso(self.A, np.ascontiguousarray(r, dtype=float))
+
+
+def _point_pypardiso_at_mkl() -> None:
+    """pypardiso looks for libmkl_rt by globbing the whole environment (about 2 s here) unless
+    PYPARDISO_MKL_RT names it: name it from the mkl wheel's own file list, which is instant."""
+    import os
+    if os.environ.get("PYPARDISO_MKL_RT"):
+        return
+    from importlib.metadata import PackageNotFoundError, files
+    try:
+        found = [f for f in files("mkl") or () if f.name.startswith("libmkl_rt.so") or f.name == "mkl_rt.2.dll"]
+    except PackageNotFoundError:
+        return
+    if found:
+        os.environ["PYPARDISO_MKL_RT"] = str(min(found, key=lambda f: len(f.name)).locate())
+
+
+def superlu_factor(A: sp.csr_matrix):
+    """SuperLU of a structurally symmetric matrix: the minimum-degree ordering of A + A^T with pivots
+    preferred on the diagonal (SymmetricMode), about 3 times faster than the default COLAMD here."""
+    lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
+                   options={"SymmetricMode": True})
+    return lu.solve
 
 
 def _has_pardiso() -> bool:

@@ -35,6 +35,8 @@ class SolverStats:
     linear_iterations: int = 0
     definite_fallbacks: int = 0
     factorizations: int = 0
+    #: steps retried as two halves because the implicit solve failed (Simulation does it, up to 1/16)
+    halved_steps: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
