@@ -64,7 +64,7 @@ def hang(n, integrator, dt, linear_solver="auto"):
             "dt": dt, "steps": steps, "wall_s": round(wall, 3), "pass": bool(ok and strain <= 0.07),
             "max_strain": strain, "newton_iterations": integ.stats.newton_iterations,
             "linear_solves": integ.stats.linear_solves, "linear_iterations": integ.stats.linear_iterations,
-            "factorizations": integ.stats.factorizations,
+            "factorizations": integ.stats.factorizations, "halved_steps": integ.stats.halved_steps,
             "output_linear_solves": integ.output_solves, "linear_solver": linear_solver,
             "omega_max": omega, "damping_rate_max": rate, "error": error}
 

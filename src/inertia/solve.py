@@ -26,7 +26,8 @@ LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_bl
 JACOBIANS = ("auto", "exact", "symmetric", "definite")
 
 
-#: Newton gives up when its residual fell by less than STALL_RATIO over the last STALL_WINDOW iterations,
+#: Newton gives up when, after 2 STALL_WINDOW iterations, its residual fell by less than STALL_RATIO over the
+#: last STALL_WINDOW,
 #: (a local minimum of |R| or a buckling path: a shorter step is cheaper than waiting it out)
 #: while still STALL_FLOOR times above the acceptance test (slow progress just above it is round-off)
 STALL_WINDOW, STALL_RATIO, STALL_FLOOR = 4, 0.5, 100.0
@@ -352,7 +353,7 @@ class ImplicitSolver:
             norms.append(float(np.linalg.norm(R)))
             if not math.isfinite(norms[-1]):
                 raise SolverError(f"Newton diverged (non-finite residual) at t = {t:.6g} s; reduce dt")
-            if len(norms) > STALL_WINDOW and norms[-1] > STALL_RATIO * norms[-1 - STALL_WINDOW] \
+            if len(norms) > 2 * STALL_WINDOW and norms[-1] > STALL_RATIO * norms[-1 - STALL_WINDOW] \
                     and norms[-1] > STALL_FLOOR * (s.newton_rtol * scale + floor):
                 raise SolverError(f"Newton stalled at t = {t:.6g} s (relative residual {norms[-1] / scale:.3g} "
                                   f"after {k + 1} iterations, wanted {s.newton_rtol:g}); reduce dt")
@@ -412,8 +413,8 @@ class PardisoFactor:
     symmetric indefinite factorisation (type -2, upper triangle), the exact Jacobian the general one (11)."""
 
     def __init__(self, symmetric: bool):
-        import pypardiso
         _point_pypardiso_at_mkl()
+        import pypardiso
         self.symmetric = symmetric
         self.solver = pypardiso.PyPardisoSolver()
         self.solver.set_matrix_type(-2 if symmetric else 11)
@@ -443,8 +444,8 @@ class PardisoFactor:
 
 
 def _point_pypardiso_at_mkl() -> None:
-    """pypardiso looks for libmkl_rt by globbing the whole environment (about 2 s here) unless
-    PYPARDISO_MKL_RT names it: name it from the mkl wheel's own file list, which is instant."""
+    """pypardiso looks for libmkl_rt by globbing the whole environment (about 2 s here, at its import and
+    for every solver) unless PYPARDISO_MKL_RT names it: name it from the mkl wheel's file list, at once."""
     import os
     if os.environ.get("PYPARDISO_MKL_RT"):
         return
@@ -466,6 +467,7 @@ def superlu_factor(A: sp.csr_matrix):
 
 
 def _has_pardiso() -> bool:
+    _point_pypardiso_at_mkl()  # before the import: importing pypardiso makes a solver, which searches
     try:
         import pypardiso  # noqa: F401  (optional: pip install inertia[pardiso])
     except ImportError:
