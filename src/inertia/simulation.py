@@ -17,7 +17,7 @@ from .system import State, System
 
 #: a run has diverged when |E - E0| exceeds this many times the initial energy scale
 ENERGY_GROWTH = 1e6
-#: a step whose implicit solve fails is retried as two halves, down to dt / 2**MAX_HALVINGS
+#: a step whose implicit solve fails is retried with half the step, down to dt / 2**MAX_HALVINGS
 MAX_HALVINGS = 4
 
 
@@ -61,8 +61,9 @@ class Simulation:
     """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
     ``fps``. A step is shortened where needed to land exactly on a frame time.
 
-    A step whose implicit solve fails (Newton or CG gives up) is retried as two halves, down to dt/16,
-    and counted in the integrator's ``halved_steps``; the run goes back to dt after it.
+    A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
+    step, down to dt/16, each retry counted in the integrator's ``halved_steps``; the step then doubles
+    back to dt, once per successful step.
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
@@ -124,26 +125,29 @@ class Simulation:
             bar = tqdm(total=frames - 1, unit="frame", desc=integ.name, file=sys.stderr, leave=False)
         start = time.perf_counter()
         message = None
+        step = dt  # the step tried next: dt, or less while it grows back after a failed solve
         try:
             for k in range(1, frames):
                 target = k / self.fps
                 while state.t < target:
                     remaining = target - state.t
-                    last = remaining <= dt * (1.0 + 1e-9)
-                    h = remaining if last else dt
+                    last = remaining <= step * (1.0 + 1e-9)
+                    h = remaining if last else step
                     before = state
                     for halvings in range(MAX_HALVINGS + 1):
                         try:
                             state = integ.step(system, before, h)
                             break
                         except SolverError as exc:  # Newton or CG gave up: retry the first half of the step
-                            if halvings == MAX_HALVINGS:
+                            if halvings == MAX_HALVINGS or h <= dt * 0.5 ** MAX_HALVINGS * (1.0 + 1e-9):
                                 message = f"the implicit solve failed: {exc}"
                                 break
                             integ.stats.halved_steps += 1
                             h, last = 0.5 * h, False
+                            step = h
                     if message is not None:
                         break
+                    step = min(dt, 2.0 * step)  # after a halving, the step grows back: x2 per step
                     if stage:
                         state, events = stage.apply(integ, before, state, h)
                         impacts.append(events.without(CONTACT))
