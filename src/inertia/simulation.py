@@ -19,6 +19,9 @@ from .system import State, System
 ENERGY_GROWTH = 1e6
 #: a step whose implicit solve fails is retried with half the step, down to dt / 2**MAX_HALVINGS
 MAX_HALVINGS = 4
+#: ... and the step doubles back towards dt after every GROW_AFTER successful steps (at once, every failed
+#: try of the longer step costs a Newton solve: on hang-1s n=64 nearly every step failed once at dt)
+GROW_AFTER = 4
 
 
 @dataclass
@@ -63,7 +66,7 @@ class Simulation:
 
     A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
     step, down to dt/16, each retry counted in the integrator's ``halved_steps``; the step then doubles
-    back to dt, once per successful step.
+    back towards dt after every GROW_AFTER (4) successful steps.
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
@@ -126,6 +129,7 @@ class Simulation:
         start = time.perf_counter()
         message = None
         step = dt  # the step tried next: dt, or less while it grows back after a failed solve
+        successes = 0  # steps done since the last halving
         try:
             for k in range(1, frames):
                 target = k / self.fps
@@ -144,10 +148,12 @@ class Simulation:
                                 break
                             integ.stats.halved_steps += 1
                             h, last = 0.5 * h, False
-                            step = h
+                            step, successes = h, 0
                     if message is not None:
                         break
-                    step = min(dt, 2.0 * step)  # after a halving, the step grows back: x2 per step
+                    successes += 1
+                    if step < dt and successes % GROW_AFTER == 0:  # after a halving the step grows back
+                        step = min(dt, 2.0 * step)
                     if stage:
                         state, events = stage.apply(integ, before, state, h)
                         impacts.append(events.without(CONTACT))
