@@ -294,3 +294,30 @@ def test_pardiso_analyses_the_pattern_once():
     for _ in range(5):
         ref = lu.step(s, ref, 0.02)
     np.testing.assert_allclose(state.x, ref.x, atol=1e-9)
+
+
+class _OverstatedSpring(inertia.Force):
+    """F = -k x whose Jacobian claims 100 times its stiffness: each Newton step goes 1 % of the way."""
+
+    def __init__(self, k):
+        self.k = k
+
+    def add_forces(self, x, v, t, out):
+        out -= self.k * x
+
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        return [0], [0], [-100.0 * self.k * np.eye(3)], None
+
+
+def test_newton_that_stalls_is_stopped_early_with_a_clear_error():
+    from inertia.solve import STALL_WINDOW
+    s = inertia.System(3)
+    s.add_particles([[1.0, 0.0, 0.0]], mass=1.0)
+    s.add_force(_OverstatedSpring(1e4))
+    s.finalize()
+    integ = inertia.make_integrator("backward_euler")
+    state = integ.start(s, s.initial_state())
+    with pytest.raises(inertia.InertiaError, match="Newton stalled at t = 0.1 s"):
+        integ.step(s, state, 0.1)
+    # it gave up at the first test, long before newton_max_iterations (25)
+    assert integ.stats.newton_iterations == 2 * STALL_WINDOW
