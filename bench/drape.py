@@ -71,7 +71,7 @@ def time_to_solution(n, seconds, integrator, dt):
         result = sim.run(rec, progress=False)
         steps = result.steps
     except inertia.DivergenceError as exc:
-        error, steps = str(exc).split(".")[0], exc.step
+        error, steps = str(exc)[:300], exc.step
     wall = time.perf_counter() - t0
     x = rec.x[-1]
     finite = bool(np.all(np.isfinite(x)))

@@ -321,3 +321,23 @@ def test_newton_that_stalls_is_stopped_early_with_a_clear_error():
         integ.step(s, state, 0.1)
     # it gave up at the first test, long before newton_max_iterations (25)
     assert integ.stats.newton_iterations == 2 * STALL_WINDOW
+
+
+def test_pardiso_runs_repeat_bit_for_bit():
+    """MKL's threaded factorisation is made reproducible (MKL_CBWR): two identical backward Euler steps
+    of the 32 x 32 hanging cloth (3066 unknowns) give identical bits; without MKL_CBWR they differed by
+    1e-15 here."""
+    pytest.importorskip("pypardiso")
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [32, 32], plane="xz", mass=0.5,
+                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
+                     pinned=[[0, 0], [31, 0]])
+    s.add_force(inertia.Gravity())
+    s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    s.finalize()
+    runs = []
+    for _ in range(3):
+        integ, state = _run(s, "backward_euler", 1 / 60, 1, rtol=1e-8)
+        assert integ._solver(s).method == "pardiso"
+        runs.append(state.x)
+    assert all(np.array_equal(runs[0], x) for x in runs[1:])

@@ -13,6 +13,7 @@ solve gives the exact answer: no Newton iteration (the mixed methods' fast path)
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,11 @@ import scipy.sparse.linalg as spla
 from numba import njit
 
 from .errors import InertiaError, SceneError
+
+# MKL's threaded factorisation (PARDISO) sums in a varying order: runs then differ by round-off, which a
+# chaotic cloth grows into different motions. Conditional numerical reproducibility makes a run repeat bit
+# for bit (15-40% slower factorisations at n = 64). Set before MKL is first used; a user's MKL_CBWR wins.
+os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
 
 LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_block_jacobi", "cg_amg")
 JACOBIANS = ("auto", "exact", "symmetric", "definite")
@@ -444,9 +450,9 @@ class PardisoFactor:
 
 
 def _point_pypardiso_at_mkl() -> None:
-    """pypardiso looks for libmkl_rt by globbing the whole environment (about 2 s here, at its import and
-    for every solver) unless PYPARDISO_MKL_RT names it: name it from the mkl wheel's file list, at once."""
-    import os
+    """Set MKL up before pypardiso loads it. pypardiso looks for libmkl_rt by globbing the whole
+    environment (about 2 s here, at its import and for every solver) unless PYPARDISO_MKL_RT names it:
+    name it from the mkl wheel's file list, at once."""
     if os.environ.get("PYPARDISO_MKL_RT"):
         return
     from importlib.metadata import PackageNotFoundError, files
