@@ -138,12 +138,12 @@ class Simulation:
                     last = remaining <= step * (1.0 + 1e-9)
                     h = remaining if last else step
                     before = state
-                    for halvings in range(MAX_HALVINGS + 1):
+                    for _ in range(MAX_HALVINGS + 1):  # h <= dt halves down to dt / 2**MAX_HALVINGS
                         try:
                             state = integ.step(system, before, h)
                             break
                         except SolverError as exc:  # Newton or CG gave up: retry the first half of the step
-                            if halvings == MAX_HALVINGS or h <= dt * 0.5 ** MAX_HALVINGS * (1.0 + 1e-9):
+                            if h <= dt * 0.5 ** MAX_HALVINGS * (1.0 + 1e-9):
                                 message = f"the implicit solve failed: {exc}"
                                 break
                             integ.stats.halved_steps += 1

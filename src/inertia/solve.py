@@ -32,10 +32,10 @@ LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_bl
 JACOBIANS = ("auto", "exact", "symmetric", "definite")
 
 
-#: Newton gives up when, after 2 STALL_WINDOW iterations, its residual fell by less than STALL_RATIO over the
-#: last STALL_WINDOW,
-#: (a local minimum of |R| or a buckling path: a shorter step is cheaper than waiting it out)
-#: while still STALL_FLOOR times above the acceptance test (slow progress just above it is round-off)
+#: Newton gives up (a local minimum of |R| or a buckling path: a shorter step is cheaper than waiting it
+#: out) when, past 2 STALL_WINDOW iterations, its residual fell by less than STALL_RATIO over the last
+#: STALL_WINDOW while still STALL_FLOOR times above the acceptance test (slow progress just above it is
+#: round-off)
 STALL_WINDOW, STALL_RATIO, STALL_FLOOR = 4, 0.5, 100.0
 
 
@@ -429,7 +429,8 @@ class PardisoFactor:
         self.analyses = 0
 
     def factor(self, A: sp.csr_matrix):
-        A = sp.triu(A, format="csr") if self.symmetric else A.copy()
+        if self.symmetric:  # A is the caller's fresh CSR of this Jacobian: kept for the solves, not copied
+            A = sp.triu(A, format="csr")
         A.sort_indices()
         b = np.zeros(A.shape[0])
         if self.pattern is None or not (np.array_equal(self.pattern[0], A.indptr)

@@ -35,7 +35,7 @@ class SolverStats:
     linear_iterations: int = 0
     definite_fallbacks: int = 0
     factorizations: int = 0
-    #: steps retried as two halves because the implicit solve failed (Simulation does it, up to 1/16)
+    #: retries of a step with half its length because the implicit solve failed (Simulation, down to dt/16)
     halved_steps: int = 0
 
     def as_dict(self) -> dict:
