@@ -216,6 +216,7 @@ class ImplicitSolver:
         self.affine_method = "cg_jacobi" if self.settings.linear_solver == "auto" else choice
         self.for_output = False  # solves made only to report a state (not to advance it) are counted apart
         self.output_solves = 0
+        self._serial_openblas = _serial_openblas()
 
     # ---- linear algebra ---------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
@@ -309,6 +310,10 @@ class ImplicitSolver:
 
     def solve(self, ub, c, xb, alpha, t, guess=None) -> np.ndarray:
         """The u with R(u) = 0 (see the module docstring), starting Newton from ``guess`` (default u_b)."""
+        with self._serial_openblas():
+            return self._newton(ub, c, xb, alpha, t, guess)
+
+    def _newton(self, ub, c, xb, alpha, t, guess):
         system, s = self.system, self.settings
         u = (ub if guess is None else guess).copy()
         u[~system.free] = ub[~system.free]
@@ -471,6 +476,16 @@ def superlu_factor(A: sp.csr_matrix):
     lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
                    options={"SymmetricMode": True})
     return lu.solve
+
+
+def _serial_openblas():
+    """A context that runs OpenBLAS on one thread. Its threads spin after each vector product and, on a
+    2-core machine, take a core from PARDISO's factorisation in between: hang n=64 backward Euler, 15 steps,
+    25.1 s with OpenBLAS on 2 threads, 14.9 s on 1, the same 131 Newton iterations. Made once (after MKL is
+    loaded); entering and leaving costs about 35 us."""
+    from threadpoolctl import ThreadpoolController
+    pools = ThreadpoolController().select(internal_api="openblas")
+    return lambda: pools.limit(limits=1)
 
 
 def _has_pardiso() -> bool:
