@@ -443,6 +443,9 @@ class PardisoFactor:
             self.solver._check_A(A)  # sets the CSR flag; no empty rows
             self.solver.set_phase(11)
             self.solver._call_pardiso(A, b)
+            # no iterative refinement in the solves (MKL's default is two): each step is a solve and a
+            # product, n=64 hang Jacobian 29 ms -> 11 ms per solve, relative residual 3e-11 -> 5e-11
+            self.solver.iparm[7] = 0
             self.pattern = (A.indptr.copy(), A.indices.copy())
             self.analyses += 1
         self.solver.set_phase(22)
