@@ -341,3 +341,28 @@ def test_pardiso_runs_repeat_bit_for_bit():
         assert integ._solver(s).method == "pardiso"
         runs.append(state.x)
     assert all(np.array_equal(runs[0], x) for x in runs[1:])
+
+
+def test_line_search_backtracks_on_the_residual_when_newton_does_not_descend_the_potential():
+    """A compressed spring whose transverse stiffness outweighs the mass (h^2 K (L/l - 1) > m) makes the exact
+    Jacobian indefinite, and there the Newton direction d can climb the incremental potential (d . R >= 0):
+    no step along d lowers it (the bisection used to return a step of 2^-13, |R| unchanged, and Newton
+    stalled; seen on the drape after impacts). The search must then backtrack on |R|, which d descends."""
+    s = inertia.System(3)
+    s.add_particles([[0, 0, 0], [0.5, 0, 0]], mass=[1.0, 0.01], pinned=[0])
+    s.add_force(inertia.Springs([[0, 1]], K=[100.0], rest_length=[1.0]))
+    s.finalize()
+    h = 0.1
+    solver = ImplicitSolver(s, inertia.make_integrator("backward_euler").stats, SolveSettings())
+    ub = np.zeros((2, 3))
+    u = np.array([[0.0, 0.0, 0.0], [-2.0, 9.4, -0.2]])  # x1 = (0.3, 0.94, -0.02): |x1| = 0.987 < L
+    R = solver.residual(u, ub, h, s.x0, h, 0.0)
+    J = solver.assembler.jacobian(s.x0 + h * u, u, 0.0, h, h, "exact").toarray()
+    assert np.linalg.eigvalsh(0.5 * (J + J.T)).min() < 0.0
+    du = np.zeros_like(u)
+    du[1] = np.linalg.solve(J, -R.ravel())
+    assert float(du[1] @ R.ravel()) >= 0.0  # the case under test: d does not descend the potential
+    norm = float(np.linalg.norm(R))
+    u1, R1 = solver._line_search(u, du, R, norm, ub, h, s.x0, h, 0.0)
+    assert np.linalg.norm(R1) <= 0.95 * norm
+    assert np.allclose(R1, solver.residual(u1, ub, h, s.x0, h, 0.0))

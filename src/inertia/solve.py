@@ -391,11 +391,13 @@ class ImplicitSolver:
         |R| from the full step. Symmetric or definite Jacobian: R is, up to the x-dependence of damping,
         the gradient of the incremental potential Phi of the method and d (an SPD system's solution) a
         descent direction of Phi, so take the step where g(s) = d . R(u + s d) changes sign, the 1-D minimum
-        of Phi. Near the solution both take the full step and Newton stays quadratic."""
+        of Phi. Near the solution both take the full step and Newton stays quadratic. The exact Newton
+        direction need not descend Phi (d . R >= 0: the damping's x-dependence, large after an impact made
+        the velocities jump); then no step along it lowers Phi, and the search backtracks on |R| instead."""
         d = du[self._free]
         trial = u + du
         R1 = self.residual(trial, ub, c, xb, alpha, t)
-        if self.mode == "exact" and self.settings.line_search == "residual":
+        if self.mode == "exact" and (self.settings.line_search == "residual" or float(np.vdot(d, R)) >= 0.0):
             step = 1.0
             for _ in range(halvings):
                 if float(np.linalg.norm(R1)) <= (1.0 - 1e-4 * step) * norm:
