@@ -1,0 +1,73 @@
+"""The hang-1s cloth's Newton Jacobian through PARDISO: numeric factorisation and solve times.
+
+    python bench/factor.py --n 32 64 [--repeat 15]
+
+The Jacobian of backward Euler at h = 1/60 (exact, nonsymmetric) on the hang cloth bent out of plane, with
+symbolic analysis done once. Prints one JSON line per n: medians over --repeat of the factorisation after 30
+vector products with OpenBLAS on its default threads ("factor_ms_blas_threaded") and inside the solver's
+one-thread OpenBLAS limit ("factor_ms"), and of a solve ("solve_ms"), all from one process."""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from drape import drape_system  # noqa: E402
+from inertia.integrators.base import SolverStats  # noqa: E402
+from inertia.solve import ImplicitSolver, PardisoFactor, _has_pardiso, _serial_openblas  # noqa: E402
+
+
+def measure(n, repeat):
+    system = drape_system(n, pinned=[[0, 0], [n - 1, 0]], obstacles=False).finalize()
+    solver = ImplicitSolver(system, SolverStats())
+    x = system.x0.copy()
+    x[:, 1] -= 0.3 * np.sin(3.0 * x[:, 0]) * x[:, 2]
+    h = 1.0 / 60.0
+    J = solver.assembler.jacobian(x, system.v0, 0.0, h, h, "exact").tocsr()
+    factor = PardisoFactor(symmetric=False)
+    factor.factor(J.copy())
+    a, b = np.random.default_rng(0).random((2, J.shape[0]))
+
+    def factor_ms():
+        for _ in range(30):  # what Newton does between factorisations: vector products
+            a.dot(b)
+        t0 = time.perf_counter()
+        factor.factor(J.copy())
+        return 1e3 * (time.perf_counter() - t0)
+
+    threaded = statistics.median(factor_ms() for _ in range(repeat))
+    with _serial_openblas()():
+        serial = statistics.median(factor_ms() for _ in range(repeat))
+        solves = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            y = factor.solve(b)
+            solves.append(1e3 * (time.perf_counter() - t0))
+    return {"bench": "factor", "n": n, "unknowns": J.shape[0], "nnz_A": int(J.nnz),
+            "nnz_LU": int(factor.solver.iparm[17]), "mflop": int(factor.solver.iparm[18]),
+            "factor_ms_blas_threaded": round(threaded, 2), "factor_ms": round(serial, 2),
+            "solve_ms": round(statistics.median(solves), 2),
+            "solve_residual": float(np.linalg.norm(J @ y - b) / np.linalg.norm(b)), "repeat": repeat}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, nargs="+", default=[32, 64])
+    p.add_argument("--repeat", type=int, default=15)
+    args = p.parse_args(argv)
+    if not _has_pardiso():
+        sys.exit("bench/factor.py needs pypardiso: pip install -e '.[pardiso]'")
+    for n in args.n:
+        print(json.dumps(measure(n, args.repeat)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
