@@ -12,6 +12,7 @@ solve gives the exact answer: no Newton iteration (the mixed methods' fast path)
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -483,11 +484,12 @@ def superlu_factor(A: sp.csr_matrix):
     return lu.solve
 
 
+@functools.cache
 def _serial_openblas():
-    """A context that runs OpenBLAS on one thread. Its threads spin after each vector product and, on a
-    2-core machine, take a core from PARDISO's factorisation in between: hang n=64 backward Euler, 15 steps,
-    25.1 s with OpenBLAS on 2 threads, 14.9 s on 1, the same 131 Newton iterations. Made once (after MKL is
-    loaded); entering and leaving costs about 35 us."""
+    """A context factory that runs OpenBLAS on one thread. Its threads spin after each vector product and, on
+    a 2-core machine, take a core from PARDISO's factorisation in between (bench/factor.py: the n=64 hang
+    Jacobian 138 ms with OpenBLAS threaded, 75 ms on one thread). The libraries are looked up once per
+    process; entering and leaving costs about 35 us."""
     from threadpoolctl import ThreadpoolController
     pools = ThreadpoolController().select(internal_api="openblas")
     return lambda: pools.limit(limits=1)
