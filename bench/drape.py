@@ -2,6 +2,7 @@
 
     python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
     python bench/drape.py --n 32 64 --seconds 1 [--integrator staggered_implicit_explicit] [--dt DT]
+                          [--solve newton_fixed_iterations=1 --solve jacobian=\"definite\"]
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -16,6 +17,7 @@ import math
 import statistics
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -47,11 +49,21 @@ def drape_system(n: int, pinned=(), obstacles: bool = True) -> inertia.System:
     return s.finalize()
 
 
+def solve_setting(text: str) -> tuple:
+    """--solve KEY=VALUE: one implicit-solver setting of a scene's [run] table (linear_solver, jacobian,
+    newton_rtol, newton_max_iterations, newton_fixed_iterations), the value written as in TOML."""
+    key, _, value = text.partition("=")
+    try:
+        return key.strip(), tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: the value must be TOML ({exc})") from None
+
+
 def max_strain(system, x) -> float:
     return max(float(np.max(np.abs(f.strain(x)))) for f in system.forces if isinstance(f, inertia.Springs))
 
 
-def time_to_solution(n, seconds, integrator, dt):
+def time_to_solution(n, seconds, integrator, dt, solve=None):
     """drape-S: run S simulated seconds; one JSON line."""
     from inertia.simulation import Simulation
     from inertia.trajectory import MemoryRecorder
@@ -59,8 +71,8 @@ def time_to_solution(n, seconds, integrator, dt):
     omega, _ = stiffness_rates(system)
     if dt is None:  # the mixed methods' position limit omega h < 2, with a margin
         dt = 0.9 * 2.0 / omega
-    sim = Simulation(system, integrator, dt, seconds, 1.0 / seconds)
-    warm = Simulation(drape_system(4), integrator, 1e-3, 2e-3, 1000.0)  # compile the kernels first
+    sim = Simulation(system, integrator, dt, seconds, 1.0 / seconds, solve=solve)
+    warm = Simulation(drape_system(4), integrator, 1e-3, 2e-3, 1000.0, solve=solve)  # compile the kernels first
     t0 = time.perf_counter()
     warm.run(MemoryRecorder(warm.system, {}, {}), progress=False)
     compile_s = time.perf_counter() - t0
@@ -80,7 +92,7 @@ def time_to_solution(n, seconds, integrator, dt):
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
     return {"tool": "inertia", "scene": f"drape-{seconds:g}s", "n": n, "particles": system.n,
-            "integrator": sim.integrator.name, "dt": dt, "steps": steps, "wall_s": round(wall, 3),
+            "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "steps": steps, "wall_s": round(wall, 3),
             "compile_s": round(compile_s, 3), "pass": bool(quality and strain <= 0.07),
             "max_strain": strain, "min_sphere_distance": depth,
             "min_y": float(x[:, 1].min()) if finite else None, "max_y": float(x[:, 1].max()) if finite else None,
@@ -102,11 +114,13 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, default=None, help="time to solution over S simulated seconds")
     p.add_argument("--dt", type=float, default=None, help="--seconds: step (default 0.9 * 2 / omega_max)")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
+    p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
+                   help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable)")
     args = p.parse_args(argv)
     if args.seconds is not None:
         for n in args.n:
             print(json.dumps(time_to_solution(n, args.seconds, args.integrator or "staggered_implicit_explicit",
-                                              args.dt)), flush=True)
+                                              args.dt, dict(args.solve))), flush=True)
         return
     args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:

@@ -32,7 +32,7 @@ def measure(n, repeat):
     x[:, 1] -= 0.3 * np.sin(3.0 * x[:, 0]) * x[:, 2]
     h = 1.0 / 60.0
     J = solver.assembler.jacobian(x, system.v0, 0.0, h, h, "exact").tocsr()
-    factor = PardisoFactor(symmetric=False)
+    factor = PardisoFactor("exact")
     factor.factor(J.copy())
     a, b = np.random.default_rng(0).random((2, J.shape[0]))
 

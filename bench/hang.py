@@ -1,7 +1,9 @@
 """hang-1s of reference/benchmark-scenes.md: the drape cloth pinned at grid (0, 0) and (n-1, 0), no obstacles,
 1 simulated second from rest. Pass: no NaN and max spring strain at the end <= 0.07.
 
-    python bench/hang.py --n 64 --integrator backward_euler [--dt 0.0166667] [--linear-solver cholesky]
+    python bench/hang.py --n 64 --integrator backward_euler [--dt 0.0166667] [--solve linear_solver=\"cholesky\"]
+    python bench/hang.py --n 64 128 --integrator backward_euler --dt 0.0333333333333333 \\
+                         --solve newton_fixed_iterations=1          # one Newton iteration per step
     python bench/hang.py --n 64          # each implicit and mixed method at its best step, one row each
     python bench/hang.py --n 16 --integrator symplectic_euler     # explicit, at 0.9 of its stable step
 
@@ -22,17 +24,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import inertia  # noqa: E402
-from drape import drape_system  # noqa: E402
+from drape import drape_system, solve_setting  # noqa: E402
 from inertia.stability import eigen_rates, step_limits  # noqa: E402
 from inertia.trajectory import MemoryRecorder  # noqa: E402
 
-#: the largest step of a halving sweep from 1/60 at which each method passed at n = 16 (Newton converged);
-#: None: 0.9 of the method's stability limit on the scene (the mixed methods are explicit in position)
-BEST = {"backward_euler": 1 / 60, "implicit_compromise": 1 / 240, "trapezoidal": 1 / 240,
-        "central_differencing": None, "staggered_implicit_explicit": None}
+#: (integrator, step, solver settings): the largest step of a halving sweep from 1/60 at which each method
+#: passed at n = 16 (Newton converged); None: 0.9 of the method's stability limit on the scene (the mixed
+#: methods are explicit in position). Backward Euler with one Newton iteration per step (the linearly
+#: implicit method): the largest of 1/15, 1/30 passing at n = 32, 64 and 128 (1/15 fails n = 128 with max
+#: strain 0.91)
+BEST = [("backward_euler", 1 / 60, {}), ("backward_euler", 1 / 30, {"newton_fixed_iterations": 1}),
+        ("implicit_compromise", 1 / 240, {}), ("trapezoidal", 1 / 240, {}),
+        ("central_differencing", None, {}), ("staggered_implicit_explicit", None, {})]
 
 
-def hang(n, integrator, dt, linear_solver="auto"):
+def hang(n, integrator, dt, solve=None):
     n_pin = [[0, 0], [n - 1, 0]]
     system = drape_system(n, pinned=n_pin, obstacles=False)
     springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
@@ -41,14 +47,13 @@ def hang(n, integrator, dt, linear_solver="auto"):
     if dt is None:  # 0.9 of the estimated stability limit (position and damping); 1/60 if there is none
         dt = 0.9 * step_limits(system, integ, (omega, rate))["dt_stable"]
         dt = dt if math.isfinite(dt) else 1 / 60
-    integ.solve_settings.linear_solver = linear_solver
     try:  # compile and warm up on one step
-        inertia.Simulation(system, integ, dt, dt, 1.0 / dt).run(MemoryRecorder(system, {}, {}), progress=False)
+        inertia.Simulation(system, integ, dt, dt, 1.0 / dt, solve=solve).run(MemoryRecorder(system, {}, {}),
+                                                                            progress=False)
     except inertia.InertiaError:
         pass
     integ = inertia.make_integrator(integrator)
-    integ.solve_settings.linear_solver = linear_solver
-    sim = inertia.Simulation(system, integ, dt, 1.0, 1.0)
+    sim = inertia.Simulation(system, integ, dt, 1.0, 1.0, solve=solve)
     rec = MemoryRecorder(system, {}, {})
     t0 = time.perf_counter()
     error = None
@@ -65,7 +70,7 @@ def hang(n, integrator, dt, linear_solver="auto"):
             "max_strain": strain, "newton_iterations": integ.stats.newton_iterations,
             "linear_solves": integ.stats.linear_solves, "linear_iterations": integ.stats.linear_iterations,
             "factorizations": integ.stats.factorizations, "halved_steps": integ.stats.halved_steps,
-            "output_linear_solves": integ.output_solves, "linear_solver": linear_solver,
+            "output_linear_solves": integ.output_solves, "solve": solve or {},
             "omega_max": omega, "damping_rate_max": rate, "error": error}
 
 
@@ -74,13 +79,13 @@ def main(argv=None):
     p.add_argument("--n", type=int, nargs="+", default=[32])
     p.add_argument("--integrator")
     p.add_argument("--dt", type=float)
-    p.add_argument("--linear-solver", default="auto")
+    p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
+                   help="an implicit-solver setting of a scene's [run] table, e.g. newton_fixed_iterations=1")
     args = p.parse_args(argv)
     for n in args.n:
-        runs = [(args.integrator, args.dt)] if args.integrator else list(BEST.items())
-        for name, dt in runs:
-            print(json.dumps(hang(n, name, dt if dt is not None else BEST.get(name), args.linear_solver)),
-                  flush=True)
+        runs = [(args.integrator, args.dt, dict(args.solve))] if args.integrator else BEST
+        for name, dt, solve in runs:
+            print(json.dumps(hang(n, name, dt, solve)), flush=True)
 
 
 if __name__ == "__main__":

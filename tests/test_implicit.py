@@ -366,3 +366,102 @@ def test_line_search_backtracks_on_the_residual_when_newton_does_not_descend_the
     u1, R1 = solver._line_search(u, du, R, norm, ub, h, s.x0, h, 0.0)
     assert np.linalg.norm(R1) <= 0.95 * norm
     assert np.allclose(R1, solver.residual(u1, ub, h, s.x0, h, 0.0))
+
+
+# ---- the linearly implicit variant: newton_fixed_iterations ----------------------------------------------------
+
+def _fixed(spec, k=1):
+    integ = inertia.make_integrator(spec)
+    integ.solve_settings.newton_fixed_iterations = k
+    return integ
+
+
+@pytest.mark.parametrize("spec", ["backward_euler", "trapezoidal", "implicit_compromise",
+                                  {"name": "newmark", "preset": "linear_acceleration"}])
+def test_one_newton_iteration_is_the_converged_method_on_the_test_equations(spec):
+    """R is affine in u on the seed's test equations, so one Newton step from any guess is the converged
+    update: the same step map to round-off, and the lab measures the same table row."""
+    for kind, z in (("spring", 0.5), ("spring", 40.0), ("spring", 1e3), ("drag", 0.7), ("drag", 1e3)):
+        coefficient = z * z if kind == "spring" else z
+        np.testing.assert_allclose(analysis.step_matrix(_fixed(spec), kind, coefficient, 1.0),
+                                   analysis.step_matrix(spec, kind, coefficient, 1.0), rtol=1e-9, atol=1e-12)
+    assert analysis.stability_limit_omega_h(_fixed(spec)) == analysis.stability_limit_omega_h(spec)
+    assert analysis.monotonicity_limit_Dh(_fixed(spec)) == analysis.monotonicity_limit_Dh(spec)
+    assert analysis.constant_acceleration_error(_fixed(spec)) == \
+        pytest.approx(analysis.constant_acceleration_error(spec), rel=1e-9, abs=1e-13)
+
+
+def _swinging_chain():
+    """Two particles on stiff springs of rest length 1 hung from a pin, started stretched and off the vertical:
+    the forces are nonlinear in x (rotation), and R of every implicit method is not affine in u."""
+    s = inertia.System(3)
+    s.add_particles([[0, 0, 0], [1.1, 0.2, 0.0], [1.2, 1.3, 0.3]], mass=[1.0, 0.5, 0.7], pinned=[0])
+    s.add_force(inertia.Springs([[0, 1], [1, 2]], K=[300.0, 200.0], rest_length=[1.0, 1.0]))
+    s.add_force(inertia.Gravity())
+    return s.finalize()
+
+
+def test_one_newton_iteration_is_first_order_on_nonlinear_springs():
+    """Linearly implicit backward Euler converges at order 1 (the converged method's order): the one Newton
+    step from v + h/2 a leaves an O(h^2) velocity error per step."""
+    s, T = _swinging_chain(), 0.4
+    _, ref = _run(s, "rk4", T / 4000, 4000)
+    errors = []
+    for steps in (40, 80, 160, 320):
+        integ = _fixed("backward_euler")
+        state = integ.start(s, s.initial_state())
+        for _ in range(steps):
+            state = integ.step(s, state, T / steps)
+        assert integ.stats.newton_iterations == steps  # exactly one per step, no convergence test
+        errors.append(float(np.abs(state.x - ref.x).max()))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(orders - 1.0) < 0.15), (errors, orders)
+
+
+def test_one_newton_iteration_holds_stiff_cloth_at_frame_steps():
+    """The hang-1s cloth (12 x 12, 2000 N per unit strain) at h = 1/30, over 130 times the explicit limit: one
+    definite Newton step per step keeps it stretched by under 7 %, and its energy never rises above the start."""
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [12, 12], plane="xz", mass=0.5,
+                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
+                     pinned=[[0, 0], [11, 0]])
+    s.add_force(inertia.Gravity())
+    s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    s.finalize()
+    springs = next(f for f in s.forces if isinstance(f, inertia.Springs))
+    from inertia.stability import step_limits
+    h = 1 / 30
+    assert h > 100 * step_limits(s, inertia.make_integrator("symplectic_euler"))["dt_stable"]
+    integ = _fixed("backward_euler")
+    assert integ._solver(s).mode == "definite"  # what "auto" takes with a fixed count
+    state = integ.start(s, s.initial_state())
+    e0, lowest = sum(s.energy(state)), 1.0
+    for _ in range(30):
+        state = integ.step(s, state, h)
+        assert sum(s.energy(state)) <= e0
+        lowest = min(lowest, state.x[:, 1].min())
+    assert np.abs(springs.strain(state.x)).max() < 0.07
+    assert integ.stats.newton_iterations == 30 and integ.stats.halved_steps == 0
+    assert lowest < 0.1  # it swung down: the pins hold the 1 m cloth from y = 1
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "1"])
+def test_newton_fixed_iterations_must_be_a_positive_integer(bad):
+    with pytest.raises(inertia.SceneError, match="newton_fixed_iterations must be a positive integer") as info:
+        inertia.Simulation(_cloth(3), "backward_euler", 0.01, 0.1, 10, solve={"newton_fixed_iterations": bad})
+    assert info.value.key == "run.newton_fixed_iterations"
+
+
+def test_pardiso_definite_is_cholesky_and_falls_back_to_ldlt_when_not_positive_definite():
+    pytest.importorskip("pypardiso")
+    import scipy.sparse as sp
+    from inertia.solve import PardisoFactor
+    rng = np.random.default_rng(0)
+    B = sp.random(60, 60, density=0.1, random_state=1) + sp.eye(60)
+    b = rng.standard_normal(60)
+    for A, mtype in ((B @ B.T, 2), (B + B.T - 2.5 * sp.eye(60), -2)):
+        A = sp.csr_matrix(A)
+        f = PardisoFactor("definite")
+        solve = f.factor(A.copy())
+        assert f.mtype == mtype
+        np.testing.assert_allclose(A @ solve(b), b, atol=1e-9 * np.abs(b).max() * abs(A).max())

@@ -118,6 +118,7 @@ SCENE_SCHEMA = {
                                        "cg_block_jacobi", "cg_amg"]},
             "jacobian": {"enum": ["auto", "exact", "symmetric", "definite"]},
             "newton_rtol": POS, "newton_max_iterations": {"type": "integer", "minimum": 1},
+            "newton_fixed_iterations": {"type": "integer", "minimum": 1},
             "safety": {"type": "number", "exclusiveMinimum": 0, "maximum": 1,
                        "description": "fraction of the stability limit that dt = \"auto\" takes (default 0.5)"},
         }),

@@ -57,7 +57,8 @@ class StabilityWarning(UserWarning):
     """An explicit or mixed run's dt exceeds the scene's estimated stability limit."""
 
 
-SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations")
+SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations",
+              "newton_fixed_iterations")
 
 
 class Simulation:
@@ -70,8 +71,8 @@ class Simulation:
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
-    limit warns (StabilityWarning) before it starts. ``solve`` sets the implicit solver (linear_solver,
-    jacobian, newton_rtol, newton_max_iterations)."""
+    limit warns (StabilityWarning) before it starts. ``solve`` sets the implicit solver (SOLVE_KEYS:
+    linear_solver, jacobian, newton_rtol, newton_max_iterations, newton_fixed_iterations)."""
 
     def __init__(self, system: System, integrator, dt, duration: float, fps: float, solve: dict | None = None,
                  safety: float = 0.5):

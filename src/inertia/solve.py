@@ -40,6 +40,13 @@ JACOBIANS = ("auto", "exact", "symmetric", "definite")
 STALL_WINDOW, STALL_RATIO, STALL_FLOOR = 4, 0.5, 100.0
 
 
+#: the line search keeps the full Newton step when the incremental potential's slope along it has fallen to
+#: this fraction of its start (the Wolfe curvature condition): bisecting for a slope of exactly zero turned
+#: round-off into a step of 1 - 2^-13 where the full step is the exact answer (affine R), which a solve with
+#: a fixed iteration count keeps
+CURVATURE = 0.1
+
+
 class SolverError(InertiaError):
     """Newton or the linear solver failed; the message says where and what to change."""
 
@@ -54,6 +61,11 @@ class SolveSettings:
     jacobian: str = "auto"
     newton_rtol: float = 1e-8
     newton_max_iterations: int = 25
+    #: None: Newton iterates until the relative residual is below newton_rtol. k: at most k iterations per
+    #: step, the last one accepted without that test (k = 1: the linearly implicit method, one Newton step
+    #: from the guess: exact where R is affine in u, so the test equations see the converged method; first
+    #: order on nonlinear forces). A non-finite residual still fails the step.
+    newton_fixed_iterations: int | None = None
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
@@ -71,6 +83,10 @@ class SolveSettings:
         if self.linear_solver not in LINEAR_SOLVERS:
             raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
                              f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
+        k = self.newton_fixed_iterations
+        if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
+            raise SceneError(f"newton_fixed_iterations must be a positive integer, got {k!r}",
+                             key="run.newton_fixed_iterations")
         if self.line_search not in ("potential", "residual"):
             raise SceneError("line_search must be \"potential\" or \"residual\"", key="run.line_search")
         if self.jacobian not in JACOBIANS:
@@ -207,8 +223,11 @@ class ImplicitSolver:
             choice = "pardiso" if _has_pardiso() else "lu"
         self.method = choice
         mode = self.settings.jacobian
-        if mode == "auto":  # the factorisations take the exact Jacobian: true Newton, quadratic
-            mode = "exact" if choice in ("lu", "pardiso") else "symmetric"
+        if mode == "auto":  # the factorisations take the exact Jacobian: true Newton, quadratic. A step that
+            # stops after a fixed count takes the definite one: its Newton step always descends the incremental
+            # potential (hang-1s n=32 at 1/60 with one iteration: max strain 0.032 definite, 48 exact)
+            mode = "definite" if self.settings.newton_fixed_iterations is not None else \
+                "exact" if choice in ("lu", "pardiso") else "symmetric"
         self.mode = mode
         self._free = self.assembler.free
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
@@ -282,7 +301,7 @@ class ImplicitSolver:
         self.stats.factorizations += 1
         if self.method == "pardiso":
             if getattr(self, "_pardiso", None) is None:
-                self._pardiso = PardisoFactor(symmetric=self.mode != "exact")
+                self._pardiso = PardisoFactor(self.mode)
             self._factor = self._pardiso.factor(A)
         else:
             self._factor = superlu_factor(A)
@@ -328,8 +347,9 @@ class ImplicitSolver:
         # round-off floor of R = M (u - u_b) - c F: a few ulps of the momenta it subtracts
         floor = 64.0 * np.finfo(float).eps * float(np.linalg.norm(system.mass[self._free, None]
                                                                   * (np.abs(u) + np.abs(ub))[self._free]))
-        for k in range(s.newton_max_iterations + 1):
-            if norms[-1] <= s.newton_rtol * scale + floor:
+        fixed = s.newton_fixed_iterations
+        for k in range(s.newton_max_iterations + 1 if fixed is None else fixed + 1):
+            if norms[-1] <= s.newton_rtol * scale + floor or k == fixed:
                 break
             if k == s.newton_max_iterations:
                 raise SolverError(
@@ -407,7 +427,7 @@ class ImplicitSolver:
                 trial = u + step * du
                 R1 = self.residual(trial, ub, c, xb, alpha, t)
             return trial, R1
-        if float(np.vdot(d, R1)) <= 0.0:
+        if float(np.vdot(d, R1)) <= CURVATURE * -float(np.vdot(d, R)):
             return trial, R1
         lo, hi = 0.0, 1.0
         for _ in range(halvings):
@@ -423,21 +443,29 @@ class ImplicitSolver:
 class PardisoFactor:
     """MKL PARDISO (pypardiso) with the symbolic analysis (phase 11: METIS ordering, the factor's pattern)
     done once per sparsity pattern, and per matrix only the numeric factorisation (phase 22): the Jacobian's
-    pattern never changes, and the analysis costs as much as a factorisation. Symmetric matrices use the
-    symmetric indefinite factorisation (type -2, upper triangle), the exact Jacobian the general one (11)."""
+    pattern never changes, and the analysis costs as much as a factorisation. The exact Jacobian takes the
+    general factorisation (matrix type 11), a symmetric one the symmetric indefinite LDL^T (-2, upper
+    triangle), the definite one Cholesky (2: the n=64 hang Jacobian 52 ms against 70 ms with -2). A matrix
+    that Cholesky finds not positive definite after all (forces other than springs, such as mutual gravity,
+    are not made definite) switches the factor to -2 for good."""
 
-    def __init__(self, symmetric: bool):
+    TYPES = {"exact": 11, "symmetric": -2, "definite": 2}
+
+    def __init__(self, mode: str):
         _point_pypardiso_at_mkl()
-        import pypardiso
-        self.symmetric = symmetric
-        self.solver = pypardiso.PyPardisoSolver()
-        self.solver.set_matrix_type(-2 if symmetric else 11)
-        self.pattern = None
+        self.mtype = self.TYPES[mode]
+        self._new_solver()
         self.A = None
         self.analyses = 0
 
+    def _new_solver(self):
+        import pypardiso
+        self.solver = pypardiso.PyPardisoSolver()
+        self.solver.set_matrix_type(self.mtype)
+        self.pattern = None
+
     def factor(self, A: sp.csr_matrix):
-        if self.symmetric:  # A is the caller's fresh CSR of this Jacobian: kept for the solves, not copied
+        if self.mtype != 11:  # A is the caller's fresh CSR of this Jacobian: kept for the solves, not copied
             A = sp.triu(A, format="csr")
         A.sort_indices()
         b = np.zeros(A.shape[0])
@@ -452,7 +480,15 @@ class PardisoFactor:
             self.pattern = (A.indptr.copy(), A.indices.copy())
             self.analyses += 1
         self.solver.set_phase(22)
-        self.solver._call_pardiso(A, b)
+        try:
+            self.solver._call_pardiso(A, b)
+        except Exception as exc:  # pypardiso.PyPardisoError, value -4: a zero or negative pivot
+            if self.mtype != 2 or getattr(exc, "value", None) != -4:
+                raise
+            self.solver.free_memory(everything=True)
+            self.mtype = -2
+            self._new_solver()
+            return self.factor(A)
         self.A = A
         return self.solve
 
