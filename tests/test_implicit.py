@@ -465,3 +465,16 @@ def test_pardiso_definite_is_cholesky_and_falls_back_to_ldlt_when_not_positive_d
         solve = f.factor(A.copy())
         assert f.mtype == mtype
         np.testing.assert_allclose(A @ solve(b), b, atol=1e-9 * np.abs(b).max() * abs(A).max())
+
+
+def test_scene_run_with_one_newton_iteration_per_step_counts_one_factorisation_per_step(tmp_path):
+    """[run] newton_fixed_iterations = 1 through the scene API: one Newton iteration, one linear solve per step."""
+    scene = {"dim": 2, "run": {"integrator": "backward_euler", "dt": 0.02, "duration": 0.4, "fps": 10,
+                               "newton_fixed_iterations": 1},
+             "chain": [{"name": "r", "start": [0, 0], "end": [1, 0], "count": 8, "stiffness": 1000.0,
+                        "damping": 2.0, "pinned": [0]}],
+             "forces": [{"type": "gravity"}]}
+    inertia.run(scene, out=tmp_path)
+    import json
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["newton_iterations"] == summary["linear_solves"] == summary["steps"] == 20
