@@ -64,7 +64,7 @@ class SolveSettings:
     #: None: Newton iterates until the relative residual is below newton_rtol. k: at most k iterations per
     #: step, the last one accepted without that test (k = 1: the linearly implicit method, one Newton step
     #: from the guess: exact where R is affine in u, so the test equations see the converged method; first
-    #: order on nonlinear forces). A non-finite residual still fails the step.
+    #: order on nonlinear forces). A non-finite residual or a stall still fails the step.
     newton_fixed_iterations: int | None = None
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
@@ -351,7 +351,7 @@ class ImplicitSolver:
         for k in range(s.newton_max_iterations + 1 if fixed is None else fixed + 1):
             if norms[-1] <= s.newton_rtol * scale + floor or k == fixed:
                 break
-            if k == s.newton_max_iterations:
+            if k == s.newton_max_iterations and fixed is None:
                 raise SolverError(
                     f"Newton did not converge in {k} iterations at t = {t:.6g} s (relative residual "
                     f"{norms[-1] / scale:.3g}, wanted {s.newton_rtol:g}); reduce dt or raise newton_max_iterations")
@@ -445,7 +445,7 @@ class PardisoFactor:
     done once per sparsity pattern, and per matrix only the numeric factorisation (phase 22): the Jacobian's
     pattern never changes, and the analysis costs as much as a factorisation. The exact Jacobian takes the
     general factorisation (matrix type 11), a symmetric one the symmetric indefinite LDL^T (-2, upper
-    triangle), the definite one Cholesky (2: the n=64 hang Jacobian 52 ms against 70 ms with -2). A matrix
+    triangle), the definite one Cholesky (2: bench/factor.py, n=64, 62 ms against 88 with -2). A matrix
     that Cholesky finds not positive definite after all (forces other than springs, such as mutual gravity,
     are not made definite) switches the factor to -2 for good."""
 
