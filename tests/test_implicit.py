@@ -99,6 +99,17 @@ def _cloth(n=6, damping=0.5, drag=True):
     return s.finalize()
 
 
+def _hang_cloth(n):
+    """The hang-1s cloth of reference/benchmark-scenes.md, n x n, pinned at grid (0, 0) and (n-1, 0)."""
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [n, n], plane="xz", mass=0.5,
+                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
+                     pinned=[[0, 0], [n - 1, 0]])
+    s.add_force(inertia.Gravity())
+    s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    return s.finalize()
+
+
 def _run(system, spec, h, steps, rtol=1e-12):
     integ = inertia.make_integrator(spec)
     integ.solve_settings.newton_rtol = rtol
@@ -328,13 +339,7 @@ def test_pardiso_runs_repeat_bit_for_bit():
     of the 32 x 32 hanging cloth (3066 unknowns) give identical bits; without MKL_CBWR they differed by
     1e-15 here."""
     pytest.importorskip("pypardiso")
-    s = inertia.System(3)
-    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [32, 32], plane="xz", mass=0.5,
-                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
-                     pinned=[[0, 0], [31, 0]])
-    s.add_force(inertia.Gravity())
-    s.add_force(inertia.Drag(0.1, mass_proportional=True))
-    s.finalize()
+    s = _hang_cloth(32)
     runs = []
     for _ in range(3):
         integ, state = _run(s, "backward_euler", 1 / 60, 1, rtol=1e-8)
@@ -421,13 +426,7 @@ def test_one_newton_iteration_is_first_order_on_nonlinear_springs():
 def test_one_newton_iteration_holds_stiff_cloth_at_frame_steps():
     """The hang-1s cloth (12 x 12, 2000 N per unit strain) at h = 1/30, over 130 times the explicit limit: one
     definite Newton step per step keeps it stretched by under 7 %, and its energy never rises above the start."""
-    s = inertia.System(3)
-    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [12, 12], plane="xz", mass=0.5,
-                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
-                     pinned=[[0, 0], [11, 0]])
-    s.add_force(inertia.Gravity())
-    s.add_force(inertia.Drag(0.1, mass_proportional=True))
-    s.finalize()
+    s = _hang_cloth(12)
     springs = next(f for f in s.forces if isinstance(f, inertia.Springs))
     from inertia.stability import step_limits
     h = 1 / 30
