@@ -6,6 +6,8 @@
                          --solve newton_fixed_iterations=1          # one Newton iteration per step
     python bench/hang.py --n 64          # each implicit and mixed method at its best step, one row each
     python bench/hang.py --n 16 --integrator symplectic_euler     # explicit, at 0.9 of its stable step
+    python bench/hang.py --n 32 --integrator backward_euler --dt 0.0333333333333333 \\
+                         --solve newton_fixed_iterations=1 --versus symplectic_euler   # speedup, one process
 
 Prints one JSON object per run: wall_s (the whole second, compilation excluded: a 1-step warm-up run on the
 same scene first), pass, max_strain, steps and the solver counts."""
@@ -81,11 +83,21 @@ def main(argv=None):
     p.add_argument("--dt", type=float)
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="an implicit-solver setting of a scene's [run] table, e.g. newton_fixed_iterations=1")
+    p.add_argument("--versus", metavar="NAME",
+                   help="also run NAME at its default step first (e.g. symplectic_euler) and add to every row "
+                        "speedup = its wall_s / the row's wall_s, from the same process")
     args = p.parse_args(argv)
     for n in args.n:
         runs = [(args.integrator, args.dt, dict(args.solve))] if args.integrator else BEST
+        versus = None
+        if args.versus:
+            versus = hang(n, args.versus, None)
+            print(json.dumps(versus), flush=True)
         for name, dt, solve in runs:
-            print(json.dumps(hang(n, name, dt, solve)), flush=True)
+            row = hang(n, name, dt, solve)
+            if versus is not None:
+                row.update(speedup=round(versus["wall_s"] / row["wall_s"], 2), versus=args.versus)
+            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
