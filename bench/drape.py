@@ -2,7 +2,7 @@
 
     python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
     python bench/drape.py --n 32 64 --seconds 1 [--integrator staggered_implicit_explicit] [--dt DT]
-                          [--solve newton_fixed_iterations=1 --solve jacobian=\"definite\"]
+                          [--solve newton_fixed_iterations=1 --solve linear_solver=\"lu\"]
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -92,7 +92,8 @@ def time_to_solution(n, seconds, integrator, dt, solve=None):
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
     return {"tool": "inertia", "scene": f"drape-{seconds:g}s", "n": n, "particles": system.n,
-            "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "steps": steps, "wall_s": round(wall, 3),
+            "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "steps": steps,
+            "wall_s": round(wall, 3),
             "compile_s": round(compile_s, 3), "pass": bool(quality and strain <= 0.07),
             "max_strain": strain, "min_sphere_distance": depth,
             "min_y": float(x[:, 1].min()) if finite else None, "max_y": float(x[:, 1].max()) if finite else None,
