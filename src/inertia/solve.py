@@ -348,10 +348,11 @@ class ImplicitSolver:
         floor = 64.0 * np.finfo(float).eps * float(np.linalg.norm(system.mass[self._free, None]
                                                                   * (np.abs(u) + np.abs(ub))[self._free]))
         fixed = s.newton_fixed_iterations
-        for k in range(s.newton_max_iterations + 1 if fixed is None else fixed + 1):
-            if norms[-1] <= s.newton_rtol * scale + floor or k == fixed:
+        limit = s.newton_max_iterations if fixed is None else fixed
+        for k in range(limit + 1):
+            if norms[-1] <= s.newton_rtol * scale + floor or k == fixed:  # a fixed count stops here, no error
                 break
-            if k == s.newton_max_iterations and fixed is None:
+            if k == limit:
                 raise SolverError(
                     f"Newton did not converge in {k} iterations at t = {t:.6g} s (relative residual "
                     f"{norms[-1] / scale:.3g}, wanted {s.newton_rtol:g}); reduce dt or raise newton_max_iterations")
@@ -416,9 +417,10 @@ class ImplicitSolver:
         direction need not descend Phi (d . R >= 0: the damping's x-dependence, large after an impact made
         the velocities jump); then no step along it lowers Phi, and the search backtracks on |R| instead."""
         d = du[self._free]
+        slope = float(np.vdot(d, R))  # of Phi along d at the start
         trial = u + du
         R1 = self.residual(trial, ub, c, xb, alpha, t)
-        if self.mode == "exact" and (self.settings.line_search == "residual" or float(np.vdot(d, R)) >= 0.0):
+        if self.mode == "exact" and (self.settings.line_search == "residual" or slope >= 0.0):
             step = 1.0
             for _ in range(halvings):
                 if float(np.linalg.norm(R1)) <= (1.0 - 1e-4 * step) * norm:
@@ -427,7 +429,7 @@ class ImplicitSolver:
                 trial = u + step * du
                 R1 = self.residual(trial, ub, c, xb, alpha, t)
             return trial, R1
-        if float(np.vdot(d, R1)) <= CURVATURE * -float(np.vdot(d, R)):
+        if float(np.vdot(d, R1)) <= -CURVATURE * slope:
             return trial, R1
         lo, hi = 0.0, 1.0
         for _ in range(halvings):
