@@ -49,6 +49,15 @@ class Force:
         dF/dv is used: dF/dx may be None, so a force can skip computing it)."""
         raise NotImplementedError(f"{type(self).__name__} gives no analytic Jacobian")
 
+    def hessian_bound(self):
+        """A constant bound on this force's stiffness and damping for local/global iterations
+        (:class:`inertia.solve.ImplicitSolver` with ``nonlinear_solver = "local_global"``): ``(rows, cols,
+        wx, wv)``, scalar entries of particle matrices W_x, W_v (wx or wv None: zero) such that at every state
+        -dF/dx <= W_x (x) I and -dF/dv <= W_v (x) I in the Loewner order, one weight for every coordinate,
+        for the Jacobian of jacobian_blocks' "symmetric" mode (damping's position derivative left out). A force without one (its stiffness is unbounded, like gravity near its centre)
+        raises NotImplementedError."""
+        raise NotImplementedError(f"{type(self).__name__} gives no constant Hessian bound")
+
     def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
         """Add cx dF/dx + cv dF/dv into BSR block data at the positions ``pos`` of the blocks of
         :meth:`jacobian_blocks` (-1: left out). Forces may override it with a compiled loop; this one is

@@ -45,5 +45,8 @@ class Drag(Force):
         blocks = -self.coeff[:, None, None] * np.eye(x.shape[1])[None]
         return self.idx, self.idx, None, blocks
 
+    def hessian_bound(self):
+        return self.idx, self.idx, None, self.coeff
+
     def describe(self):
         return {"type": self.type_name, "D": self.Dcoef, "mass_proportional": self.mass_proportional}

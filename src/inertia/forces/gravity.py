@@ -50,6 +50,9 @@ class Gravity(Force):
     def jacobian_blocks(self, x, v, t, mode="exact"):
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), None, None
 
+    def hessian_bound(self):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), None, None
+
     def describe(self):
         return {"type": self.type_name, "g": self.g.tolist()}
 

@@ -119,20 +119,27 @@ class _SpringLaw(Force):
         self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))
         self._law = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
+    def linear_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per spring, the linear stiffness k = K/L (K for L = 0), N/m, and the damping coefficient, N s/m:
+        D/L along the spring (D for L = 0 or simple damping). k I bounds -dF/dd at every length (axially k,
+        laterally k (1 - L/l) < k) and the damping's -dF/d(dv) is c u u^T (along) or c I (simple)."""
+        Ls = np.where(self.L > 0, self.L, 1.0)
+        k = np.where(self.L > 0, self.K / Ls, self.K)
+        c = self.D if self.simple else np.where(self.L > 0, self.D / Ls, self.D)
+        return k, c
+
     def stiffness_per_particle(self, n: int) -> np.ndarray:
         """Sum over each particle's springs of the linear stiffness k = K/L (K for L = 0), in N/m."""
-        k = np.where(self.L > 0, self.K / np.where(self.L > 0, self.L, 1.0), self.K)
-        out = np.zeros(n)
-        for col in self._endpoints():
-            np.add.at(out, col, k)
-        return out
+        return self._per_particle(self.linear_coefficients()[0], n)
 
     def damping_per_particle(self, n: int) -> np.ndarray:
-        """Sum over each particle's springs of the linear damping coefficient D/L (D for L = 0), N s/m."""
-        c = np.where(self.L > 0, self.D / np.where(self.L > 0, self.L, 1.0), self.D)
+        """Sum over each particle's springs of the linear damping coefficient (linear_coefficients), N s/m."""
+        return self._per_particle(self.linear_coefficients()[1], n)
+
+    def _per_particle(self, values, n):
         out = np.zeros(n)
         for col in self._endpoints():
-            np.add.at(out, col, c)
+            np.add.at(out, col, values)
         return out
 
     def describe(self) -> dict:
@@ -201,6 +208,12 @@ class Springs(_SpringLaw):
         rows, cols = pair_structure(i, j)
         return rows, cols, pair_blocks(jx), pair_blocks(jv if np.any(self.D) else None)
 
+    def hessian_bound(self):
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        rows, cols = pair_structure(i, j)
+        k, c = self.linear_coefficients()
+        return rows, cols, pair_blocks(k), pair_blocks(c)
+
     def strain(self, x) -> np.ndarray:
         """|x_i - x_j|/L - 1 per spring with L > 0."""
         d = np.linalg.norm(x[self.pairs[:, 0]] - x[self.pairs[:, 1]], axis=1)
@@ -268,6 +281,10 @@ class Anchor(_SpringLaw):
         p = self.particles
         jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple, mode)
         return p, p, jx, (jv if np.any(self.D) else None)
+
+    def hessian_bound(self):
+        k, c = self.linear_coefficients()
+        return self.particles, self.particles, k, c
 
 
 __all__ = ["Springs", "Anchor", "critical_damping", "spring_energy", "spring_jacobian_blocks"]
