@@ -58,7 +58,8 @@ class StabilityWarning(UserWarning):
 
 
 SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations",
-              "newton_fixed_iterations")
+              "newton_fixed_iterations", "nonlinear_solver", "local_global_iterations",
+              "local_global_history")
 
 
 class Simulation:
@@ -72,7 +73,8 @@ class Simulation:
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
     limit warns (StabilityWarning) before it starts. ``solve`` sets the implicit solver (SOLVE_KEYS:
-    linear_solver, jacobian, newton_rtol, newton_max_iterations, newton_fixed_iterations)."""
+    linear_solver, jacobian, newton_rtol, newton_max_iterations, newton_fixed_iterations, nonlinear_solver,
+    local_global_iterations, local_global_history)."""
 
     def __init__(self, system: System, integrator, dt, duration: float, fps: float, solve: dict | None = None,
                  safety: float = 0.5):

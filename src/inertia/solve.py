@@ -9,9 +9,18 @@ alpha = h/4 ...). Newton's Jacobian is dR/du = M - c dF/dv - c alpha dF/dx, asse
 particles only (pinned ones are eliminated: their u is u_b) from each force's analytic blocks into a
 sparsity pattern built once. When alpha = 0 and every force is linear in v, R is affine in u and one linear
 solve gives the exact answer: no Newton iteration (the mixed methods' fast path).
+
+``nonlinear_solver = "local_global"`` replaces Newton (alpha > 0) by local/global iterations (projective
+dynamics, Liu et al. 2013, as a preconditioned fixed point): u <- u - A^-1 R(u), with the constant matrix
+A = M + c W_v + c alpha W_x built from each force's Hessian bound (springs: k = K/L and D/L per spring on
+the particle graph), factorised once per step length and shared by the three coordinates. A bounds the
+Jacobian from above, so every iteration lowers the incremental potential (a damping direction that turns
+with the spring aside): a fixed, small count of cheap iterations never blows up; unconverged, the step is
+more damped.
 """
 from __future__ import annotations
 
+import collections
 import functools
 import math
 import os
@@ -31,6 +40,7 @@ os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
 
 LINEAR_SOLVERS = ("auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi", "cg_block_jacobi", "cg_amg")
 JACOBIANS = ("auto", "exact", "symmetric", "definite")
+NONLINEAR_SOLVERS = ("newton", "local_global")
 
 
 #: Newton gives up (a local minimum of |R| or a buckling path: a shorter step is cheaper than waiting it
@@ -66,6 +76,12 @@ class SolveSettings:
     #: from the guess: exact where R is affine in u, so the test equations see the converged method; first
     #: order on nonlinear forces). A non-finite residual or a stall still fails the step.
     newton_fixed_iterations: int | None = None
+    #: "newton", or "local_global": local_global_iterations iterations u <- u - A^-1 R(u) with the constant
+    #: bound A (module docstring), fewer once the relative residual is below newton_rtol
+    nonlinear_solver: str = "newton"
+    local_global_iterations: int = 10
+    #: steps L-BFGS remembers in local/global iterations; 0: the plain (projective dynamics) step
+    local_global_history: int = 5
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
@@ -83,10 +99,17 @@ class SolveSettings:
         if self.linear_solver not in LINEAR_SOLVERS:
             raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
                              f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
-        k = self.newton_fixed_iterations
-        if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
-            raise SceneError(f"newton_fixed_iterations must be a positive integer, got {k!r}",
-                             key="run.newton_fixed_iterations")
+        for key, k, optional in (("newton_fixed_iterations", self.newton_fixed_iterations, True),
+                                 ("local_global_iterations", self.local_global_iterations, False)):
+            if (k is not None or not optional) and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
+                raise SceneError(f"{key} must be a positive integer, got {k!r}", key=f"run.{key}")
+        m = self.local_global_history
+        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
+            raise SceneError(f"local_global_history must be an integer >= 0, got {m!r}",
+                             key="run.local_global_history")
+        if self.nonlinear_solver not in NONLINEAR_SOLVERS:
+            raise SceneError(f"unknown nonlinear solver {self.nonlinear_solver!r}; choose one of "
+                             f"{', '.join(NONLINEAR_SOLVERS)}", key="run.nonlinear_solver")
         if self.line_search not in ("potential", "residual"):
             raise SceneError("line_search must be \"potential\" or \"residual\"", key="run.line_search")
         if self.jacobian not in JACOBIANS:
@@ -237,6 +260,9 @@ class ImplicitSolver:
         self.for_output = False  # solves made only to report a state (not to advance it) are counted apart
         self.output_solves = 0
         self._serial_openblas = _serial_openblas()
+        self._bounds = {}  # (c, alpha) -> the factorised bound A of local/global iterations
+        if self.settings.nonlinear_solver == "local_global":
+            self._bound_terms()  # a force without a bound fails here, before the run
 
     # ---- linear algebra ---------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
@@ -331,7 +357,100 @@ class ImplicitSolver:
     def solve(self, ub, c, xb, alpha, t, guess=None) -> np.ndarray:
         """The u with R(u) = 0 (see the module docstring), starting Newton from ``guess`` (default u_b)."""
         with self._serial_openblas():
+            if self.settings.nonlinear_solver == "local_global" and not (alpha == 0.0 and self.system.linear_in_v):
+                return self._local_global(ub, c, xb, alpha, t, guess)
             return self._newton(ub, c, xb, alpha, t, guess)
+
+    # ---- local/global iterations ---------------------------------------------------------------------
+    def _bound_terms(self):
+        """The forces' Hessian bounds on the free particles: (rows, cols, wx, wv) in free numbering."""
+        fidx = np.full(self.system.n, -1, dtype=np.int64)
+        fidx[self._free] = np.arange(len(self._free))
+        terms = []
+        for f in self.system.forces:
+            try:
+                rows, cols, wx, wv = f.hessian_bound()
+            except NotImplementedError:
+                raise SceneError(f"force {type(f).__name__} has no constant Hessian bound (hessian_bound), which "
+                                 f"nonlinear_solver = \"local_global\" needs; use \"newton\"",
+                                 key=getattr(f, "scene_key", None)) from None
+            r, q = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
+            keep = (r >= 0) & (q >= 0)  # a pinned partner's coupling is known: only the diagonal stays
+            for w, which in ((wx, "x"), (wv, "v")):
+                if w is not None:
+                    terms.append((which, r[keep], q[keep], np.broadcast_to(np.asarray(w, float), r.shape)[keep]))
+        return terms
+
+    def _bound_solver(self, c, alpha):
+        """The factorised A = M + c W_v + c alpha W_x for this step length (kept per (c, alpha): a step that
+        lands on a frame differs from dt by round-off and reuses dt's: A only preconditions)."""
+        for (c0, a0), solver in self._bounds.items():
+            if abs(c - c0) <= 1e-6 * c0 and abs(alpha - a0) <= 1e-6 * max(a0, 1e-300):
+                return solver
+        from cholespy import CholeskySolverD, MatrixType
+        nf = len(self._free)
+        rows, cols, vals = [np.arange(nf)], [np.arange(nf)], [self.system.mass[self._free]]
+        for which, r, q, w in self._bound_terms():
+            rows.append(r)
+            cols.append(q)
+            vals.append((c if which == "v" else c * alpha) * w)
+        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nf, nf))
+        A.sum_duplicates()
+        A.sort_indices()
+        chol = CholeskySolverD(nf, A.indptr.astype(np.int32), A.indices.astype(np.int32),
+                               np.ascontiguousarray(A.data), MatrixType.CSR)
+        self.stats.factorizations += 1
+        if len(self._bounds) >= 8:  # step halvings make a few lengths; keep the newest
+            self._bounds.pop(next(iter(self._bounds)))
+        self._bounds[(c, alpha)] = chol
+        return chol
+
+    def _local_global(self, ub, c, xb, alpha, t, guess):
+        """local_global_iterations iterations from ``guess``, fewer once |R| <= newton_rtol times the
+        residual's scale. With local_global_history = 0 each is the plain step u <- u - A^-1 R(u); with m > 0
+        the direction is L-BFGS's over the last m steps with A^-1 as its initial inverse Hessian (Liu,
+        Bouaziz and Kavan 2017), the same cost per iteration: a direction that overshoots the minimum along
+        it (the slope d . R at its end above half the start's, so the potential may not fall) is cut back to
+        the secant estimate of that minimum."""
+        system, s = self.system, self.settings
+        u = (ub if guess is None else guess).copy()
+        u[~system.free] = ub[~system.free]
+        if self.assembler.nf == 0:
+            return u
+        chol = self._bound_solver(c, alpha)
+        R = self.residual(u, ub, c, xb, alpha, t)
+        target = s.newton_rtol * self._scale(u, ub, c, xb, alpha, t)
+        history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
+        du = np.zeros_like(u)
+        for _ in range(s.local_global_iterations):
+            if float(np.linalg.norm(R)) <= target:
+                break
+            d = _lbfgs_direction(R, history, chol)
+            slope = float(np.vdot(d, R))
+            if slope >= 0.0:  # not a descent direction: the plain step, and the history starts again
+                history.clear()
+                d = _lbfgs_direction(R, history, chol)
+                slope = float(np.vdot(d, R))
+            du[self._free] = d
+            trial = u + du
+            R1 = self.residual(trial, ub, c, xb, alpha, t)
+            self.stats.local_global_iterations += 1
+            self.stats.linear_solves += 1
+            if history.maxlen:
+                end = float(np.vdot(d, R1))
+                if end > -0.5 * slope and np.isfinite(end):
+                    trial = u + (slope / (slope - end)) * du
+                    R1 = self.residual(trial, ub, c, xb, alpha, t)
+                step, change = (trial - u)[self._free], R1 - R
+                curvature = float(np.vdot(step, change))
+                if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
+                    history.append((step, change, 1.0 / curvature))
+            u, R = trial, R1
+            if not np.all(np.isfinite(R)):
+                raise SolverError(f"local/global iterations diverged (non-finite residual) at t = {t:.6g} s; "
+                                  f"reduce dt")
+        self.last_residuals = [float(np.linalg.norm(R))]
+        return u
 
     def _newton(self, ub, c, xb, alpha, t, guess):
         system, s = self.system, self.settings
@@ -440,6 +559,21 @@ class ImplicitSolver:
                 hi = mid
         step = lo if lo > 0.0 else 0.5 * hi
         return u + step * du, self.residual(u + step * du, ub, c, xb, alpha, t)
+
+
+def _lbfgs_direction(R, history, chol):
+    """-H R by L-BFGS's two-loop recursion over ``history`` (s, y, 1/(y.s)), H0 = A^-1 (``chol``)."""
+    q = -R
+    alphas = []
+    for s_, y_, rho in reversed(history):
+        a = rho * float(np.vdot(s_, q))
+        alphas.append(a)
+        q = q - a * y_
+    z = np.empty_like(R)
+    chol.solve(np.ascontiguousarray(q), z)
+    for (s_, y_, rho), a in zip(history, reversed(alphas)):
+        z += (a - rho * float(np.vdot(y_, z))) * s_
+    return z
 
 
 class PardisoFactor:

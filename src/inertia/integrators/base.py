@@ -31,6 +31,7 @@ class TestProperties:
 @dataclass
 class SolverStats:
     newton_iterations: int = 0
+    local_global_iterations: int = 0
     linear_solves: int = 0
     linear_iterations: int = 0
     definite_fallbacks: int = 0
