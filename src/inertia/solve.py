@@ -253,6 +253,9 @@ class ImplicitSolver:
                 "exact" if choice in ("lu", "pardiso") else "symmetric"
         self.mode = mode
         self._free = self.assembler.free
+        # the free particles' rows: a slice when every particle is free (no copies in the iterations)
+        self._rows = slice(None) if len(self._free) == system.n else self._free
+        self._mass_column = system.mass[:, None]
         self._factor = None  # (solve function) of an earlier Jacobian, reused as a preconditioner
         # the linear-in-v path: M - c dF/dv of the damping laws is symmetric positive definite and well
         # conditioned (c |C| / m is some tens at most), so with "auto" Jacobi CG beats a factorisation
@@ -350,9 +353,12 @@ class ImplicitSolver:
 
     # ---- Newton ------------------------------------------------------------------------------------------
     def residual(self, u, ub, c, xb, alpha, t):
+        """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
         x = xb + alpha * u if alpha != 0.0 else xb
-        F = self.system.force(x, u, t)
-        return (self.system.mass[:, None] * (u - ub) - c * F)[self._free]
+        R = self.system.force(x, u, t)
+        R *= -c
+        R += self._mass_column * (u - ub)
+        return R[self._rows]
 
     def solve(self, ub, c, xb, alpha, t, guess=None) -> np.ndarray:
         """The u with R(u) = 0 (see the module docstring), starting Newton from ``guess`` (default u_b)."""
@@ -421,7 +427,6 @@ class ImplicitSolver:
         R = self.residual(u, ub, c, xb, alpha, t)
         target = s.newton_rtol * self._scale(u, ub, c, xb, alpha, t)
         history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
-        du = np.zeros_like(u)
         for _ in range(s.local_global_iterations):
             if float(np.linalg.norm(R)) <= target:
                 break
@@ -431,17 +436,19 @@ class ImplicitSolver:
                 history.clear()
                 d = _lbfgs_direction(R, history, chol)
                 slope = float(np.vdot(d, R))
-            du[self._free] = d
-            trial = u + du
+            trial = u.copy()
+            trial[self._rows] += d
             R1 = self.residual(trial, ub, c, xb, alpha, t)
             self.stats.local_global_iterations += 1
             self.stats.linear_solves += 1
             if history.maxlen:
                 end = float(np.vdot(d, R1))
                 if end > -0.5 * slope and np.isfinite(end):
-                    trial = u + (slope / (slope - end)) * du
+                    d = d * (slope / (slope - end))
+                    trial = u.copy()
+                    trial[self._rows] += d
                     R1 = self.residual(trial, ub, c, xb, alpha, t)
-                step, change = (trial - u)[self._free], R1 - R
+                step, change = d, R1 - R
                 curvature = float(np.vdot(step, change))
                 if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
                     history.append((step, change, 1.0 / curvature))

@@ -54,8 +54,9 @@ class Force:
         (:class:`inertia.solve.ImplicitSolver` with ``nonlinear_solver = "local_global"``): ``(rows, cols,
         wx, wv)``, scalar entries of particle matrices W_x, W_v (wx or wv None: zero) such that at every state
         -dF/dx <= W_x (x) I and -dF/dv <= W_v (x) I in the Loewner order, one weight for every coordinate,
-        for the Jacobian of jacobian_blocks' "symmetric" mode (damping's position derivative left out). A force without one (its stiffness is unbounded, like gravity near its centre)
-        raises NotImplementedError."""
+        for the Jacobian of jacobian_blocks' "symmetric" mode (damping's position derivative left out). A
+        force without one (its stiffness is unbounded, like gravity near its centre) raises
+        NotImplementedError."""
         raise NotImplementedError(f"{type(self).__name__} gives no constant Hessian bound")
 
     def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
