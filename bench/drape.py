@@ -1,8 +1,8 @@
 """The drape cloth of reference/benchmark-scenes.md: explicit throughput, and drape-1s time to solution.
 
     python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
-    python bench/drape.py --n 32 64 --seconds 1 [--integrator staggered_implicit_explicit] [--dt DT]
-                          [--solve newton_fixed_iterations=1 --solve linear_solver=\"lu\"]
+    python bench/drape.py --n 32 64 --seconds 1                 # the best method: BEST below
+    python bench/drape.py --n 32 --seconds 1 --integrator backward_euler --dt 0.0166667 [--solve KEY=VALUE]
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -30,6 +30,11 @@ from inertia.stability import stiffness_rates  # noqa: E402
 
 
 SPHERE_CENTER, SPHERE_RADIUS = np.array([0.5, 0.3, 0.5]), 0.3
+
+#: drape-1s's best (integrator, dt, solver settings): backward Euler by local/global iterations (10 per step,
+#: L-BFGS over 5 steps) at dt = 1/240, the largest step tried at which n = 32 and n = 64 pass: 1/180, 1/150 and
+#: 1/120 fail both (max strain 0.09-0.11); 1/240 with 8 or 12 iterations and 1/300 pass (0.030-0.058)
+BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
 
 
 def drape_system(n: int, pinned=(), obstacles: bool = True) -> inertia.System:
@@ -110,18 +115,22 @@ def main(argv=None):
     p.add_argument("--n", type=int, nargs="+", default=[128])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--integrator", default=None,
-                   help="default: symplectic_euler for throughput, staggered_implicit_explicit for --seconds")
+                   help="default: symplectic_euler for throughput; for --seconds BEST (its dt and settings "
+                        "unless --dt, --solve say otherwise)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--seconds", type=float, default=None, help="time to solution over S simulated seconds")
-    p.add_argument("--dt", type=float, default=None, help="--seconds: step (default 0.9 * 2 / omega_max)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="--seconds: step (default BEST's, or 0.9 * 2 / omega_max with --integrator)")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable)")
     args = p.parse_args(argv)
     if args.seconds is not None:
+        integrator, dt, solve = args.integrator, args.dt, dict(args.solve)
+        if integrator is None:
+            integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
-            print(json.dumps(time_to_solution(n, args.seconds, args.integrator or "staggered_implicit_explicit",
-                                              args.dt, dict(args.solve))), flush=True)
+            print(json.dumps(time_to_solution(n, args.seconds, integrator, dt, solve)), flush=True)
         return
     args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:

@@ -119,8 +119,8 @@ def _potential(s, u, ub, c, xb, alpha):
     drag = sum(0.5 * float(np.sum(f.coeff[:, None] * u[f.idx] ** 2)) for f in s.forces
                if isinstance(f, inertia.Drag))
     du = (u - ub)[s.free]
-    return 0.5 * float(np.sum(s.mass[s.free, None] * du * du)) + c / alpha * s.potential_energy(xb + alpha * u, 0.0) \
-        + c * drag
+    inertial = 0.5 * float(np.sum(s.mass[s.free, None] * du * du))
+    return inertial + c / alpha * s.potential_energy(xb + alpha * u, 0.0) + c * drag
 
 
 def test_plain_iterations_lower_the_incremental_potential():
@@ -226,7 +226,7 @@ def test_swinging_chain_is_first_order_with_a_fixed_count():
 
 def test_lbfgs_needs_far_fewer_iterations_than_the_plain_step():
     """To the same tolerance on the damped cloth, L-BFGS (history 5) needs under a tenth of the plain
-    iterations (measured: 3290 against 58509 over 10 steps): the plain step barely moves the soft modes."""
+    iterations (measured: 3291 against 58509 over 10 steps): the plain step barely moves the soft modes."""
     counts = []
     for history in (0, 5):
         s = _cloth(6)

@@ -233,7 +233,8 @@ def _jacobi_cg(indptr, indices, data, b, rtol, maxiter):
 
 
 class ImplicitSolver:
-    """Newton on R(u) = 0 with the linear solver chosen by size (or by ``linear_solver``)."""
+    """Newton on R(u) = 0 with the linear solver chosen by size (or by ``linear_solver``), or local/global
+    iterations (``nonlinear_solver = "local_global"``)."""
 
     def __init__(self, system, stats, settings: SolveSettings | None = None):
         self.system = system
@@ -267,7 +268,7 @@ class ImplicitSolver:
         if self.settings.nonlinear_solver == "local_global":
             self._bound_terms()  # a force without a bound fails here, before the run
 
-    # ---- linear algebra ---------------------------------------------------------------------------------
+    # ---- linear algebra ------------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
         """J u = b; iterative solves stop at the relative residual ``rtol`` (inexact Newton passes a loose
         one while far from the solution). Counted as linear_solves, or output_solves while ``for_output``."""
@@ -351,7 +352,7 @@ class ImplicitSolver:
                                                               np.eye(self.system.dim)), max_coarse=500)
         return ml.aspreconditioner(cycle="V")
 
-    # ---- Newton ------------------------------------------------------------------------------------------
+    # ---- the residual, and the choice of method ------------------------------------------------------------
     def residual(self, u, ub, c, xb, alpha, t):
         """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
         x = xb + alpha * u if alpha != 0.0 else xb
@@ -367,7 +368,7 @@ class ImplicitSolver:
                 return self._local_global(ub, c, xb, alpha, t, guess)
             return self._newton(ub, c, xb, alpha, t, guess)
 
-    # ---- local/global iterations ---------------------------------------------------------------------
+    # ---- local/global iterations ---------------------------------------------------------------------------
     def _bound_terms(self):
         """The forces' Hessian bounds on the free particles: (rows, cols, wx, wv) in free numbering."""
         fidx = np.full(self.system.n, -1, dtype=np.int64)
@@ -459,6 +460,7 @@ class ImplicitSolver:
         self.last_residuals = [float(np.linalg.norm(R))]
         return u
 
+    # ---- Newton --------------------------------------------------------------------------------------------
     def _newton(self, ub, c, xb, alpha, t, guess):
         system, s = self.system, self.settings
         u = (ub if guess is None else guess).copy()
