@@ -34,8 +34,10 @@ from inertia.trajectory import MemoryRecorder  # noqa: E402
 #: passed at n = 16 (Newton converged); None: 0.9 of the method's stability limit on the scene (the mixed
 #: methods are explicit in position). Backward Euler with one Newton iteration per step (the linearly
 #: implicit method): the largest of 1/15, 1/30 passing at n = 32, 64 and 128 (1/15 fails n = 128 with max
-#: strain 0.91)
+#: strain 0.91). Backward Euler by 10 local/global iterations per step at 1/30 passes n = 32, 64 and 128 too
+#: (0.12, 0.47, 2.2 s in one run), its cloth swinging less far (12 x 12: lowest point 0.18 against < 0.1)
 BEST = [("backward_euler", 1 / 60, {}), ("backward_euler", 1 / 30, {"newton_fixed_iterations": 1}),
+        ("backward_euler", 1 / 30, {"nonlinear_solver": "local_global"}),
         ("implicit_compromise", 1 / 240, {}), ("trapezoidal", 1 / 240, {}),
         ("central_differencing", None, {}), ("staggered_implicit_explicit", None, {})]
 

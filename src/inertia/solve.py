@@ -14,9 +14,9 @@ solve gives the exact answer: no Newton iteration (the mixed methods' fast path)
 dynamics, Liu et al. 2013, as a preconditioned fixed point): u <- u - A^-1 R(u), with the constant matrix
 A = M + c W_v + c alpha W_x built from each force's Hessian bound (springs: k = K/L and D/L per spring on
 the particle graph), factorised once per step length and shared by the three coordinates. A bounds the
-Jacobian from above, so every iteration lowers the incremental potential (a damping direction that turns
-with the spring aside): a fixed, small count of cheap iterations never blows up; unconverged, the step is
-more damped.
+symmetric Jacobian from above, so every plain iteration lowers the method's incremental potential (up to
+along-spring damping's dependence on the spring's direction, which the bound leaves out); L-BFGS directions
+on top converge far faster. Unconverged, the step is more damped than the converged method.
 """
 from __future__ import annotations
 
@@ -99,14 +99,14 @@ class SolveSettings:
         if self.linear_solver not in LINEAR_SOLVERS:
             raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
                              f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
-        for key, k, optional in (("newton_fixed_iterations", self.newton_fixed_iterations, True),
-                                 ("local_global_iterations", self.local_global_iterations, False)):
-            if (k is not None or not optional) and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
-                raise SceneError(f"{key} must be a positive integer, got {k!r}", key=f"run.{key}")
-        m = self.local_global_history
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise SceneError(f"local_global_history must be an integer >= 0, got {m!r}",
-                             key="run.local_global_history")
+        for key, least in (("newton_fixed_iterations", 1), ("local_global_iterations", 1),
+                           ("local_global_history", 0)):
+            k = getattr(self, key)
+            if k is None and key == "newton_fixed_iterations":  # unset: Newton converges to newton_rtol
+                continue
+            if isinstance(k, bool) or not isinstance(k, int) or k < least:
+                what = "a positive integer" if least == 1 else f"an integer >= {least}"
+                raise SceneError(f"{key} must be {what}, got {k!r}", key=f"run.{key}")
         if self.nonlinear_solver not in NONLINEAR_SOLVERS:
             raise SceneError(f"unknown nonlinear solver {self.nonlinear_solver!r}; choose one of "
                              f"{', '.join(NONLINEAR_SOLVERS)}", key="run.nonlinear_solver")
@@ -268,7 +268,7 @@ class ImplicitSolver:
         if self.settings.nonlinear_solver == "local_global":
             self._bound_terms()  # a force without a bound fails here, before the run
 
-    # ---- linear algebra ------------------------------------------------------------------------------------
+    # ---- linear algebra ---------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
         """J u = b; iterative solves stop at the relative residual ``rtol`` (inexact Newton passes a loose
         one while far from the solution). Counted as linear_solves, or output_solves while ``for_output``."""
@@ -352,7 +352,7 @@ class ImplicitSolver:
                                                               np.eye(self.system.dim)), max_coarse=500)
         return ml.aspreconditioner(cycle="V")
 
-    # ---- the residual, and the choice of method ------------------------------------------------------------
+    # ---- the residual, and the choice of method ---------------------------------------------------------
     def residual(self, u, ub, c, xb, alpha, t):
         """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
         x = xb + alpha * u if alpha != 0.0 else xb
@@ -368,7 +368,7 @@ class ImplicitSolver:
                 return self._local_global(ub, c, xb, alpha, t, guess)
             return self._newton(ub, c, xb, alpha, t, guess)
 
-    # ---- local/global iterations ---------------------------------------------------------------------------
+    # ---- local/global iterations ------------------------------------------------------------------------
     def _bound_terms(self):
         """The forces' Hessian bounds on the free particles: (rows, cols, wx, wv) in free numbering."""
         fidx = np.full(self.system.n, -1, dtype=np.int64)
@@ -460,7 +460,7 @@ class ImplicitSolver:
         self.last_residuals = [float(np.linalg.norm(R))]
         return u
 
-    # ---- Newton --------------------------------------------------------------------------------------------
+    # ---- Newton ------------------------------------------------------------------------------------------
     def _newton(self, ub, c, xb, alpha, t, guess):
         system, s = self.system, self.settings
         u = (ub if guess is None else guess).copy()
