@@ -386,13 +386,19 @@ def _fixed(spec, k=1):
 def test_one_newton_iteration_is_the_converged_method_on_the_test_equations(spec):
     """R is affine in u on the seed's test equations, so one Newton step from any guess is the converged
     update: the same step map to round-off, and the lab measures the same table row."""
+    assert_same_method_on_the_test_equations(lambda: _fixed(spec), spec)
+
+
+def assert_same_method_on_the_test_equations(make, spec):
+    """The integrators ``make()`` builds have the step map of ``spec`` on a = -K x and a = -D v (omega h 0.5,
+    40, 1e3; D h 0.7, 1e3) to round-off, the same lab limits and the same constant-acceleration error."""
     for kind, z in (("spring", 0.5), ("spring", 40.0), ("spring", 1e3), ("drag", 0.7), ("drag", 1e3)):
         coefficient = z * z if kind == "spring" else z
-        np.testing.assert_allclose(analysis.step_matrix(_fixed(spec), kind, coefficient, 1.0),
+        np.testing.assert_allclose(analysis.step_matrix(make(), kind, coefficient, 1.0),
                                    analysis.step_matrix(spec, kind, coefficient, 1.0), rtol=1e-9, atol=1e-12)
-    assert analysis.stability_limit_omega_h(_fixed(spec)) == analysis.stability_limit_omega_h(spec)
-    assert analysis.monotonicity_limit_Dh(_fixed(spec)) == analysis.monotonicity_limit_Dh(spec)
-    assert analysis.constant_acceleration_error(_fixed(spec)) == \
+    assert analysis.stability_limit_omega_h(make()) == analysis.stability_limit_omega_h(spec)
+    assert analysis.monotonicity_limit_Dh(make()) == analysis.monotonicity_limit_Dh(spec)
+    assert analysis.constant_acceleration_error(make()) == \
         pytest.approx(analysis.constant_acceleration_error(spec), rel=1e-9, abs=1e-13)
 
 
@@ -409,18 +415,27 @@ def _swinging_chain():
 def test_one_newton_iteration_is_first_order_on_nonlinear_springs():
     """Linearly implicit backward Euler converges at order 1 (the converged method's order): the one Newton
     step from v + h/2 a leaves an O(h^2) velocity error per step."""
+    integrators = chain_orders(lambda: _fixed("backward_euler"), 0.15)
+    for steps, integ in zip((40, 80, 160, 320), integrators):
+        assert integ.stats.newton_iterations == steps  # exactly one per step, no convergence test
+
+
+def chain_orders(make, tolerance):
+    """Runs the integrators ``make()`` builds on the swinging chain for 0.4 s at 40, 80, 160 and 320 steps,
+    asserts that the orders of the errors against RK4 are within ``tolerance`` of 1; returns the integrators."""
     s, T = _swinging_chain(), 0.4
     _, ref = _run(s, "rk4", T / 4000, 4000)
-    errors = []
+    errors, integrators = [], []
     for steps in (40, 80, 160, 320):
-        integ = _fixed("backward_euler")
+        integ = make()
         state = integ.start(s, s.initial_state())
         for _ in range(steps):
             state = integ.step(s, state, T / steps)
-        assert integ.stats.newton_iterations == steps  # exactly one per step, no convergence test
         errors.append(float(np.abs(state.x - ref.x).max()))
+        integrators.append(integ)
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert np.all(np.abs(orders - 1.0) < 0.15), (errors, orders)
+    assert np.all(np.abs(orders - 1.0) < tolerance), (errors, orders)
+    return integrators
 
 
 def test_one_newton_iteration_holds_stiff_cloth_at_frame_steps():

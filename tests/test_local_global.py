@@ -6,12 +6,11 @@ import numpy as np
 import pytest
 
 import inertia
-from inertia import analysis
 from inertia.solve import ImplicitSolver, SolveSettings
 from inertia.forces.base import blocks_to_csr
 from inertia.integrators.base import SolverStats
 
-from test_implicit import _cloth, _hang_cloth, _run, _swinging_chain
+from test_implicit import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
 
 
 def _local_global(spec, iterations=10, history=5):
@@ -85,14 +84,7 @@ def test_a_force_without_a_bound_is_a_clear_error():
 def test_one_iteration_is_the_converged_method_on_the_test_equations(spec):
     """On a = -K x and a = -D v the bound is the exact Jacobian: one iteration is Newton's step from any
     guess, so the step map and the lab's limits are the converged method's."""
-    for kind, z in (("spring", 0.5), ("spring", 40.0), ("spring", 1e3), ("drag", 0.7), ("drag", 1e3)):
-        coefficient = z * z if kind == "spring" else z
-        np.testing.assert_allclose(analysis.step_matrix(_local_global(spec, 1), kind, coefficient, 1.0),
-                                   analysis.step_matrix(spec, kind, coefficient, 1.0), rtol=1e-9, atol=1e-12)
-    assert analysis.stability_limit_omega_h(_local_global(spec, 1)) == analysis.stability_limit_omega_h(spec)
-    assert analysis.monotonicity_limit_Dh(_local_global(spec, 1)) == analysis.monotonicity_limit_Dh(spec)
-    assert analysis.constant_acceleration_error(_local_global(spec, 1)) == \
-        pytest.approx(analysis.constant_acceleration_error(spec), rel=1e-9, abs=1e-13)
+    assert_same_method_on_the_test_equations(lambda: _local_global(spec, 1), spec)
 
 
 @pytest.mark.parametrize("history", [0, 5])
@@ -211,18 +203,8 @@ def test_scene_run_counts_the_iterations_and_one_factorisation(tmp_path):
 def test_swinging_chain_is_first_order_with_a_fixed_count():
     """With a fixed count the step is backward Euler's up to the unconverged residual: on the nonlinear
     chain the method still converges at order 1 (the bound's error shrinks with h)."""
-    s, T = _swinging_chain(), 0.4
-    _, ref = _run(s, "rk4", T / 4000, 4000)
-    errors = []
-    for steps in (40, 80, 160, 320):
-        integ = _local_global("backward_euler", 4, 0)
-        state = integ.start(s, s.initial_state())
-        for _ in range(steps):
-            state = integ.step(s, state, T / steps)
-        errors.append(float(np.abs(state.x - ref.x).max()))
-    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert np.all(np.abs(orders - 1.0) < 0.2), (errors, orders)
-
+    for integ in chain_orders(lambda: _local_global("backward_euler", 4, 0), 0.2):
+        assert integ.stats.newton_iterations == 0
 
 def test_lbfgs_needs_far_fewer_iterations_than_the_plain_step():
     """To the same tolerance on the damped cloth, L-BFGS (history 5) needs under a tenth of the plain

@@ -265,8 +265,8 @@ class ImplicitSolver:
         self.output_solves = 0
         self._serial_openblas = _serial_openblas()
         self._bounds = {}  # (c, alpha) -> the factorised bound A of local/global iterations
-        if self.settings.nonlinear_solver == "local_global":
-            self._bound_terms()  # a force without a bound fails here, before the run
+        # the forces' bounds, gathered once (a force without one fails here, before the run)
+        self._bound_parts = self._bound_terms() if self.settings.nonlinear_solver == "local_global" else None
 
     # ---- linear algebra ---------------------------------------------------------------------------------
     def _linear_solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float = 1e-12, method=None) -> np.ndarray:
@@ -364,9 +364,13 @@ class ImplicitSolver:
     def solve(self, ub, c, xb, alpha, t, guess=None) -> np.ndarray:
         """The u with R(u) = 0 (see the module docstring), starting Newton from ``guess`` (default u_b)."""
         with self._serial_openblas():
-            if self.settings.nonlinear_solver == "local_global" and not (alpha == 0.0 and self.system.linear_in_v):
+            if self.settings.nonlinear_solver == "local_global" and not self._affine(alpha):
                 return self._local_global(ub, c, xb, alpha, t, guess)
             return self._newton(ub, c, xb, alpha, t, guess)
+
+    def _affine(self, alpha) -> bool:
+        """R is affine in u (the mixed methods' solves): Newton's one linear solve is the exact answer."""
+        return alpha == 0.0 and self.system.linear_in_v
 
     # ---- local/global iterations ------------------------------------------------------------------------
     def _bound_terms(self):
@@ -397,7 +401,7 @@ class ImplicitSolver:
         from cholespy import CholeskySolverD, MatrixType
         nf = len(self._free)
         rows, cols, vals = [np.arange(nf)], [np.arange(nf)], [self.system.mass[self._free]]
-        for which, r, q, w in self._bound_terms():
+        for which, r, q, w in self._bound_parts:
             rows.append(r)
             cols.append(q)
             vals.append((c if which == "v" else c * alpha) * w)
@@ -468,7 +472,7 @@ class ImplicitSolver:
         if self.assembler.nf == 0:
             return u
         dim = system.dim
-        affine = alpha == 0.0 and system.linear_in_v
+        affine = self._affine(alpha)
         R = self.residual(u, ub, c, xb, alpha, t)
         scale = self._scale(u, ub, c, xb, alpha, t)
         norms = [float(np.linalg.norm(R))]
