@@ -11,6 +11,7 @@ from . import __version__
 from .errors import DivergenceError
 from .scene import Scene, load_scene
 from .simulation import Simulation
+from .solve import SOLVE_KEYS
 from .trajectory import H5Recorder, MemoryRecorder, Trajectory
 
 
@@ -30,7 +31,6 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there and write summary.json (and
     preview.png). Returns (Trajectory, summary dict, DivergenceError or None)."""
     run = scene.run
-    from .simulation import SOLVE_KEYS
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
     settings = _settings(scene, sim)

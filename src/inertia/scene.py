@@ -247,8 +247,8 @@ def build_system(data: dict, base_dir: Path | None = None) -> System:
             before = len(system.forces)
             with _at(f"{table}[{i}]"):
                 add(system, **spec)
-            for force in system.forces[before:]:
-                force.scene_key = f"{table}[{i}]"
+            for k in range(before, len(system.forces)):
+                system.provenance[k] = f"{table}[{i}]"
     for i, spec in enumerate(data.get("cloud", [])):
         with _at(f"cloud[{i}]"):
             spec = dict(spec)
@@ -260,8 +260,7 @@ def build_system(data: dict, base_dir: Path | None = None) -> System:
             system.add_collider(build_collider(spec, system.dim, base_dir))
     for i, spec in enumerate(data.get("forces", [])):
         with _at(f"forces[{i}]"):
-            force = system.add_force(_build_force(system, spec, base_dir))
-            force.scene_key = f"forces[{i}]"
+            system.add_force(_build_force(system, spec, base_dir), key=f"forces[{i}]")
     return system.finalize()
 
 

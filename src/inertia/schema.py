@@ -1,6 +1,8 @@
 """The JSON Schema of scene files (docs/scene.schema.json is generated from it: ``inertia schema``)."""
 from __future__ import annotations
 
+from .solve import SOLVE_SCHEMA
+
 NUM = {"type": "number"}
 POS = {"type": "number", "exclusiveMinimum": 0}
 NONNEG = {"type": "number", "minimum": 0}
@@ -114,14 +116,7 @@ SCENE_SCHEMA = {
                                      {"type": "object", "required": ["name"],
                                       "properties": {"name": {"type": "string"}}}]},
             "dt": {"oneOf": [POS, {"const": "auto"}]}, "duration": POS, "fps": POS,
-            "linear_solver": {"enum": ["auto", "lu", "pardiso", "cholesky", "cg", "cg_jacobi",
-                                       "cg_block_jacobi", "cg_amg"]},
-            "jacobian": {"enum": ["auto", "exact", "symmetric", "definite"]},
-            "newton_rtol": POS, "newton_max_iterations": {"type": "integer", "minimum": 1},
-            "newton_fixed_iterations": {"type": "integer", "minimum": 1},
-            "nonlinear_solver": {"enum": ["newton", "local_global"]},
-            "local_global_iterations": {"type": "integer", "minimum": 1},
-            "local_global_history": {"type": "integer", "minimum": 0},
+            **SOLVE_SCHEMA,
             "safety": {"type": "number", "exclusiveMinimum": 0, "maximum": 1,
                        "description": "fraction of the stability limit that dt = \"auto\" takes (default 0.5)"},
         }),

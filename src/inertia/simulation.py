@@ -11,7 +11,7 @@ import numpy as np
 from .contact import CONTACT, ContactStage, Events
 from .errors import DivergenceError, SceneError
 from .integrators import Integrator, make_integrator
-from .solve import SolverError
+from .solve import SOLVE_KEYS, SolverError
 from .stability import explain_limits
 from .system import State, System
 
@@ -55,11 +55,6 @@ def _energy_scale(system: System, state: State) -> float:
 
 class StabilityWarning(UserWarning):
     """An explicit or mixed run's dt exceeds the scene's estimated stability limit."""
-
-
-SOLVE_KEYS = ("linear_solver", "jacobian", "newton_rtol", "newton_max_iterations",
-              "newton_fixed_iterations", "nonlinear_solver", "local_global_iterations",
-              "local_global_history")
 
 
 class Simulation:

@@ -24,7 +24,7 @@ import collections
 import functools
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import scipy.sparse as sp
@@ -65,28 +65,37 @@ class NotPositiveDefinite(ArithmeticError):
     """Cholesky met a non-positive pivot."""
 
 
+def _scene(schema: dict, default):
+    """A SolveSettings field that a scene's [run] table may set, with its JSON Schema."""
+    return field(default=default, metadata={"schema": schema})
+
+
+_COUNT = {"type": "integer", "minimum": 1}
+
+
 @dataclass
 class SolveSettings:
-    linear_solver: str = "auto"
-    jacobian: str = "auto"
-    newton_rtol: float = 1e-8
-    newton_max_iterations: int = 25
+    """How the implicit and mixed methods solve; the fields made with _scene are the scene's [run] keys."""
+
+    linear_solver: str = _scene({"enum": list(LINEAR_SOLVERS)}, "auto")
+    jacobian: str = _scene({"enum": list(JACOBIANS)}, "auto")
+    newton_rtol: float = _scene({"type": "number", "exclusiveMinimum": 0}, 1e-8)
+    newton_max_iterations: int = _scene(_COUNT, 25)
     #: None: Newton iterates until the relative residual is below newton_rtol. k: at most k iterations per
-    #: step, the last one accepted without that test (k = 1: the linearly implicit method, one Newton step
-    #: from the guess: exact where R is affine in u, so the test equations see the converged method; first
-    #: order on nonlinear forces). A non-finite residual or a stall still fails the step.
-    newton_fixed_iterations: int | None = None
+    #: step, the last one accepted without that test (k = 1: the linearly implicit method). A non-finite
+    #: residual or a stall still fails the step.
+    newton_fixed_iterations: int | None = _scene(_COUNT, None)
     #: "newton", or "local_global": local_global_iterations iterations u <- u - A^-1 R(u) with the constant
     #: bound A (module docstring), fewer once the relative residual is below newton_rtol
-    nonlinear_solver: str = "newton"
-    local_global_iterations: int = 10
+    nonlinear_solver: str = _scene({"enum": list(NONLINEAR_SOLVERS)}, "newton")
+    local_global_iterations: int = _scene(_COUNT, 10)
     #: steps L-BFGS remembers in local/global iterations; 0: the plain (projective dynamics) step
-    local_global_history: int = 5
+    local_global_history: int = _scene({"type": "integer", "minimum": 0}, 5)
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
     #: iterations; past it the current Jacobian is factorised afresh. None: 8 with SuperLU, 0 (off) with
-    #: PARDISO, whose refactorisation (symbolic analysis kept) costs less than the GMRES tries (measured)
+    #: PARDISO, whose refactorisation (symbolic analysis kept) is cheaper than the GMRES tries
     reuse_max_iterations: int | None = None
     #: "potential": bisect for the minimum of the incremental potential along the Newton direction;
     #: "residual": Armijo backtracking on |R|
@@ -119,6 +128,11 @@ class SolveSettings:
                              key="run.jacobian")
 
 
+#: the solver settings a scene's [run] table (and Simulation's ``solve``) may set
+SOLVE_KEYS = tuple(f.name for f in fields(SolveSettings) if "schema" in f.metadata)
+SOLVE_SCHEMA = {f.name: f.metadata["schema"] for f in fields(SolveSettings) if "schema" in f.metadata}
+
+
 class Assembler:
     """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
     pattern (the union of every force's block positions and the diagonal) is computed once."""
@@ -139,7 +153,7 @@ class Assembler:
             except NotImplementedError:
                 raise SceneError(f"force {type(f).__name__} gives no analytic Jacobian (jacobian_blocks), which "
                                  f"implicit and mixed integrators need; use an explicit integrator or add it",
-                                 key=getattr(f, "scene_key", None)) from None
+                                 key=system.key_of(f)) from None
             r, c = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
             ok = (r >= 0) & (c >= 0)
             key = np.where(ok, r * self.nf + c, -1)
@@ -384,7 +398,7 @@ class ImplicitSolver:
             except NotImplementedError:
                 raise SceneError(f"force {type(f).__name__} has no constant Hessian bound (hessian_bound), which "
                                  f"nonlinear_solver = \"local_global\" needs; use \"newton\"",
-                                 key=getattr(f, "scene_key", None)) from None
+                                 key=self.system.key_of(f)) from None
             r, q = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
             keep = (r >= 0) & (q >= 0)  # a pinned partner's coupling is known: only the diagonal stays
             for w, which in ((wx, "x"), (wv, "v")):

@@ -53,6 +53,8 @@ class System:
         self.groups: dict[str, np.ndarray] = {}
         self.forces: list[Force] = []
         self.colliders: list = []
+        #: force index -> the scene key path that built it (``forces[2]``, ``grid[0]``), for error messages
+        self.provenance: dict[int, str] = {}
         self.n = 0
         self.finalized = False
 
@@ -92,11 +94,21 @@ class System:
         self.n += count
         return idx
 
-    def add_force(self, force: "Force") -> "Force":
+    def add_force(self, force: "Force", key: str | None = None) -> "Force":
+        """Add a force; ``key`` is where it came from in a scene file (``forces[2]``), named in its errors."""
         if self.finalized:
             raise SceneError("cannot add forces after finalize()")
+        if key is not None:
+            self.provenance[len(self.forces)] = key
         self.forces.append(force)
         return force
+
+    def key_of(self, force: "Force") -> str | None:
+        """The scene key path of ``force`` (``forces[2]``), or None when it was not built from a scene."""
+        for i, f in enumerate(self.forces):
+            if f is force:
+                return self.provenance.get(i)
+        return None
 
     def add_collider(self, collider):
         """Add a collider (:mod:`inertia.colliders`); returns it."""
@@ -130,7 +142,7 @@ class System:
             try:
                 f.bind(self)
             except SceneError as exc:
-                where = getattr(f, "scene_key", None)  # set by the scene loader: forces[i]
+                where = self.key_of(f)
                 if where is None:
                     raise
                 raise SceneError(exc.message, key=f"{where}.{exc.key}" if exc.key else where) from None
