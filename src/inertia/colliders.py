@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from ._checks import finite_vector
+from ._vec import dot, norm
 from .errors import SceneError
 from .keyframes import Keyframes
 
@@ -32,14 +33,6 @@ DETECTIONS = ("continuous", "interference", "none")
 HIT_TOLERANCE = 1e-12
 #: conservative-advancement iterations per path before the path is split where it got to
 MAX_ADVANCE = 100
-
-
-def _dot(a, b):
-    return np.einsum("ij,ij->i", a, b)
-
-
-def _norm(a):
-    return np.sqrt(_dot(a, a))
 
 
 def _cross(w, r):
@@ -173,7 +166,7 @@ class Motion:
             return np.zeros(len(x))
         bound = np.full(len(x), self.max_translation_speed)
         if self.omega is not None:
-            lever = _norm(x - self.center - self.offset(t0)) + reach + self.max_translation_speed * r
+            lever = norm(x - self.center - self.offset(t0)) + reach + self.max_translation_speed * r
             bound = bound + self.omega_norm * lever
         return bound
 
@@ -259,8 +252,8 @@ class Collider:
         if k == 0:
             return out, split
         tol = self.tolerance
-        reach = _norm(u) * r + 0.5 * _norm(a) * r * r
-        speed = np.maximum(_norm(u), _norm(u + a * r[:, None])) + self.motion.speed_bound(p, reach, r, t0)
+        reach = norm(u) * r + 0.5 * norm(a) * r * r
+        speed = np.maximum(norm(u), norm(u + a * r[:, None])) + self.motion.speed_bound(p, reach, r, t0)
         speed = np.maximum(speed, 1e-300)
         alive = np.arange(k)
         tau = np.zeros(k)
@@ -270,7 +263,7 @@ class Collider:
             tt = t0[q] + tau
             phi, n = self.distance(X, tt)
             psi = phi - self.thickness
-            vn = _dot(u[q] + a[q] * tau[:, None] - self.surface_velocity(X, tt), n)
+            vn = dot(u[q] + a[q] * tau[:, None] - self.surface_velocity(X, tt), n)
             near = psi <= tol
             hit = near & (vn < 0.0)
             out[q[hit]] = tau[hit]
@@ -390,7 +383,7 @@ class Plane(Collider):
         n = self.normal
         V = np.zeros(self.dim) if self.motion.velocity is None else self.motion.velocity
         q = self.point + np.outer(t0, V)
-        psi0 = _dot(p - q, np.broadcast_to(n, p.shape)) - self.thickness
+        psi0 = dot(p - q, np.broadcast_to(n, p.shape)) - self.thickness
         w = (u - V) @ n
         al = a @ n
         tau = np.full(len(p), np.inf)
@@ -478,7 +471,7 @@ class Sphere(Collider):
 
     def _sdf(self, X):
         d = X - self.center
-        r = _norm(d)
+        r = norm(d)
         g = d / np.where(r > 0, r, 1.0)[:, None]
         g[r == 0] = np.eye(self.dim)[-1]  # the centre: any direction is outward
         return r - self.radius, g
@@ -536,7 +529,7 @@ class Box(Collider):
         q = self._local(X)
         d = np.abs(q) - self.half
         pos = np.maximum(d, 0.0)
-        outside = _norm(pos)
+        outside = norm(pos)
         inside = np.minimum(np.max(d, axis=1), 0.0)
         sign = np.where(q >= 0.0, 1.0, -1.0)
         g = np.where(outside[:, None] > 0, sign * pos / np.where(outside > 0, outside, 1.0)[:, None], 0.0)
@@ -635,7 +628,7 @@ class Capsule(Collider):
     def _sdf(self, X):
         s, c = self._closest(X)
         d = X - c
-        r = _norm(d)
+        r = norm(d)
         g = d / np.where(r > 0, r, 1.0)[:, None]
         if np.any(r == 0):
             perp = np.eye(self.dim)[np.argmin(np.abs(self.axis))]

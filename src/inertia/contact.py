@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .colliders import Collider, _dot, _norm
+from ._vec import dot, norm
+from .colliders import Collider
 from .system import State, System
 
 #: impacts handled per particle per step before the rest of the step is left to the interference test
@@ -90,9 +91,9 @@ def respond(w, n, vs, eps, mu):
     """The seed's collision response on velocities w (k, dim) at normals n, surface velocities vs:
     approaching particles (v_N < 0) get v_N' = -eps v_N and v_T' = max(0, 1 - mu (1 + eps)|v_N|/|v_T|) v_T."""
     vrel = w - vs
-    vn = _dot(vrel, n)
+    vn = dot(vrel, n)
     vt = vrel - vn[:, None] * n
-    speed = _norm(vt)
+    speed = norm(vt)
     with np.errstate(divide="ignore", invalid="ignore"):
         keep = np.where(speed > 0, np.maximum(0.0, 1.0 - mu * (1.0 + eps) * np.abs(vn) / speed), 0.0)
     new = vs + (-eps * vn)[:, None] * n + keep[:, None] * vt
@@ -104,12 +105,12 @@ def slide(X, W, a, n, vs, mu, mus, r):
     """Contact over time r from position X, velocity W under acceleration a, on a surface of normal n moving
     at vs (k, dim each): the normal relative motion is removed, Coulomb friction acts on the tangential
     relative velocity (static from rest while |a_T| <= mus f_N). Returns (X_end, W_end, f_N)."""
-    aN = _dot(a, n)
+    aN = dot(a, n)
     fN = np.maximum(-aN, 0.0)
     aT = a - aN[:, None] * n
     vrel = W - vs
-    vT = vrel - _dot(vrel, n)[:, None] * n
-    speed = _norm(vT)
+    vT = vrel - dot(vrel, n)[:, None] * n
+    speed = norm(vT)
     disp = np.zeros_like(X)
     vend = np.zeros_like(X)
     r = np.broadcast_to(r, speed.shape).astype(float)
@@ -117,7 +118,7 @@ def slide(X, W, a, n, vs, mu, mus, r):
     with np.errstate(divide="ignore", invalid="ignore"):
         uhat = np.where(moving[:, None], vT / speed[:, None], 0.0)
         acc = aT - (mu * fN)[:, None] * uhat
-        dec = -_dot(acc, uhat)
+        dec = -dot(acc, uhat)
         ts = np.where(moving & (dec > 0.0), speed / dec, np.inf)
     stops = moving & (ts < r)
     go = moving & ~stops
@@ -127,7 +128,7 @@ def slide(X, W, a, n, vs, mu, mus, r):
     # from rest (at the start, or after stopping within the step): static unless |a_T| > mus f_N
     rest = ~moving | stops
     r0 = np.where(stops, r - np.where(stops, ts, 0.0), r)
-    aTn = _norm(aT)
+    aTn = norm(aT)
     slip = rest & (aTn > mus * fN)
     if np.any(slip):
         acc2 = ((aTn[slip] - mu * fN[slip]) / aTn[slip])[:, None] * aT[slip]
@@ -186,7 +187,7 @@ class ContactStage:
                 continue
             cur = state.v if v is None else v
             g = idx[touching]
-            vn = _dot(cur[g] - col.surface_velocity(state.x[g], state.t), n[touching])
+            vn = dot(cur[g] - col.surface_velocity(state.x[g], state.t), n[touching])
             inward = vn < 0.0
             if np.any(inward):
                 v = cur.copy() if v is None else v
@@ -231,8 +232,8 @@ class ContactStage:
             if cand.size == 0:
                 continue
             vs = col.surface_velocity(p0[cand], t)
-            vn = _dot(vstart[cand] - vs, n)
-            press = self._rests(np.maximum(vn, 0.0), _dot(a[cand], n), skin)
+            vn = dot(vstart[cand] - vs, n)
+            press = self._rests(np.maximum(vn, 0.0), dot(a[cand], n), skin)
             cand, n, vs = cand[press], n[press], vs[press]
             if cand.size == 0:
                 continue
@@ -259,7 +260,7 @@ class ContactStage:
             xe[inside] = col.project(xe[inside], te)
             old = ve[inside].copy()
             d = delta[inside]
-            ve[inside] = w2 + d - _dot(d, n)[:, None] * n
+            ve[inside] = w2 + d - dot(d, n)[:, None] * n
             changed[inside] = True
             ev.append(self._events(idx[inside], ci, np.full(inside.size, te), n, ve[inside] - old, INTERFERENCE))
 
@@ -347,7 +348,7 @@ class ContactStage:
                     ev.append(self._events(idx[qq[rr[appr]]], ci, tm[real][appr], n[appr],
                                            (Wr - Wm[real])[appr], COLLISION))
                     # a rebound lower than the skin is contact for the rest of the step
-                    rests = self._rests(_dot(Wr - vs, n), _dot(acc[qq[rr]], n), SKIN * max(1.0, col.size))
+                    rests = self._rests(dot(Wr - vs, n), dot(acc[qq[rr]], n), SKIN * max(1.0, col.size))
                     if np.any(rests):
                         j = rr[rests]
                         g = qq[j]
