@@ -6,7 +6,7 @@ import pytest
 
 import inertia
 from inertia.colliders import Box, Capsule, Mesh, Plane, Sphere
-from inertia.contact import COLLISION, CONTACT
+from inertia.events import COLLISION, CONTACT
 from inertia.forces import Repulsion
 from inertia.integrators import INTEGRATORS
 from inertia.simulation import Simulation
@@ -14,7 +14,7 @@ from inertia.trajectory import MemoryRecorder
 
 G = 9.81
 # methods exact on constant acceleration, one per family at least (the table's "exact on a = g")
-EXACT = [n for n, c in sorted(INTEGRATORS.items()) if c.properties.exact_constant_acceleration]
+EXACT = [n for n, c in sorted(INTEGRATORS.items()) if c().properties.exact_constant_acceleration]
 FAMILIES = {"explicit": "symplectic_euler", "staggered": "staggered_symplectic_euler",
             "mixed": "staggered_implicit_explicit", "newmark": "central_differencing",
             "implicit": "backward_euler", "compromise": "implicit_compromise"}
@@ -143,13 +143,13 @@ def test_resting_contact_does_not_move_or_gain_energy(family):
     traj = rec.trajectory()
     energy = traj.energy
     assert np.all(np.diff(energy) <= 1e-9 * abs(energy[0]))
-    state = sim.integrator.start(sim.system, inertia.State(traj.t[-1], traj.x[-1].copy(), traj.v[-1].copy()))
+    state = sim.stepper.start(inertia.State(traj.t[-1], traj.x[-1].copy(), traj.v[-1].copy()))
     start = state.x.copy()
     worst = 0.0
     for _ in range(10_000):
         before = state
-        state = sim.integrator.step(sim.system, state, 1e-3)
-        state, _ = sim.contact_stage.apply(sim.integrator, before, state, 1e-3)
+        state = sim.stepper.step(state, 1e-3)
+        state, _ = sim.contact_stage.apply(sim.stepper, before, state, 1e-3)
         worst = max(worst, float(np.abs(state.x - before.x).max()))
     assert worst < 1e-12
     assert np.abs(state.x - start).max() < 1e-12

@@ -147,11 +147,11 @@ def test_critical_damping_gives_fastest_non_oscillating_decay():
         s.add_particles([[0, 0, 0], [L + 0.1, 0, 0]], mass=m)
         s.add_force(inertia.Springs([[0, 1]], K=K, rest_length=L, damping=D))
         s.finalize()
-        integ = inertia.make_integrator("rk4")
-        state = integ.start(s, s.initial_state())
+        integ = inertia.make_integrator("rk4").bind(s)
+        state = integ.start(s.initial_state())
         gaps = []
         for _ in range(4000):
-            state = integ.step(s, state, 1e-4)
+            state = integ.step(state, 1e-4)
             gaps.append(state.x[1, 0] - state.x[0, 0] - L)
         return min(gaps)
 
@@ -164,10 +164,10 @@ def test_drag_relaxes_to_the_wind():
     s.add_particles([[0, 0, 0]], mass=2.0)
     s.add_force(inertia.Drag(4.0, wind=[1.0, 0.0, -2.0]))
     s.finalize()
-    integ = inertia.make_integrator("rk4")
-    state = integ.start(s, s.initial_state())
+    integ = inertia.make_integrator("rk4").bind(s)
+    state = integ.start(s.initial_state())
     for _ in range(2000):  # rate D/m = 2/s, 4 s
-        state = integ.step(s, state, 2e-3)
+        state = integ.step(state, 2e-3)
     np.testing.assert_allclose(state.v[0], [1.0, 0.0, -2.0], atol=1e-3)
 
 
@@ -260,10 +260,10 @@ def test_user_force_plugs_in_without_core_changes():
     s.add_particles([[0.0, 0.0]], mass=2.0)
     s.add_force(Magnet())
     s.finalize()
-    traj_state = inertia.make_integrator("staggered_symplectic_euler")
-    st = traj_state.start(s, s.initial_state())
+    traj_state = inertia.make_integrator("staggered_symplectic_euler").bind(s)
+    st = traj_state.start(s.initial_state())
     for _ in range(10):
-        st = traj_state.step(s, st, 0.1)
+        st = traj_state.step(st, 0.1)
     assert st.x[0, 1] == pytest.approx(0.5 * 1.0 * 1.0 ** 2, rel=1e-12)  # a = 1, t = 1: exact for leapfrog
 
 

@@ -7,7 +7,7 @@ import pytest
 import inertia
 from inertia import analysis
 from inertia.integrators import ALWAYS, INTEGRATORS, NEVER
-from inertia.solve import ImplicitSolver, SolveSettings
+from inertia.solve import ImplicitProblem, ImplicitSolver, SolveSettings
 
 # name -> (order, exact on a = g, omega h limit, D h stable, D h monotone, damping of a = -Kx)
 TABLE = {
@@ -18,7 +18,7 @@ TABLE = {
     "implicit_compromise": (2, True, ALWAYS, ALWAYS, ALWAYS, "none"),
     "newmark": (2, True, ALWAYS, ALWAYS, 2.0, "none"),  # default beta = 1/4, gamma = 1/2
 }
-IMPLICIT = [n for n, c in INTEGRATORS.items() if c.family != "explicit"]
+IMPLICIT = [n for n, c in INTEGRATORS.items() if c().family != "explicit"]
 
 
 def _close(measured, expected, rel=0.01):
@@ -111,12 +111,11 @@ def _hang_cloth(n):
 
 
 def _run(system, spec, h, steps, rtol=1e-12):
-    integ = inertia.make_integrator(spec)
-    integ.solve_settings.newton_rtol = rtol
-    state = integ.start(system, system.initial_state())
+    integ = inertia.make_integrator(spec).with_solve(SolveSettings(newton_rtol=rtol)).bind(system)
+    state = integ.start(system.initial_state())
     for _ in range(steps):
-        state = integ.step(system, state, h)
-    return integ, integ.synchronize(system, state)
+        state = integ.step(state, h)
+    return integ, integ.synchronize(state)
 
 
 def test_newmark_beta_zero_equals_central_differencing():
@@ -157,12 +156,12 @@ def test_staggered_implicit_explicit_changing_step_stays_second_order():
 
 
 def test_staggered_implicit_explicit_is_monotone_for_huge_damping():
-    system = analysis.test_system("drag", 1e4, x0=(0.0, 0.0), v0=(1.0, 0.0))
-    integ = inertia.make_integrator("staggered_implicit_explicit")
-    state = integ.start(system, system.initial_state())
+    system = analysis.model_problem("drag", 1e4, x0=(0.0, 0.0), v0=(1.0, 0.0))
+    integ = inertia.make_integrator("staggered_implicit_explicit").bind(system)
+    state = integ.start(system.initial_state())
     last = 1.0
     for _ in range(20):
-        state = integ.synchronize(system, integ.step(system, state, 0.1))  # D h = 1000
+        state = integ.synchronize(integ.step(state, 0.1))  # D h = 1000
         assert 0.0 <= state.v[0, 0] <= last
         last = state.v[0, 0]
 
@@ -173,10 +172,10 @@ def test_newton_converges_quadratically_on_a_nonlinear_spring():
     s.add_force(inertia.Springs([[0, 1], [1, 2]], K=[300.0, 200.0], rest_length=[1.0, 1.0]))
     s.finalize()
     integ = inertia.make_integrator("backward_euler")
-    solver = ImplicitSolver(s, integ.stats, SolveSettings(newton_rtol=1e-14, newton_max_iterations=30))
+    solver = ImplicitSolver(s, SolveSettings(newton_rtol=1e-14, newton_max_iterations=30))
     h = 0.05
-    solver.solve(s.v0, h, s.x0, h, h, guess=s.v0)
-    r = np.array(solver.last_residuals)
+    solver.solve(ImplicitProblem(u_base=s.v0, c=h, x_base=s.x0, alpha=h, t=h), guess=s.v0)
+    r = np.array(solver.newton.last_residuals)
     r = r[r > 1e-11 * r[0]]
     ratios = np.log(r[2:]) / np.log(r[1:-1])  # e_{k+1} ~ e_k^2: ratio of logs -> 2
     assert len(r) >= 4 and ratios[-1] > 1.7, r
@@ -184,12 +183,11 @@ def test_newton_converges_quadratically_on_a_nonlinear_spring():
 
 def test_newton_failure_is_a_clear_error():
     s = _cloth(4)
-    integ = inertia.make_integrator("backward_euler")
-    integ.solve_settings.newton_max_iterations = 1
-    integ.solve_settings.newton_rtol = 1e-15
-    state = integ.start(s, s.initial_state())
+    integ = inertia.make_integrator("backward_euler").with_solve(
+        SolveSettings(newton_max_iterations=1, newton_rtol=1e-15)).bind(s)
+    state = integ.start(s.initial_state())
     with pytest.raises(inertia.InertiaError, match="Newton did not converge in 1 iterations at t = "):
-        integ.step(s, state, 0.05)
+        integ.step(state, 0.05)
 
 
 @pytest.mark.parametrize("solver", ["lu", "pardiso", "cholesky", "cg", "cg_block_jacobi", "cg_amg"])
@@ -198,12 +196,11 @@ def test_linear_solvers_agree(solver):
         pytest.importorskip("pypardiso")
     s = _cloth(8)
     ref = _run(s, {"name": "implicit_compromise"}, 5e-3, 5)[1]
-    integ = inertia.make_integrator("implicit_compromise")
-    integ.solve_settings.linear_solver = solver
-    integ.solve_settings.jacobian = "auto"
-    state = integ.start(s, s.initial_state())
+    integ = inertia.make_integrator("implicit_compromise").with_solve(
+        SolveSettings(linear_solver=solver, jacobian="auto")).bind(s)
+    state = integ.start(s.initial_state())
     for _ in range(5):
-        state = integ.step(s, state, 5e-3)
+        state = integ.step(state, 5e-3)
     np.testing.assert_allclose(state.x, ref.x, atol=1e-8)
     if solver.startswith("cg"):
         assert integ.stats.linear_iterations > 0
@@ -213,7 +210,7 @@ def test_pinned_particles_are_eliminated():
     s = _cloth(5)
     integ, state = _run(s, "backward_euler", 1e-2, 10)
     np.testing.assert_array_equal(state.x[0], s.x0[0])
-    assert ImplicitSolver(s, integ.stats).assembler.nf == s.n - 1
+    assert ImplicitSolver(s).assembler.nf == s.n - 1
 
 
 def test_implicit_method_runs_stiff_cloth_far_past_the_explicit_limit():
@@ -232,7 +229,7 @@ def test_implicit_method_runs_stiff_cloth_far_past_the_explicit_limit():
 
 
 def test_backward_euler_energy_decays_trapezoidal_keeps_it():
-    system = analysis.test_system("spring", 100.0)
+    system = analysis.model_problem("spring", 100.0)
     e0 = sum(system.energy(system.initial_state()))
     for name, check in (("backward_euler", lambda e: e < 0.5 * e0), ("trapezoidal", lambda e: abs(e - e0) < 1e-9 * e0)):
         _, state = _run(system, name, 0.05, 200)
@@ -270,12 +267,13 @@ def test_a_failed_implicit_solve_is_retried_in_halves():
     from inertia.trajectory import MemoryRecorder
     s = _cloth(6)
     capped = Simulation(s, "backward_euler", 0.05, 0.5, 10, solve={"newton_max_iterations": 3})
-    end = capped.run(MemoryRecorder(s, {}, {}), progress=False).state
-    assert capped.integrator.stats.halved_steps > 0
+    result = capped.run(MemoryRecorder(s, {}, {}), progress=False)
+    end = result.state
+    assert result.halved_steps > 0
     assert end.t == pytest.approx(0.5, abs=1e-12)
-    free = Simulation(s, "backward_euler", 0.05, 0.5, 10)
-    ref = free.run(MemoryRecorder(s, {}, {}), progress=False).state
-    assert free.integrator.stats.halved_steps == 0
+    free = Simulation(s, "backward_euler", 0.05, 0.5, 10).run(MemoryRecorder(s, {}, {}), progress=False)
+    ref = free.state
+    assert free.halved_steps == 0
     fine = Simulation(s, "backward_euler", 0.05 / 16, 0.5, 10).run(MemoryRecorder(s, {}, {}), progress=False).state
     # the halved steps are shorter, so the capped run is nearer the fine-step solution than the 0.05 s one
     assert np.abs(end.x - fine.x).max() < np.abs(ref.x - fine.x).max()
@@ -286,24 +284,22 @@ def test_a_solve_that_fails_at_every_halving_is_a_divergence():
     from inertia.trajectory import MemoryRecorder
     s = _cloth(4)
     sim = Simulation(s, "backward_euler", 0.05, 0.2, 10, solve={"newton_max_iterations": 0})
-    with pytest.raises(inertia.DivergenceError, match="the implicit solve failed: Newton did not converge"):
+    with pytest.raises(inertia.DivergenceError, match="the implicit solve failed: Newton did not converge") as info:
         sim.run(MemoryRecorder(s, {}, {}), progress=False)
-    assert sim.integrator.stats.halved_steps == MAX_HALVINGS
+    assert info.value.result.halved_steps == MAX_HALVINGS
 
 
 def test_pardiso_analyses_the_pattern_once():
     pytest.importorskip("pypardiso")
     s = _cloth(8)
     integ, state = _run(s, "backward_euler", 0.02, 5, rtol=1e-10)
-    solver = integ._solver(s)
-    assert solver.method == "pardiso"  # auto picks it when installed
-    assert integ.stats.factorizations >= 5 and solver._pardiso.analyses == 1
-    lu = inertia.make_integrator("backward_euler")
-    lu.solve_settings.linear_solver = "lu"
-    lu.solve_settings.newton_rtol = 1e-10
-    ref = lu.start(s, s.initial_state())
+    solver = integ.solver
+    assert solver.linear.name == "pardiso"  # auto picks it when installed
+    assert integ.stats.factorizations >= 5 and solver.linear.pardiso.analyses == 1
+    lu = inertia.make_integrator("backward_euler").with_solve(SolveSettings(linear_solver="lu", newton_rtol=1e-10)).bind(s)
+    ref = lu.start(s.initial_state())
     for _ in range(5):
-        ref = lu.step(s, ref, 0.02)
+        ref = lu.step(ref, 0.02)
     np.testing.assert_allclose(state.x, ref.x, atol=1e-9)
 
 
@@ -321,15 +317,15 @@ class _OverstatedSpring(inertia.Force):
 
 
 def test_newton_that_stalls_is_stopped_early_with_a_clear_error():
-    from inertia.solve import STALL_WINDOW
+    from inertia.solve.newton import STALL_WINDOW
     s = inertia.System(3)
     s.add_particles([[1.0, 0.0, 0.0]], mass=1.0)
     s.add_force(_OverstatedSpring(1e4))
     s.finalize()
-    integ = inertia.make_integrator("backward_euler")
-    state = integ.start(s, s.initial_state())
+    integ = inertia.make_integrator("backward_euler").bind(s)
+    state = integ.start(s.initial_state())
     with pytest.raises(inertia.InertiaError, match="Newton stalled at t = 0.1 s"):
-        integ.step(s, state, 0.1)
+        integ.step(state, 0.1)
     # it gave up at the first test, long before newton_max_iterations (25)
     assert integ.stats.newton_iterations == 2 * STALL_WINDOW
 
@@ -343,7 +339,7 @@ def test_pardiso_runs_repeat_bit_for_bit():
     runs = []
     for _ in range(3):
         integ, state = _run(s, "backward_euler", 1 / 60, 1, rtol=1e-8)
-        assert integ._solver(s).method == "pardiso"
+        assert integ.solver.linear.name == "pardiso"
         runs.append(state.x)
     assert all(np.array_equal(runs[0], x) for x in runs[1:])
 
@@ -358,27 +354,26 @@ def test_line_search_backtracks_on_the_residual_when_newton_does_not_descend_the
     s.add_force(inertia.Springs([[0, 1]], K=[100.0], rest_length=[1.0]))
     s.finalize()
     h = 0.1
-    solver = ImplicitSolver(s, inertia.make_integrator("backward_euler").stats, SolveSettings())
+    solver = ImplicitSolver(s)
     ub = np.zeros((2, 3))
     u = np.array([[0.0, 0.0, 0.0], [-2.0, 9.4, -0.2]])  # x1 = (0.3, 0.94, -0.02): |x1| = 0.987 < L
-    R = solver.residual(u, ub, h, s.x0, h, 0.0)
+    p = ImplicitProblem(u_base=ub, c=h, x_base=s.x0, alpha=h, t=0.0)
+    R = solver.residual(p, u)
     J = solver.assembler.jacobian(s.x0 + h * u, u, 0.0, h, h, "exact").toarray()
     assert np.linalg.eigvalsh(0.5 * (J + J.T)).min() < 0.0
     du = np.zeros_like(u)
     du[1] = np.linalg.solve(J, -R.ravel())
     assert float(du[1] @ R.ravel()) >= 0.0  # the case under test: d does not descend the potential
     norm = float(np.linalg.norm(R))
-    u1, R1 = solver._line_search(u, du, R, norm, ub, h, s.x0, h, 0.0)
+    u1, R1 = solver.newton._line_search(p, u, du, R, norm)
     assert np.linalg.norm(R1) <= 0.95 * norm
-    assert np.allclose(R1, solver.residual(u1, ub, h, s.x0, h, 0.0))
+    assert np.allclose(R1, solver.residual(p, u1))
 
 
 # ---- the linearly implicit variant: newton_fixed_iterations ----------------------------------------------------
 
 def _fixed(spec, k=1):
-    integ = inertia.make_integrator(spec)
-    integ.solve_settings.newton_fixed_iterations = k
-    return integ
+    return inertia.make_integrator(spec).with_solve(SolveSettings(newton_fixed_iterations=k))
 
 
 @pytest.mark.parametrize("spec", ["backward_euler", "trapezoidal", "implicit_compromise",
@@ -427,10 +422,10 @@ def chain_orders(make, tolerance):
     _, ref = _run(s, "rk4", T / 4000, 4000)
     errors, integrators = [], []
     for steps in (40, 80, 160, 320):
-        integ = make()
-        state = integ.start(s, s.initial_state())
+        integ = make().bind(s)
+        state = integ.start(s.initial_state())
         for _ in range(steps):
-            state = integ.step(s, state, T / steps)
+            state = integ.step(state, T / steps)
         errors.append(float(np.abs(state.x - ref.x).max()))
         integrators.append(integ)
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
@@ -446,16 +441,16 @@ def test_one_newton_iteration_holds_stiff_cloth_at_frame_steps():
     from inertia.stability import step_limits
     h = 1 / 30
     assert h > 100 * step_limits(s, inertia.make_integrator("symplectic_euler"))["dt_stable"]
-    integ = _fixed("backward_euler")
-    assert integ._solver(s).mode == "definite"  # what "auto" takes with a fixed count
-    state = integ.start(s, s.initial_state())
+    integ = _fixed("backward_euler").bind(s)
+    assert integ.solver.mode == "definite"  # what "auto" takes with a fixed count
+    state = integ.start(s.initial_state())
     e0, lowest = sum(s.energy(state)), 1.0
     for _ in range(30):
-        state = integ.step(s, state, h)
+        state = integ.step(state, h)
         assert sum(s.energy(state)) <= e0
         lowest = min(lowest, state.x[:, 1].min())
     assert np.abs(springs.strain(state.x)).max() < 0.07
-    assert integ.stats.newton_iterations == 30 and integ.stats.halved_steps == 0
+    assert integ.stats.newton_iterations == 30
     assert lowest < 0.1  # it swung down: the pins hold the 1 m cloth from y = 1
 
 

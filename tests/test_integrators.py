@@ -8,7 +8,7 @@ import inertia
 from inertia import analysis
 from inertia.integrators import ALWAYS, INTEGRATORS, NEVER
 
-EXPLICIT = [n for n, c in INTEGRATORS.items() if c.family == "explicit"]
+EXPLICIT = [n for n, c in INTEGRATORS.items() if c().family == "explicit"]
 
 # the table of reference/integrators.md: name -> (order, exact on a = g, omega h limit, D h stable, D h monotone)
 TABLE = {
@@ -34,7 +34,7 @@ def _close(measured, expected, rel=0.01):
 def test_convergence_order(name):
     order = analysis.convergence_order(name)
     assert abs(order - TABLE[name][0]) < 0.1, order
-    assert INTEGRATORS[name].order == TABLE[name][0]
+    assert INTEGRATORS[name]().order == TABLE[name][0]
 
 
 @pytest.mark.parametrize("name", EXPLICIT)
@@ -44,14 +44,14 @@ def test_constant_acceleration(name):
         assert err < 1e-12
     else:
         assert err > 1e-3  # visible: first-order methods miss the parabola by O(h) g t
-    assert INTEGRATORS[name].properties.exact_constant_acceleration == TABLE[name][1]
+    assert INTEGRATORS[name]().properties.exact_constant_acceleration == TABLE[name][1]
 
 
 @pytest.mark.parametrize("name", EXPLICIT)
 def test_stability_limit_on_spring(name):
     measured = analysis.stability_limit_omega_h(name)
     assert _close(measured, TABLE[name][2]), measured
-    assert _close(INTEGRATORS[name].properties.stability_omega_h, TABLE[name][2])
+    assert _close(INTEGRATORS[name]().properties.stability_omega_h, TABLE[name][2])
 
 
 @pytest.mark.parametrize("name", EXPLICIT)
@@ -59,8 +59,8 @@ def test_limits_on_drag(name):
     stable, monotone = analysis.stability_limit_Dh(name), analysis.monotonicity_limit_Dh(name)
     assert _close(stable, TABLE[name][3]), stable
     assert _close(monotone, TABLE[name][4]), monotone
-    assert _close(INTEGRATORS[name].properties.stability_Dh, TABLE[name][3])
-    assert _close(INTEGRATORS[name].properties.monotone_Dh, TABLE[name][4])
+    assert _close(INTEGRATORS[name]().properties.stability_Dh, TABLE[name][3])
+    assert _close(INTEGRATORS[name]().properties.monotone_Dh, TABLE[name][4])
 
 
 def test_forward_euler_spectral_radius_matches_formula():
@@ -81,14 +81,14 @@ def _kepler(name, periods, per_period):
     system.finalize()
     period = 2 * math.pi * 2 ** 1.5
     h = period / per_period
-    integ = inertia.make_integrator(name)
-    state = integ.start(system, system.initial_state())
+    integ = inertia.make_integrator(name).bind(system)
+    state = integ.start(system.initial_state())
     e0 = sum(system.energy(state))
     errs = []
     for _ in range(periods):
         worst = 0.0
         for _ in range(per_period):
-            state = integ.step(system, state, h)
+            state = integ.step(state, h)
             worst = max(worst, abs(sum(system.energy(state)) - e0) / abs(e0))
         errs.append(worst)
     return np.array(errs)
@@ -141,12 +141,12 @@ def test_integrator_rejects_unknown_parameter():
 
 
 def test_step_does_not_mutate_its_input():
-    system = analysis.test_system("spring", 4.0)
+    system = analysis.model_problem("spring", 4.0)
     for name in EXPLICIT:
-        integ = inertia.make_integrator(name)
-        s0 = integ.start(system, system.initial_state())
+        integ = inertia.make_integrator(name).bind(system)
+        s0 = integ.start(system.initial_state())
         before = s0.copy()
-        integ.step(system, s0, 0.01)
+        integ.step(s0, 0.01)
         assert np.array_equal(s0.x, before.x) and np.array_equal(s0.v, before.v)
 
 
@@ -156,7 +156,8 @@ def test_user_integrator_is_measured_by_the_same_lab():
         name = "test_heun"
         order = 2
         family = "explicit"
-        properties = inertia.integrators.TestProperties(True, NEVER, "grows", 2.0, 2.0)
+        properties = inertia.integrators.ModelProblemLimits(exact_constant_acceleration=True, stability_omega_h=NEVER,
+                                                              damping="grows", stability_Dh=2.0, monotone_Dh=2.0)
 
         def step(self, system, state, h):
             a0 = system.acceleration(state.x, state.v, state.t)

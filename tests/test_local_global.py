@@ -6,18 +6,16 @@ import numpy as np
 import pytest
 
 import inertia
-from inertia.solve import ImplicitSolver, SolveSettings
+from inertia.solve import ImplicitProblem, ImplicitSolver, SolveSettings
 from inertia.forces.base import blocks_to_csr
-from inertia.integrators.base import SolverStats
 
 from test_implicit import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
 
 
-def _local_global(spec, iterations=10, history=5):
-    integ = inertia.make_integrator(spec)
-    s = integ.solve_settings
-    s.nonlinear_solver, s.local_global_iterations, s.local_global_history = "local_global", iterations, history
-    return integ
+def _local_global(spec, iterations=10, history=5, rtol=1e-8):
+    return inertia.make_integrator(spec).with_solve(SolveSettings(
+        nonlinear_solver="local_global", local_global_iterations=iterations, local_global_history=history,
+        newton_rtol=rtol))
 
 
 def _bound_matrices(force, n, dim):
@@ -76,7 +74,7 @@ def test_a_force_without_a_bound_is_a_clear_error():
     s.add_force(inertia.PointGravity([0.0, 0.0, 0.0], GM=1.0))
     s.finalize()
     with pytest.raises(inertia.SceneError, match="PointGravity has no constant Hessian bound.*\"newton\""):
-        ImplicitSolver(s, SolverStats(), SolveSettings(nonlinear_solver="local_global"))
+        ImplicitSolver(s, SolveSettings(nonlinear_solver="local_global"))
 
 
 @pytest.mark.parametrize("spec", ["backward_euler", "trapezoidal", "implicit_compromise",
@@ -94,11 +92,10 @@ def test_iterated_to_the_tolerance_it_is_newtons_answer(spec, history):
     drag, nonlinear in x and v, enough iterations give Newton's states."""
     s = _cloth(6)
     _, newton = _run(s, spec, 0.02, 10, rtol=1e-12)
-    integ = _local_global(spec, 8000, history)
-    integ.solve_settings.newton_rtol = 1e-12
-    state = integ.start(s, s.initial_state())
+    integ = _local_global(spec, 8000, history, rtol=1e-12).bind(s)
+    state = integ.start(s.initial_state())
     for _ in range(10):
-        state = integ.step(s, state, 0.02)
+        state = integ.step(state, 0.02)
     np.testing.assert_allclose(state.x, newton.x, rtol=0, atol=1e-7)
     np.testing.assert_allclose(state.v, newton.v, rtol=0, atol=1e-5)
     assert integ.stats.newton_iterations == 0 and integ.stats.factorizations == 1
@@ -132,9 +129,9 @@ def test_plain_iterations_lower_the_incremental_potential():
     h = 1 / 30
     values = []
     for k in range(1, 16):
-        solver = ImplicitSolver(s, SolverStats(), SolveSettings(nonlinear_solver="local_global",
-                                                                local_global_iterations=k, local_global_history=0))
-        u = solver.solve(ub, h, xb, h, 0.0, guess=ub)
+        solver = ImplicitSolver(s, SolveSettings(nonlinear_solver="local_global", local_global_iterations=k,
+                                                 local_global_history=0))
+        u = solver.solve(ImplicitProblem(u_base=ub, c=h, x_base=xb, alpha=h, t=0.0), guess=ub)
         values.append(_potential(s, u, ub, h, xb, h))
     start = _potential(s, ub, ub, h, xb, h)
     assert values[0] < start and np.all(np.diff(values) < 0), values
@@ -148,11 +145,11 @@ def test_a_few_iterations_hold_the_stiff_cloth_at_frame_steps(h, history, lowest
     modes; plain iterations at h = 1/30 reach only y = 0.65)."""
     s = _hang_cloth(12)
     springs = next(f for f in s.forces if isinstance(f, inertia.Springs))
-    integ = _local_global("backward_euler", 10, history)
-    state = integ.start(s, s.initial_state())
+    integ = _local_global("backward_euler", 10, history).bind(s)
+    state = integ.start(s.initial_state())
     e0, low = sum(s.energy(state)), 1.0
     for _ in range(round(1 / h)):
-        state = integ.step(s, state, h)
+        state = integ.step(state, h)
         assert sum(s.energy(state)) <= e0
         low = min(low, state.x[:, 1].min())
     assert np.abs(springs.strain(state.x)).max() < 0.07
@@ -163,12 +160,11 @@ def test_a_few_iterations_hold_the_stiff_cloth_at_frame_steps(h, history, lowest
 def test_the_mixed_methods_keep_their_one_linear_solve():
     """alpha = 0 and forces linear in v: R is affine, so the exact single solve stays."""
     s = _cloth(6)
-    integ = _local_global("central_differencing")
-    integ.solve_settings.newton_rtol = 1e-12
+    integ = _local_global("central_differencing", rtol=1e-12).bind(s)
     _, ref = _run(s, "central_differencing", 1e-3, 20)
-    state = integ.start(s, s.initial_state())
+    state = integ.start(s.initial_state())
     for _ in range(20):
-        state = integ.step(s, state, 1e-3)
+        state = integ.step(state, 1e-3)
     np.testing.assert_allclose(state.x, ref.x, atol=1e-12)
     assert integ.stats.local_global_iterations == 0
 
@@ -212,11 +208,10 @@ def test_lbfgs_needs_far_fewer_iterations_than_the_plain_step():
     counts = []
     for history in (0, 5):
         s = _cloth(6)
-        integ = _local_global("backward_euler", 20000, history)
-        integ.solve_settings.newton_rtol = 1e-12
-        state = integ.start(s, s.initial_state())
+        integ = _local_global("backward_euler", 20000, history, rtol=1e-12).bind(s)
+        state = integ.start(s.initial_state())
         for _ in range(10):
-            state = integ.step(s, state, 0.02)
+            state = integ.step(state, 0.02)
         counts.append(integ.stats.local_global_iterations)
     assert counts[1] < 0.1 * counts[0], counts
 

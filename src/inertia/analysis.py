@@ -11,15 +11,16 @@ Every measurement here treats the integrator as a black box on State (so it work
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from .forces import Anchor, Drag, Gravity
-from .integrators import ALWAYS, NEVER, Integrator, make_integrator
+from .integrators import ALWAYS, NEVER, Stepper, make_integrator
 from .system import State, System
 
 
-def test_system(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0)) -> System:
+def model_problem(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0)) -> System:
     """One unit-mass particle in 2-D under a = g ("gravity"), a = -K x ("spring") or a = -D v ("drag")."""
     s = System(dim=2)
     s.add_particles([x0], [v0], mass=1.0)
@@ -34,12 +35,11 @@ def test_system(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0
     return s.finalize()
 
 
-def _integrator(spec) -> Integrator:
-    """The integrator, its implicit solves tightened to round-off: the lab measures the method, not the
-    Newton tolerance."""
+def _stepper(spec, system: System) -> Stepper:
+    """The integrator bound to ``system``, its implicit solves tightened to round-off: the lab measures the
+    method, not the Newton tolerance."""
     integ = spec() if isinstance(spec, type) else make_integrator(spec)
-    integ.solve_settings.newton_rtol = 1e-12
-    return integ
+    return integ.with_solve(replace(integ.solve_settings, newton_rtol=1e-12)).bind(system)
 
 
 def _vector_fields(state: State):
@@ -69,15 +69,15 @@ def _unflatten(template: State, vec: np.ndarray) -> State:
 def step_matrix(spec, kind: str, coefficient: float, h: float) -> np.ndarray:
     """The linear one-step map of the integrator on a = -K x or a = -D v (unit mass, step h), on its whole
     state (x, v and what it carries), in steady stepping (one step taken first so carried steps equal h)."""
-    system = test_system(kind, coefficient)
-    integ = _integrator(spec)
-    s1 = integ.step(system, integ.start(system, system.initial_state()), h)
+    system = model_problem(kind, coefficient)
+    stepper = _stepper(spec, system)
+    s1 = stepper.step(stepper.start(system.initial_state()), h)
     cols = []
     n = _flatten(s1).size
     for k in range(n):
         e = np.zeros(n)
         e[k] = 1.0
-        cols.append(_flatten(integ.step(system, _unflatten(s1, e), h)))
+        cols.append(_flatten(stepper.step(_unflatten(s1, e), h)))
     return np.array(cols).T
 
 
@@ -147,12 +147,12 @@ def damping_per_period(spec, omega_h: float) -> float:
 def constant_acceleration_error(spec, h: float = 0.1, steps: int = 20, g: float = 9.81) -> float:
     """Max position error against the exact parabola x = x0 + v0 t - g t^2/2 e_y, over ``steps`` steps."""
     x0, v0 = np.array([0.3, 1.0]), np.array([1.5, 2.0])
-    system = test_system("gravity", g, x0=x0, v0=v0)
-    integ = _integrator(spec)
-    state = integ.start(system, system.initial_state())
+    system = model_problem("gravity", g, x0=x0, v0=v0)
+    stepper = _stepper(spec, system)
+    state = stepper.start(system.initial_state())
     err = 0.0
     for k in range(1, steps + 1):
-        state = integ.step(system, state, h)
+        state = stepper.step(state, h)
         t = k * h
         exact = x0 + v0 * t + 0.5 * t * t * np.array([0.0, -g])
         err = max(err, float(np.max(np.abs(state.x[0] - exact))))
@@ -163,19 +163,19 @@ def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0, alterna
     """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0. Steps of h (``round(T/h)`` of
     them); with ``alternate`` != 1 the steps alternate between h and alternate * h (the last one shortened to
     land on T): a changing step, which the staggered methods must take at second order."""
-    system = test_system("spring", omega * omega)
-    integ = _integrator(spec)
-    state = integ.start(system, system.initial_state())
+    system = model_problem("spring", omega * omega)
+    stepper = _stepper(spec, system)
+    state = stepper.start(system.initial_state())
     if alternate == 1.0:
         n = int(round(T / h))
         for _ in range(n):
-            state = integ.step(system, state, T / n)
+            state = stepper.step(state, T / n)
     else:
         k = 0
         while state.t < T - 1e-12:
-            state = integ.step(system, state, min(h if k % 2 == 0 else alternate * h, T - state.t))
+            state = stepper.step(state, min(h if k % 2 == 0 else alternate * h, T - state.t))
             k += 1
-    state = integ.synchronize(system, state)
+    state = stepper.synchronize(state)
     exact_x, exact_v = math.cos(omega * T), -omega * math.sin(omega * T)
     return float(math.hypot(state.x[0, 0] - exact_x, (state.v[0, 0] - exact_v) / omega))
 
@@ -224,12 +224,13 @@ def measure(spec) -> dict:
 
 def write_plots(spec, path, label: str | None = None) -> None:
     """Spectral radius against omega h and D h; damping per period and period error against omega h."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     label = label or (spec if isinstance(spec, str) else spec.get("name", "integrator"))
     z = np.geomspace(0.01, 100.0, 120)
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig = Figure(figsize=(15, 4.2))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots(1, 3)
     ax[0].loglog(z, [spectral_radius(spec, "spring", q) for q in z], label="a = -K x (omega h)")
     ax[0].loglog(z, [abs(drag_factor(spec, q)) for q in z], label="a = -D v: |velocity factor| (D h)")
     ax[0].axhline(1.0, color="k", lw=0.8)
@@ -249,4 +250,3 @@ def write_plots(spec, path, label: str | None = None) -> None:
     fig.suptitle(label)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

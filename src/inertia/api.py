@@ -43,20 +43,19 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     failure = None
     start = time.perf_counter()
     try:
-        steps = sim.run(recorder, progress=progress).steps
+        result = sim.run(recorder, progress=progress)
     except DivergenceError as exc:
         failure = exc
-        steps = exc.step
+        result = exc.result
     finally:
         recorder.close()
     wall = time.perf_counter() - start
     traj = recorder.trajectory()
     summary = {
         "scene": scene.name, "integrator": sim.integrator.name, "dt": sim.dt, "duration": sim.duration,
-        "fps": sim.fps, "particles": scene.system.n, "frames": traj.frames, "steps": steps,
+        "fps": sim.fps, "particles": scene.system.n, "frames": traj.frames, "steps": result.steps,
         "wall_s": wall, "diverged": failure is not None, "divergence": None if failure is None else str(failure),
-        **sim.integrator.stats.as_dict(), "output_linear_solves": sim.integrator.output_solves,
-        **({"contact": dict(sim.contact_stage.counts)} if sim.contact_stage else {}),
+        **result.statistics(),
         "energy_initial": float(traj.energy[0]), "energy_final": float(traj.energy[-1]),
         "platform": platform.platform(),
     }

@@ -35,58 +35,13 @@ import numpy as np
 
 from ._vec import dot, norm
 from .colliders import Collider
+from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
 #: impacts handled per particle per step before the rest of the step is left to the interference test
 MAX_PASSES = 8
 #: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
 SKIN = 1e-9
-COLLISION, CONTACT, INTERFERENCE = 0, 1, 2
-KIND_NAMES = ("collision", "contact", "interference")
-
-
-@dataclass
-class Events:
-    """Contacts as data: one row per event. ``kind`` 0 = collision, 1 = contact, 2 = interference push-out;
-    ``time`` the time of impact (the step's end for contact); ``impulse`` m dv, the change the collider made."""
-
-    particle: np.ndarray
-    collider: np.ndarray
-    time: np.ndarray
-    normal: np.ndarray
-    impulse: np.ndarray
-    kind: np.ndarray
-
-    @classmethod
-    def empty(cls, dim: int) -> "Events":
-        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
-                   np.zeros((0, dim)), np.zeros(0, np.int8))
-
-    @classmethod
-    def concat(cls, items: list["Events"], dim: int) -> "Events":
-        if not items:
-            return cls.empty(dim)
-        return cls(*(np.concatenate([getattr(e, f) for e in items]) for f in
-                     ("particle", "collider", "time", "normal", "impulse", "kind")))
-
-    def __len__(self) -> int:
-        return len(self.particle)
-
-    def select(self, mask) -> "Events":
-        return Events(*(getattr(self, f)[mask] for f in
-                        ("particle", "collider", "time", "normal", "impulse", "kind")))
-
-    def only(self, kind: int) -> "Events":
-        return self.select(self.kind == kind)
-
-    def without(self, kind: int) -> "Events":
-        return self.select(self.kind != kind)
-
-    def as_dict(self) -> dict:
-        return {"particle": self.particle, "collider": self.collider, "time": self.time, "normal": self.normal,
-                "impulse": self.impulse, "kind": self.kind}
-
-
 def respond(w, n, vs, eps, mu):
     """The seed's collision response on velocities w (k, dim) at normals n, surface velocities vs:
     approaching particles (v_N < 0) get v_N' = -eps v_N and v_T' = max(0, 1 - mu (1 + eps)|v_N|/|v_T|) v_T."""
@@ -156,24 +111,16 @@ class ContactStage:
     def __bool__(self) -> bool:
         return bool(self.colliders)
 
-    def apply(self, integ, s0: State, s1: State, h: float) -> tuple[State, Events]:
-        """The end state of one step corrected for the colliders, and the step's events. Velocity-like data
-        the integrator carries (``carried_velocities``) receive the same velocity change. A method that
-        steps a velocity other than State.v (``stepping_velocity``, the half-step velocity of a staggered
-        method whose State.v is synchronized at frames) is seen through that velocity at both ends."""
-        key = getattr(integ, "stepping_velocity", None)
-        v0 = s0.carried[key] if key and key in s0.carried else s0.v
-        v1 = s1.carried[key] if key and key in s1.carried else s1.v
-        lags = integ.velocity_lags(s0, s1, h) if hasattr(integ, "velocity_lags") else (0.0, 0.0)
-        x, v, events = self.resolve(s0.t, h, s0.x, v0, s1.x, v1, lags)
-        if x is s1.x:
+    def apply(self, stepper, s0: State, s1: State, h: float) -> tuple[State, Events]:
+        """The end state of one step corrected for the colliders, and the step's events. The step is seen
+        through the method's declared path (``stepper.path``: a staggered method's half-step velocities and
+        their lags); a change is handed back through ``stepper.with_velocity_change``, which applies the
+        velocity change to what the method carries."""
+        p = stepper.path(s0, s1, h)
+        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1))
+        if x is p.x1:
             return s1, events
-        carried = dict(s1.carried)
-        dv = v - v1
-        for name in getattr(integ, "carried_velocities", ()):
-            if name in carried:
-                carried[name] = carried[name] + dv
-        return State(s1.t, x, s1.v + dv, carried), events
+        return stepper.with_velocity_change(s1, x, v - p.v1), events
 
     def at_frame(self, state: State) -> State:
         """The recorded velocity of a particle held on a surface has no component into it. (A staggered

@@ -33,8 +33,10 @@ class SceneError(InertiaError, ValueError):
 class DivergenceError(InertiaError, ArithmeticError):
     """The run blew up: non-finite values or energy growth by orders of magnitude."""
 
-    def __init__(self, message: str, *, step: int, t: float, integrator: str):
+    def __init__(self, message: str, *, step: int, t: float, integrator: str, result=None):
         self.step = step
         self.t = t
         self.integrator = integrator
+        #: the run up to the failure (inertia.simulation.RunResult), when the loop raised it
+        self.result = result
         super().__init__(message)

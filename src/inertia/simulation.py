@@ -1,46 +1,96 @@
-"""The simulation loop: fixed step, frames at exact multiples of 1/fps, divergence detection."""
+"""The simulation loop: steps of at most dt landing exactly on frame times k / fps, the contact stage after
+each step, a frame recorded at each frame time, divergence detected at each step and frame.
+
+The loop is small parts: the :class:`StepControl` (a failed implicit solve retried in halves, growing back),
+the :class:`DivergenceMonitor`, a recorder (:class:`inertia.trajectory.Recorder`) and the :class:`RunResult`.
+What the next step depends on is the State and the StepControl; the stepper's solver keeps warm starts
+(inertia.integrators.base), the contact stage only counts."""
 from __future__ import annotations
 
 import math
 import sys
 import time
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .contact import CONTACT, ContactStage, Events
+from .contact import ContactStage
 from .errors import DivergenceError, SceneError
-from .integrators import Integrator, make_integrator
-from .solve import SOLVE_KEYS, SolverError
+from .events import CONTACT, Events
+from .integrators import Integrator, Stepper, make_integrator
+from .solve import SolverError, SolveSettings
 from .stability import explain_limits
+from .stats import StepStats
 from .system import State, System
 
 #: a run has diverged when |E - E0| exceeds this many times the initial energy scale
 ENERGY_GROWTH = 1e6
 #: a step whose implicit solve fails is retried with half the step, down to dt / 2**MAX_HALVINGS
 MAX_HALVINGS = 4
-#: ... and the step doubles back towards dt after every GROW_AFTER successful steps (at once, every failed
-#: try of the longer step costs a Newton solve: on hang-1s n=64 nearly every step failed once at dt)
+#: ... and the step doubles back towards dt after every GROW_AFTER successful steps (at once, each failed try
+#: of the longer step would cost a whole failed solve)
 GROW_AFTER = 4
-
-
-@dataclass
-class RunResult:
-    state: State
-    steps: int
-    frames: int
-    wall_s: float
-    diverged: bool
-    message: str | None
-
-
-def _capitalized(text: str) -> str:
-    return text[:1].upper() + text[1:]
 
 
 def frame_count(duration: float, fps: float) -> int:
     """Frames at t = k / fps for k = 0 .. floor(duration fps), the first at t = 0."""
     return int(math.floor(duration * fps + 1e-9)) + 1
+
+
+@dataclass
+class StepControl:
+    """The step-size controller: dt, or less while it grows back after a failed solve (a serialisable carry)."""
+
+    dt: float
+    step: float = field(default=None)
+    successes: int = 0  # steps done since the last halving
+    halved_steps: int = 0  # retries of a step with half its length
+
+    def __post_init__(self):
+        if self.step is None:
+            self.step = self.dt
+
+    def next_step(self, remaining: float) -> tuple[float, bool]:
+        """The length of the next try towards a frame ``remaining`` away, and whether it lands on the frame."""
+        last = remaining <= self.step * (1.0 + 1e-9)
+        return (remaining if last else self.step), last
+
+    def halve(self, h: float) -> float | None:
+        """After a failed try of length h: the half to try next, or None at the floor dt / 2**MAX_HALVINGS."""
+        if h <= self.dt * 0.5 ** MAX_HALVINGS * (1.0 + 1e-9):
+            return None
+        self.halved_steps += 1
+        self.step, self.successes = 0.5 * h, 0
+        return self.step
+
+    def succeeded(self) -> None:
+        self.successes += 1
+        if self.step < self.dt and self.successes % GROW_AFTER == 0:
+            self.step = min(self.dt, 2.0 * self.step)
+
+
+class DivergenceMonitor:
+    """Says when a run has blown up: non-finite velocities at a step, or at a frame an energy that is not
+    finite or has moved by ENERGY_GROWTH times the initial energy scale."""
+
+    def __init__(self, system: System, state: State, energy: float):
+        self.e0 = energy
+        self.scale = _energy_scale(system, state)
+
+    @staticmethod
+    def after_step(state: State) -> str | None:
+        # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
+        if not math.isfinite(float(np.sum(state.v))):
+            return "positions or velocities became non-finite (NaN or infinity)"
+        return None
+
+    def at_frame(self, ke: float, pe: float) -> str | None:
+        if not math.isfinite(ke + pe):
+            return "the energy became non-finite"
+        if abs(ke + pe - self.e0) > ENERGY_GROWTH * self.scale:
+            return f"the energy grew by orders of magnitude (from {self.e0:.4g} J to {ke + pe:.4g} J)"
+        return None
 
 
 def _energy_scale(system: System, state: State) -> float:
@@ -53,6 +103,25 @@ def _energy_scale(system: System, state: State) -> float:
     return max(scale, float(np.sum(system.mass[system.free])) * 1.0, 1e-300)
 
 
+@dataclass
+class RunResult:
+    """What a run did: its last state, the steps taken, the stepper's counters, the halvings and (with
+    colliders) the contact stage's counts."""
+
+    state: State
+    steps: int
+    stats: StepStats
+    halved_steps: int
+    contact: dict | None = None
+
+    def statistics(self) -> dict:
+        """The counters as summary.json has them."""
+        out = {**self.stats.as_dict(), "halved_steps": self.halved_steps}
+        if self.contact is not None:
+            out["contact"] = dict(self.contact)
+        return out
+
+
 class StabilityWarning(UserWarning):
     """An explicit or mixed run's dt exceeds the scene's estimated stability limit."""
 
@@ -62,28 +131,26 @@ class Simulation:
     ``fps``. A step is shortened where needed to land exactly on a frame time.
 
     A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
-    step, down to dt/16, each retry counted in the integrator's ``halved_steps``; the step then doubles
-    back towards dt after every GROW_AFTER (4) successful steps.
+    step, down to dt/16 (``halved_steps``); the step then doubles back towards dt after every GROW_AFTER
+    successful steps.
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
-    limit warns (StabilityWarning) before it starts. ``solve`` sets the implicit solver (SOLVE_KEYS:
-    linear_solver, jacobian, newton_rtol, newton_max_iterations, newton_fixed_iterations, nonlinear_solver,
-    local_global_iterations, local_global_history)."""
+    limit warns (StabilityWarning) before it starts. ``solve``: the implicit solver's settings, a
+    :class:`~inertia.solve.SolveSettings` or a dict of its scene keys (``inertia.solve.SOLVE_KEYS``)."""
 
-    def __init__(self, system: System, integrator, dt, duration: float, fps: float, solve: dict | None = None,
-                 safety: float = 0.5):
+    def __init__(self, system: System, integrator, dt, duration: float, fps: float,
+                 solve: dict | SolveSettings | None = None, safety: float = 0.5):
         for key, value in (("run.duration", duration), ("run.fps", fps)) + \
                 (() if dt == "auto" else (("run.dt", dt),)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise SceneError(f"must be a positive finite number, got {value!r}", key=key)
         self.system = system.finalize()
         self.integrator: Integrator = make_integrator(integrator)
-        for key, value in (solve or {}).items():
-            if key not in SOLVE_KEYS:
-                raise SceneError(f"unknown solver setting; known: {', '.join(SOLVE_KEYS)}", key=f"run.{key}")
-            setattr(self.integrator.solve_settings, key, value)
-        self.integrator.solve_settings.check()
+        if solve is not None:
+            settings = solve if isinstance(solve, SolveSettings) else self.integrator.solve_settings.updated(solve)
+            self.integrator = self.integrator.with_solve(settings)
+        self.stepper: Stepper = self.integrator.bind(self.system)
         self.duration, self.fps = float(duration), float(fps)
         self.limits = None
         props = self.integrator.properties
@@ -98,95 +165,93 @@ class Simulation:
         self.dt = float(dt)
         self.contact_stage = ContactStage(self.system)
         if self.limits is not None and self.dt > self.limits["dt_stable"]:
-            import warnings
             warnings.warn(f"dt = {self.dt:g} s exceeds the estimated stability limit of {self.integrator.name} on "
                           f"this scene ({self.limits['dt_stable']:.3g} s: omega_max = "
                           f"{self.limits['omega_max']:.4g} rad/s, damping rate {self.limits['damping_rate_max']:.4g}"
                           f" 1/s); expect it to diverge", StabilityWarning, stacklevel=2)
 
     def run(self, recorder, progress: bool | None = None, state: State | None = None) -> RunResult:
-        system, integ, dt = self.system, self.integrator, self.dt
+        """Run from ``state`` (default the system's initial state), recording every frame into ``recorder``.
+        Raises DivergenceError (with the RunResult so far) when the run blows up."""
+        system, stepper, stage = self.system, self.stepper, self.contact_stage
         if progress is None:
             progress = sys.stderr.isatty()
         frames = frame_count(self.duration, self.fps)
-        stage = self.contact_stage
-        impacts: list = []  # collision and interference events since the last frame
-        touching = None  # the contact events of the last step
-        state = integ.start(system, system.initial_state() if state is None else state)
-        state = integ.synchronize(system, state)
+        state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
         ke, pe = system.energy(state)
-        e0, scale = ke + pe, _energy_scale(system, state)
+        monitor = DivergenceMonitor(system, state, ke + pe)
         if stage:
             recorder.append_events(Events.empty(system.dim))
         recorder.append(state, ke, pe)
+        control = StepControl(self.dt)
         steps = 0
         bar = None
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=frames - 1, unit="frame", desc=integ.name, file=sys.stderr, leave=False)
-        start = time.perf_counter()
-        message = None
-        step = dt  # the step tried next: dt, or less while it grows back after a failed solve
-        successes = 0  # steps done since the last halving
+            bar = tqdm(total=frames - 1, unit="frame", desc=self.integrator.name, file=sys.stderr, leave=False)
         try:
             for k in range(1, frames):
                 target = k / self.fps
-                while state.t < target:
-                    remaining = target - state.t
-                    last = remaining <= step * (1.0 + 1e-9)
-                    h = remaining if last else step
+                impacts: list[Events] = []  # collision and interference events since the last frame
+                touching = None  # the contact events of the frame's last step
+                message = None
+                while state.t < target and message is None:
                     before = state
-                    for _ in range(MAX_HALVINGS + 1):  # h <= dt halves down to dt / 2**MAX_HALVINGS
-                        try:
-                            state = integ.step(system, before, h)
-                            break
-                        except SolverError as exc:  # Newton or CG gave up: retry the first half of the step
-                            if h <= dt * 0.5 ** MAX_HALVINGS * (1.0 + 1e-9):
-                                message = f"the implicit solve failed: {exc}"
-                                break
-                            integ.stats.halved_steps += 1
-                            h, last = 0.5 * h, False
-                            step, successes = h, 0
+                    h, last = control.next_step(target - state.t)
+                    state, h, last, message = self._try_step(before, h, last, control)
                     if message is not None:
                         break
-                    successes += 1
-                    if step < dt and successes % GROW_AFTER == 0:  # after a halving the step grows back
-                        step = min(dt, 2.0 * step)
                     if stage:
-                        state, events = stage.apply(integ, before, state, h)
+                        state, events = stage.apply(stepper, before, state, h)
                         impacts.append(events.without(CONTACT))
                         touching = events.only(CONTACT)
                     if last:
-                        state.t = target
+                        state = replace(state, t=target)
                     steps += 1
-                    # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
-                    if not math.isfinite(float(np.sum(state.v))):
-                        message = "positions or velocities became non-finite (NaN or infinity)"
-                        break
+                    message = monitor.after_step(state)
                 if message is None:
-                    state = integ.synchronize(system, state)
-                    if stage and integ.stepping_velocity:  # State.v is an estimate there, not stepped
+                    state = stepper.synchronize(state)
+                    if stage and self.integrator.frame_velocity_estimated:
                         state = stage.at_frame(state)
                     ke, pe = system.energy(state)
-                    if not math.isfinite(ke + pe):
-                        message = "the energy became non-finite"
-                    elif abs(ke + pe - e0) > ENERGY_GROWTH * scale:
-                        message = (f"the energy grew by orders of magnitude (from {e0:.4g} J to "
-                                   f"{ke + pe:.4g} J)")
+                    message = monitor.at_frame(ke, pe)
                 if message is not None:
                     raise DivergenceError(
-                        f"diverged at step {steps} (t = {state.t:.6g} s) with {integ.name}: {message}. "
-                        + _capitalized(explain_limits(system, integ, dt))
+                        f"diverged at step {steps} (t = {state.t:.6g} s) with {self.integrator.name}: {message}. "
+                        + _capitalized(explain_limits(system, self.integrator, self.dt))
                         + " Reduce dt or choose a more stable integrator.",
-                        step=steps, t=state.t, integrator=integ.name)
+                        step=steps, t=state.t, integrator=self.integrator.name,
+                        result=self._result(state, steps, control))
                 if stage:
                     recorder.append_events(Events.concat(impacts + ([touching] if touching else []), system.dim))
-                    impacts = []
                 recorder.append(state, ke, pe)
                 if bar is not None:
                     bar.update(1)
         finally:
             if bar is not None:
                 bar.close()
-        wall = time.perf_counter() - start
-        return RunResult(state, steps, frames, wall, False, None)
+        return self._result(state, steps, control)
+
+    def _try_step(self, before: State, h: float, last: bool, control: StepControl):
+        """One step from ``before``, retried in halves while the implicit solve fails: (the new state, the step
+        taken, whether it landed on the frame, None), or (before, h, last, why) when it failed at the floor."""
+        while True:
+            try:
+                state = self.stepper.step(before, h)
+            except SolverError as exc:  # Newton or CG gave up: retry the first half of the step
+                half = control.halve(h)
+                if half is None:
+                    return before, h, last, f"the implicit solve failed: {exc}"
+                h, last = half, False
+                continue
+            control.succeeded()
+            return state, h, last, None
+
+    def _result(self, state: State, steps: int, control: StepControl) -> RunResult:
+        stage = self.contact_stage
+        return RunResult(state, steps, self.stepper.statistics(), control.halved_steps,
+                         dict(stage.counts) if stage else None)
+
+
+def _capitalized(text: str) -> str:
+    return text[:1].upper() + text[1:]

@@ -39,7 +39,7 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from .solve import Assembler
+    from .solve.assembly import Assembler
     system.finalize()
     x = system.x0 if x is None else x
     v = system.v0 if v is None else v

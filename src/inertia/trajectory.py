@@ -128,7 +128,7 @@ class MemoryRecorder:
     def _contacts(self) -> dict:
         if not self.events:
             return {}
-        from .contact import Events
+        from .events import Events
         out = Events.concat(self.events, self.system.dim).as_dict()
         out["frame_start"] = np.concatenate([[0], np.cumsum([len(e) for e in self.events])]).astype(np.int64)
         return out

@@ -1,26 +1,68 @@
-"""The Integrator interface, its self-description, and the registry of public names."""
+"""The stepping contract: an Integrator describes a method, a Stepper steps it on one system.
+
+Writing an integrator (everything the loop, the contact stage and the lab rely on; nothing else is probed):
+
+1. Subclass :class:`Integrator` and set the class attributes ``name`` (the public name), ``family``
+   ("explicit", "implicit" or "mixed": implicit and mixed methods get an implicit solver), ``order``,
+   ``properties`` (a :class:`ModelProblemLimits`: what the method does on the three model problems; the
+   lab, :mod:`inertia.analysis`, measures the same quantities from your step code and the tests compare),
+   ``equations`` (one line), and ``parameters`` (name -> :class:`Parameter`) if it takes any. ``order``,
+   ``family`` and ``properties`` may be properties computed from the parameters (Newmark's are).
+2. An Integrator is immutable: a description of a method (its parameters and, for implicit and mixed
+   methods, ``solve_settings``: how its implicit updates are solved; :meth:`Integrator.with_solve` gives a
+   copy with others), safe to share between runs and processes. Binding it to a system,
+   :meth:`Integrator.bind`, gives the :class:`Stepper`, which owns everything a run accumulates: the
+   implicit solver with its warm starts, buffers and the counters (:class:`~inertia.stats.StepStats`).
+3. Implement ``step(self, stepper, state, h) -> State``: the state after one step of length h. Evaluate
+   forces only through ``stepper.acceleration(x, v, t)`` / ``stepper.force(x, v, t)`` (they are counted) and
+   solve implicit updates with ``stepper.solve(ImplicitProblem(...), guess)``. Never mutate ``state``.
+4. Everything the next step depends on is in the returned State: t, x, v and ``carried``, whose keys the
+   class declares in ``carried`` (use the module's key constants where they fit: V_HALF, ACCELERATION,
+   H_PREV). ``start(self, stepper, state)`` returns the first state with those keys (default: none).
+5. ``synchronize(self, stepper, state)``: the state with v at the whole step, for recording (default: the
+   state itself). A method whose State.v at frames is an estimate from the forces alone (not what it steps)
+   sets ``frame_velocity_estimated = True``; the contact stage then corrects that estimate at frames.
+6. What the contact stage needs. ``path(s0, s1, h)``: the step's two ends as velocities at known times
+   (:class:`StepPath`; default: State.x and State.v at both ends). After the stage changed a step's end (an
+   impact, a resting contact), the velocity change dv is added to State.v and to every carried key listed
+   in ``carried_velocities``, and then ``after_jump(self, stepper, state)`` recomputes what the method
+   carries that is a function of the state (default: nothing; Newmark and central differencing re-evaluate
+   their carried acceleration a(x, v), staggered symplectic Euler its a(x, v_half)). Carried data that only
+   warm-start a solve are left as they are.
+7. Register it with ``@register`` to reach it by name from scenes, the CLI and :func:`make_integrator`.
+"""
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass
-from typing import ClassVar
+from typing import Any, Callable, ClassVar
 
-from ..errors import SceneError
+import numpy as np
+
+from ..errors import InertiaError, SceneError
+from ..solve import ImplicitProblem, ImplicitSolver, SolveSettings
+from ..stats import StepStats
 from ..system import State, System
 
 ALWAYS = math.inf  # a limit that does not exist: stable / monotone for every step
 NEVER = 0.0  # unstable / non-monotone for every step
 
+#: keys of State.carried shared by the built-in methods
+V_HALF = "v_half"  # the half-step velocity v_{n+1/2} a staggered method steps
+ACCELERATION = "a"  # an acceleration the next step uses
+H_PREV = "h_prev"  # the previous step's length, t_n - t_{n-1}
+
 
 @dataclass(frozen=True)
-class TestProperties:
-    """How a method behaves on the seed's three test equations (reference/integrators.md).
-
-    Limits are in omega h (a = -K x, omega = sqrt(K)) and D h (a = -D v); ALWAYS = inf, NEVER = 0."""
+class ModelProblemLimits:
+    """How a method behaves on the three model problems of reference/integrators.md: a = g, a = -K x
+    (omega = sqrt(K)) and a = -D v. Limits are in omega h and D h; ALWAYS = inf, NEVER = 0."""
 
     exact_constant_acceleration: bool
     stability_omega_h: float
-    damping: str  # of a = -Kx below the limit: "none", "grows", "slight", "strong", "some"
+    #: numerical damping of a = -K x below its limit: "none", "grows", "slight", "strong" or "some"
+    damping: str
     stability_Dh: float
     monotone_Dh: float
 
@@ -28,40 +70,55 @@ class TestProperties:
         return asdict(self)
 
 
-@dataclass
-class SolverStats:
-    newton_iterations: int = 0
-    local_global_iterations: int = 0
-    linear_solves: int = 0
-    linear_iterations: int = 0
-    definite_fallbacks: int = 0
-    factorizations: int = 0
-    #: retries of a step with half its length because the implicit solve failed (Simulation, down to dt/16)
-    halved_steps: int = 0
+@dataclass(frozen=True)
+class Parameter:
+    """A method parameter: its default, one line of documentation and an optional check that returns an
+    error message for a bad value (None when it is fine)."""
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+    default: Any
+    doc: str
+    check: Callable[[Any], str | None] | None = None
 
 
-class Integrator:
-    """One time-integration method for dx/dt = v, dv/dt = a(x, v, t) = M^-1 F.
+@dataclass(frozen=True)
+class StepPath:
+    """A step's ends as the contact stage sees them: positions x0, x1 and velocities v0, v1, where v0 is the
+    velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag)."""
 
-    Subclasses set the class attributes and implement :meth:`step` (and :meth:`start` when they carry data
-    between steps, like the staggered methods). ``step`` returns a new State and never mutates its input.
-    """
+    x0: np.ndarray
+    v0: np.ndarray
+    x1: np.ndarray
+    v1: np.ndarray
+    lag0: float = 0.0
+    lag1: float = 0.0
+
+
+class _Frozen(type):
+    """Makes every Integrator immutable once its constructor has run."""
+
+    def __call__(cls, *args, **kwargs):
+        obj = super().__call__(*args, **kwargs)
+        object.__setattr__(obj, "_frozen", True)
+        return obj
+
+
+class Integrator(metaclass=_Frozen):
+    """One time-integration method for dx/dt = v, dv/dt = a(x, v, t) = M^-1 F (the contract is in the
+    module docstring)."""
 
     name: ClassVar[str]
     order: ClassVar[int]
-    family: ClassVar[str]  # "explicit" | "implicit" | "mixed"
+    family: ClassVar[str]
     staggered: ClassVar[bool] = False
-    properties: ClassVar[TestProperties]
+    properties: ClassVar[ModelProblemLimits]
     equations: ClassVar[str] = ""
-    #: accepted keyword parameters with their defaults
-    parameters: ClassVar[dict] = {}
-    #: keys of ``State.carried`` that are velocities: a collision's velocity change is applied to them too
-    carried_velocities: ClassVar[tuple] = ()
-    #: the carried velocity the method steps, where State.v is only its synchronized estimate at frames
-    stepping_velocity: ClassVar[str | None] = None
+    parameters: ClassVar[dict[str, Parameter]] = {}
+    #: the keys ``start`` puts in State.carried
+    carried: ClassVar[tuple[str, ...]] = ()
+    #: carried keys that are velocities: a contact's velocity change is added to them too
+    carried_velocities: ClassVar[tuple[str, ...]] = ()
+    #: State.v at frames is synchronize's estimate from the forces (contact then corrects it)
+    frame_velocity_estimated: ClassVar[bool] = False
 
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))
@@ -69,27 +126,119 @@ class Integrator:
             known = ", ".join(self.parameters) or "none"
             raise SceneError(f"{self.name} has no parameter {unknown[0]!r} (parameters: {known})",
                              key=f"run.integrator.{unknown[0]}")
-        self.params = {**self.parameters, **params}
-        self.stats = SolverStats()
-        self.output_solves = 0
-        from ..solve import SolveSettings
+        for key, value in params.items():
+            check = self.parameters[key].check
+            problem = check(value) if check is not None else None
+            if problem:
+                raise SceneError(f"{self.name} {key}: {problem}", key=f"run.integrator.{key}")
+        self._params = {**{k: p.default for k, p in self.parameters.items()}, **params}
+        #: how the implicit updates are solved (implicit and mixed methods): part of the method, since an
+        #: unconverged solve (a fixed Newton count, local/global iterations) is a different method
         self.solve_settings = SolveSettings()
 
-    def start(self, system: System, state: State) -> State:
-        """Prepare what the method carries between steps (nothing by default)."""
-        return state
+    @property
+    def params(self) -> dict:
+        """The method's parameters (a copy: the Integrator itself never changes)."""
+        return dict(self._params)
 
-    def step(self, system: System, state: State, h: float) -> State:  # pragma: no cover - abstract
+    def __setattr__(self, key, value):
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"an Integrator is an immutable description of a method; bind() it to a "
+                                 f"system for the object that steps (cannot set {key!r})")
+        object.__setattr__(self, key, value)
+
+    def with_solve(self, settings: SolveSettings) -> "Integrator":
+        """The same method with its implicit updates solved by ``settings``."""
+        other = copy.copy(self)
+        object.__setattr__(other, "solve_settings", settings)
+        return other
+
+    def bind(self, system: System) -> "Stepper":
+        """The object that steps this method on ``system``."""
+        return Stepper(self, system)
+
+    # ---- the method (module docstring, items 3 to 6) ----------------------------------------------------
+    def start(self, stepper: "Stepper", state: State) -> State:
+        return State(state.t, state.x, state.v)
+
+    def step(self, stepper: "Stepper", state: State, h: float) -> State:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def synchronize(self, system: System, state: State) -> State:
-        """The state with v at the whole step, for recording (a method that keeps v at half steps computes
-        it here; by default v already is)."""
+    def synchronize(self, stepper: "Stepper", state: State) -> State:
+        return state
+
+    def path(self, s0: State, s1: State, h: float) -> StepPath:
+        return StepPath(s0.x, s0.v, s1.x, s1.v)
+
+    def after_jump(self, stepper: "Stepper", state: State) -> State:
         return state
 
     def describe(self) -> dict:
         return {"name": self.name, "order": self.order, "family": self.family, "staggered": self.staggered,
-                "equations": self.equations, **self.properties.as_dict()}
+                "equations": self.equations, **self.properties.as_dict(),
+                "parameters": {k: {"default": p.default, "doc": p.doc} for k, p in self.parameters.items()}}
+
+
+class Stepper:
+    """An Integrator bound to one System: it steps, owns the implicit solver (implicit and mixed methods),
+    the buffers and the counters, and answers the contact stage's questions for its method."""
+
+    def __init__(self, integrator: Integrator, system: System):
+        self.integrator = integrator
+        self.system = system.finalize()
+        self.stats = StepStats()
+        self.solver = None if integrator.family == "explicit" else \
+            ImplicitSolver(self.system, integrator.solve_settings, self.stats)
+        self._buffers: dict[str, np.ndarray] = {}
+
+    # ---- what step code uses ------------------------------------------------------------------------------
+    def force(self, x, v, t, out=None) -> np.ndarray:
+        """The total force (counted as one force evaluation)."""
+        self.stats.force_evaluations += 1
+        return self.system.force(x, v, t, out)
+
+    def acceleration(self, x, v, t, out=None) -> np.ndarray:
+        """a = M^-1 F, pinned particles zero (counted as one force evaluation)."""
+        self.stats.force_evaluations += 1
+        return self.system.acceleration(x, v, t, out)
+
+    def solve(self, problem: ImplicitProblem, guess: np.ndarray | None = None, output: bool = False) -> np.ndarray:
+        """The implicit update u of ``problem`` (``output``: a solve made only to report a frame's state)."""
+        if self.solver is None:
+            raise InertiaError(f"{self.integrator.name} is declared explicit: it has no implicit solver")
+        return self.solver.solve(problem, guess, output)
+
+    def buffer(self, name: str, like: np.ndarray) -> np.ndarray:
+        """A scratch array shaped like ``like``, reused from step to step (its contents are not kept)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != like.shape:
+            buf = self._buffers[name] = np.empty_like(like)
+        return buf
+
+    # ---- the contract, for the loop ---------------------------------------------------------------------
+    def start(self, state: State) -> State:
+        return self.integrator.start(self, state)
+
+    def step(self, state: State, h: float) -> State:
+        return self.integrator.step(self, state, h)
+
+    def synchronize(self, state: State) -> State:
+        return self.integrator.synchronize(self, state)
+
+    def path(self, s0: State, s1: State, h: float) -> StepPath:
+        return self.integrator.path(s0, s1, h)
+
+    def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
+        """``state`` with positions x and the velocity change dv (module docstring, item 6)."""
+        carried = dict(state.carried)
+        for key in self.integrator.carried_velocities:
+            if key in carried:
+                carried[key] = carried[key] + dv
+        return self.integrator.after_jump(self, State(state.t, x, state.v + dv, carried))
+
+    def statistics(self) -> StepStats:
+        """The counters so far, as a value."""
+        return self.stats.copy()
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {}

@@ -5,7 +5,11 @@ import numpy as np
 
 from ..forces._kernels import symplectic_euler_update
 from ..system import State
-from .base import NEVER, Integrator, TestProperties, register
+from .base import ACCELERATION, H_PREV, NEVER, V_HALF, Integrator, ModelProblemLimits, register
+
+#: RK4's limits on the model problems, R(w) = 1 + w + w^2/2 + w^3/6 + w^4/24: |R(i z)| = 1 at z = 2 sqrt(2),
+#: R(-z) = 1 at z = 2.785293563405282
+RK4_OMEGA_H, RK4_DH = 2.8284271247461903, 2.785293563405282
 
 
 @register
@@ -14,10 +18,11 @@ class ForwardEuler(Integrator):
     order = 1
     family = "explicit"
     equations = "x1 = x + h v; v1 = v + h a(x, v)"
-    properties = TestProperties(False, NEVER, "grows", 2.0, 1.0)
+    properties = ModelProblemLimits(exact_constant_acceleration=False, stability_omega_h=NEVER, damping="grows",
+                                    stability_Dh=2.0, monotone_Dh=1.0)
 
-    def step(self, system, state, h):
-        a = system.acceleration(state.x, state.v, state.t)
+    def step(self, stepper, state, h):
+        a = stepper.acceleration(state.x, state.v, state.t)
         return State(state.t + h, state.x + h * state.v, state.v + h * a)
 
 
@@ -27,16 +32,14 @@ class SymplecticEuler(Integrator):
     order = 1
     family = "explicit"
     equations = "v1 = v + h a(x, v); x1 = x + h v1"
-    properties = TestProperties(False, 2.0, "none", 2.0, 1.0)
+    properties = ModelProblemLimits(exact_constant_acceleration=False, stability_omega_h=2.0, damping="none",
+                                    stability_Dh=2.0, monotone_Dh=1.0)
 
-    def step(self, system, state, h):
-        buf = getattr(self, "_f", None)
-        if buf is None or buf.shape != state.x.shape:
-            buf = self._f = np.empty_like(state.x)  # the force is used only within the step: reuse it
-        f = system.force(state.x, state.v, state.t, out=buf)
+    def step(self, stepper, state, h):
+        f = stepper.force(state.x, state.v, state.t, out=stepper.buffer("force", state.x))
         x1 = np.empty_like(state.x)
         v1 = np.empty_like(state.v)
-        symplectic_euler_update(state.x, state.v, f, system.inv_mass, h, x1, v1)
+        symplectic_euler_update(state.x, state.v, f, stepper.system.inv_mass, h, x1, v1)
         return State(state.t + h, x1, v1)
 
 
@@ -49,29 +52,36 @@ class StaggeredSymplecticEuler(Integrator):
     started with v_{1/2} = v_0 + h/2 a_0. Carried: v_half = v_{n-1/2}, a = a(x_n, v_{n-1/2}) and h_prev =
     t_n - t_{n-1}. The velocity reported at whole steps is the second-order v_{n+1} = v_{n+1/2} + h/2 a_{n+1};
     the force evaluation it needs is the next step's, so the method still costs one evaluation per step.
+    After an impact, a is re-evaluated at the corrected (x, v_half).
     """
 
     name = "staggered_symplectic_euler"
-    carried_velocities = ("v_half",)
+    carried = (V_HALF, ACCELERATION, H_PREV)
+    carried_velocities = (V_HALF,)
     order = 2
     family = "explicit"
     staggered = True
     equations = ("v_{n+1/2} = v_{n-1/2} + (t_{n+1} - t_{n-1})/2 a(x_n, v_{n-1/2}); "
                  "x_{n+1} = x_n + h v_{n+1/2}")
-    properties = TestProperties(True, 2.0, "none", 2.0, 1.0)
+    properties = ModelProblemLimits(exact_constant_acceleration=True, stability_omega_h=2.0, damping="none",
+                                    stability_Dh=2.0, monotone_Dh=1.0)
 
-    def start(self, system, state):
-        a = system.acceleration(state.x, state.v, state.t)
-        return State(state.t, state.x, state.v, {"v_half": state.v.copy(), "a": a, "h_prev": 0.0})
+    def start(self, stepper, state):
+        a = stepper.acceleration(state.x, state.v, state.t)
+        return State(state.t, state.x, state.v, {V_HALF: state.v.copy(), ACCELERATION: a, H_PREV: 0.0})
 
-    def step(self, system, state, h):
+    def step(self, stepper, state, h):
         c = state.carried
-        v_half = c["v_half"] + 0.5 * (c["h_prev"] + h) * c["a"]
+        v_half = c[V_HALF] + 0.5 * (c[H_PREV] + h) * c[ACCELERATION]
         x1 = state.x + h * v_half
         t1 = state.t + h
-        a1 = system.acceleration(x1, v_half, t1)
+        a1 = stepper.acceleration(x1, v_half, t1)
         v1 = v_half + 0.5 * h * a1
-        return State(t1, x1, v1, {"v_half": v_half, "a": a1, "h_prev": h})
+        return State(t1, x1, v1, {V_HALF: v_half, ACCELERATION: a1, H_PREV: h})
+
+    def after_jump(self, stepper, state):
+        a = stepper.acceleration(state.x, state.carried[V_HALF], state.t)
+        return State(state.t, state.x, state.v, {**state.carried, ACCELERATION: a})
 
 
 @register
@@ -80,14 +90,15 @@ class Midpoint(Integrator):
     order = 2
     family = "explicit"
     equations = "x_m = x + h/2 v, v_m = v + h/2 a(x, v); x1 = x + h v_m; v1 = v + h a(x_m, v_m)"
-    properties = TestProperties(True, NEVER, "grows", 2.0, 2.0)
+    properties = ModelProblemLimits(exact_constant_acceleration=True, stability_omega_h=NEVER, damping="grows",
+                                    stability_Dh=2.0, monotone_Dh=2.0)
 
-    def step(self, system, state, h):
+    def step(self, stepper, state, h):
         x, v, t = state.x, state.v, state.t
-        a0 = system.acceleration(x, v, t)
+        a0 = stepper.acceleration(x, v, t)
         xm = x + 0.5 * h * v
         vm = v + 0.5 * h * a0
-        am = system.acceleration(xm, vm, t + 0.5 * h)
+        am = stepper.acceleration(xm, vm, t + 0.5 * h)
         return State(t + h, x + h * vm, v + h * am)
 
 
@@ -97,11 +108,12 @@ class RK4(Integrator):
     order = 4
     family = "explicit"
     equations = "classical fourth-order Runge-Kutta on (x, v)"
-    properties = TestProperties(True, 2.8284271247461903, "slight", 2.785293563405282, 2.785293563405282)
+    properties = ModelProblemLimits(exact_constant_acceleration=True, stability_omega_h=RK4_OMEGA_H,
+                                    damping="slight", stability_Dh=RK4_DH, monotone_Dh=RK4_DH)
 
-    def step(self, system, state, h):
+    def step(self, stepper, state, h):
         x, v, t = state.x, state.v, state.t
-        acc = system.acceleration
+        acc = stepper.acceleration
         # stage k: position slope is the stage velocity, velocity slope the acceleration there
         v1 = v
         a1 = acc(x, v1, t)

@@ -1,0 +1,51 @@
+"""The Jacobian dR/du = M - c dF/dv - c alpha dF/dx of the implicit problem, assembled block-sparse."""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import SceneError
+
+
+class Assembler:
+    """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
+    pattern (the union of every force's block positions and the diagonal) is computed once."""
+
+    def __init__(self, system):
+        self.system = system
+        n, dim = system.n, system.dim
+        self.dim = dim
+        self.free = np.flatnonzero(system.free)
+        self.nf = len(self.free)
+        fidx = np.full(n, -1, dtype=np.int64)
+        fidx[self.free] = np.arange(self.nf)
+        x, v = system.x0, system.v0
+        keys, per_force = [np.arange(self.nf) * (self.nf + 1)], []
+        for f in system.forces:
+            try:
+                rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
+            except NotImplementedError:
+                raise SceneError(f"force {type(f).__name__} gives no analytic Jacobian (jacobian_blocks), which "
+                                 f"implicit and mixed integrators need; use an explicit integrator or add it",
+                                 key=system.key_of(f)) from None
+            r, c = fidx[np.asarray(rows, dtype=np.int64)], fidx[np.asarray(cols, dtype=np.int64)]
+            ok = (r >= 0) & (c >= 0)
+            key = np.where(ok, r * self.nf + c, -1)
+            per_force.append(key)
+            keys.append(key[ok])
+        unique = np.unique(np.concatenate(keys))
+        self.indices = (unique % self.nf).astype(np.int32)
+        row_of = unique // self.nf
+        self.indptr = np.zeros(self.nf + 1, dtype=np.int32)
+        np.cumsum(np.bincount(row_of, minlength=self.nf), out=self.indptr[1:])
+        self.pos = [np.where(k >= 0, np.searchsorted(unique, k), -1).astype(np.int64) for k in per_force]
+        self.diag_pos = np.searchsorted(unique, np.arange(self.nf) * (self.nf + 1))
+        self.mass_blocks = system.mass[self.free][:, None, None] * np.eye(dim)[None]
+        self.nnzb = len(unique)
+
+    def jacobian(self, x, v, t, c, alpha, mode) -> sp.bsr_matrix:
+        data = np.zeros((self.nnzb, self.dim, self.dim))
+        data[self.diag_pos] += self.mass_blocks
+        for f, pos in zip(self.system.forces, self.pos):
+            f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
+        return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)

@@ -1,0 +1,64 @@
+"""The implicit problem every implicit and mixed method reduces its step to, as a value.
+
+    find u:   R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) = 0,        x = x_b + alpha u
+
+u is the new velocity; c and alpha are the method's weights (backward Euler c = alpha = h; trapezoidal
+c = h/2, alpha = h/4; alpha = 0 for the mixed methods, explicit in position)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImplicitProblem:
+    """R(u) = M (u - u_base) - c F(x_base + alpha u, u, t) = 0 (module docstring)."""
+
+    u_base: np.ndarray
+    c: float
+    x_base: np.ndarray
+    alpha: float
+    t: float
+
+    def position(self, u: np.ndarray) -> np.ndarray:
+        """x = x_base + alpha u (x_base itself when alpha = 0)."""
+        return self.x_base + self.alpha * u if self.alpha != 0.0 else self.x_base
+
+
+class Residual:
+    """R(u) and its scale on the free particles of a system, each call counted as a force evaluation."""
+
+    def __init__(self, system, stats):
+        self.system, self.stats = system, stats
+        self.free = np.flatnonzero(system.free)
+        # the free particles' rows: a slice when every particle is free (no copies in the iterations)
+        self.rows = slice(None) if len(self.free) == system.n else self.free
+        self._mass_column = system.mass[:, None]
+
+    def __call__(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
+        """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
+        self.stats.force_evaluations += 1
+        R = self.system.force(p.position(u), u, p.t)
+        R *= -p.c
+        R += self._mass_column * (u - p.u_base)
+        return R[self.rows]
+
+    def scale(self, p: ImplicitProblem, u: np.ndarray) -> float:
+        """What the residual is measured against: c sum_f |F_f| (each force on its own, so the scale does not
+        vanish when forces balance at equilibrium) plus |M (u - u_b)|."""
+        self.stats.force_evaluations += 1
+        x = p.position(u)
+        total = float(np.linalg.norm(self.system.mass[self.free, None] * (u - p.u_base)[self.free]))
+        out = np.zeros_like(u)
+        for f in self.system.forces:
+            out[...] = 0.0
+            f.add_forces(x, u, p.t, out)
+            total += p.c * float(np.linalg.norm(out[self.free]))
+        return max(total, 1e-300)
+
+    def start(self, p: ImplicitProblem, guess: np.ndarray | None) -> np.ndarray:
+        """The first iterate: ``guess`` (default u_b) with the pinned particles' u_b."""
+        u = (p.u_base if guess is None else guess).copy()
+        u[~self.system.free] = p.u_base[~self.system.free]
+        return u

@@ -1,0 +1,47 @@
+"""The implicit solver a bound integrator owns: the linear strategy chosen once, then Newton or local/global
+iterations on each ImplicitProblem."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..stats import StepStats
+from .assembly import Assembler
+from .linear import make_linear_solver, resolve_linear_solver
+from .local_global import LocalGlobal
+from .newton import Newton
+from .problem import ImplicitProblem, Residual
+from .settings import SolveSettings
+
+
+class ImplicitSolver:
+    """Solves R(u) = 0 (:class:`ImplicitProblem`) for one system, counting into ``stats``.
+
+    ``linear_solver = "auto"`` takes PARDISO when installed, else SuperLU; ``jacobian = "auto"`` the exact
+    Jacobian for the factorisations (true Newton, quadratic), the symmetric one for CG, and the definite one
+    when Newton stops after a fixed count (its step then always descends the incremental potential)."""
+
+    def __init__(self, system, settings: SolveSettings | None = None, stats: StepStats | None = None):
+        self.system = system
+        self.settings = settings = settings or SolveSettings()
+        self.stats = stats if stats is not None else StepStats()
+        self.assembler = Assembler(system)
+        self.residual = Residual(system, self.stats)
+        name = resolve_linear_solver(settings.linear_solver)
+        mode = settings.jacobian
+        if mode == "auto":
+            mode = "definite" if settings.newton_fixed_iterations is not None else \
+                "exact" if name in ("lu", "pardiso") else "symmetric"
+        self.mode = mode
+        self.linear = make_linear_solver(name, mode, settings, self.stats, self.assembler)
+        self.newton = Newton(self.residual, self.assembler, self.linear, settings, self.stats, mode,
+                             system.linear_in_v)
+        self.local_global = LocalGlobal(self.residual, settings, self.stats) \
+            if settings.nonlinear_solver == "local_global" else None
+
+    def solve(self, problem: ImplicitProblem, guess: np.ndarray | None = None, output: bool = False) -> np.ndarray:
+        """The u with R(u) = 0, iterating from ``guess`` (default u_b). ``output``: a solve made only to report
+        a state, counted as output_linear_solves."""
+        with self.linear.context():
+            if self.local_global is not None and not self.newton.affine(problem):
+                return self.local_global.solve(problem, guess, output)
+            return self.newton.solve(problem, guess, output)
