@@ -1,6 +1,8 @@
 """Input checks shared by every constructor: each raises a SceneError naming the offending key."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import SceneError
@@ -27,3 +29,22 @@ def finite_vector(value, dim: int, key: str) -> np.ndarray:
     if arr.shape != (dim,) or not np.all(np.isfinite(arr)):
         raise SceneError(f"must be a finite {dim}-vector", key=key)
     return arr
+
+
+def number_in(value, key: str, lo: float = 0.0, hi: float = math.inf, *, lo_name: str = "") -> float:
+    """A finite int or float in [lo, hi], as a float; ``lo_name`` names the lower bound in the error."""
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
+        low = f"{lo_name} ({lo:g})" if lo_name else f"{lo:g}"
+        if math.isfinite(hi):
+            rng = f" in [{low}, {hi:g}]"
+        else:
+            rng = f" >= {low}" if math.isfinite(lo) else ""
+        raise SceneError(f"must be a finite number{rng}, got {value!r}", key=key)
+    return float(value)
+
+
+def positive_number(value, key: str) -> float:
+    """A finite int or float > 0, as a float."""
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise SceneError(f"must be a positive number, got {value!r}", key=key)
+    return float(value)

@@ -1,0 +1,162 @@
+"""The generic signed-distance collider: distance, normal and curvature in world coordinates, surface velocity,
+projection onto the surface, time of impact by conservative advancement, and the broad phase."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._checks import number_in
+from .._vec import dot, norm
+from ..errors import SceneError
+from ._kernels import near_ball
+from .motion import Motion
+
+DETECTIONS = ("continuous", "interference", "none")
+#: a hit is declared within this distance of the surface (times the collider's size, at least 1 m)
+HIT_TOLERANCE = 1e-12
+#: conservative-advancement iterations per path before the path is split where it got to
+MAX_ADVANCE = 100
+
+
+class Collider:
+    """A signed-distance object. Subclasses implement the rest-frame ``_sdf(X) -> (phi, grad)`` and
+    ``_hessian(X, phi, grad) -> (k, dim, dim)``, and set ``center`` (the pivot of rotation) and ``size``."""
+
+    type_name = "collider"
+
+    def __init__(self, dim: int, *, restitution=0.0, friction=0.0, friction_static=None, thickness=0.0,
+                 detection="continuous", velocity=None, angular_velocity=None, keyframes=None, name=None):
+        self.dim = dim
+        self.name = name
+        self.restitution = number_in(restitution, "restitution", 0.0, 1.0)
+        self.friction = number_in(friction, "friction")
+        self.thickness = number_in(thickness, "thickness")
+        mus = self.friction if friction_static is None else friction_static
+        self.friction_static = number_in(mus, "friction_static", self.friction, lo_name="friction")
+        if detection not in DETECTIONS:
+            raise SceneError(f"must be one of {', '.join(DETECTIONS)}, got {detection!r}", key="detection")
+        self.detection = detection
+        self.motion = Motion(dim, self.center, velocity, angular_velocity, keyframes)
+        self.tolerance = HIT_TOLERANCE * max(1.0, self.size)
+
+    # ---- geometry in world coordinates -----------------------------------------------------------------
+    def _times(self, t, k):
+        return np.broadcast_to(np.asarray(t, dtype=float), (k,)).astype(float)
+
+    def distance(self, x: np.ndarray, t) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (> 0 outside) and outward unit normal at world points x (k, dim), time(s) t."""
+        t = self._times(t, len(x))
+        X, R = self.motion.to_rest(x, t)
+        phi, g = self._sdf(X)
+        if R is not None:
+            g = np.einsum("kij,kj->ki", R, g)
+        return phi, g
+
+    def hessian(self, x: np.ndarray, t) -> np.ndarray:
+        """d(normal)/dx = Hessian of phi at world points, (k, dim, dim)."""
+        t = self._times(t, len(x))
+        X, R = self.motion.to_rest(x, t)
+        phi, g = self._sdf(X)
+        H = self._hessian(X, phi, g)
+        if R is not None:
+            H = np.einsum("kia,kab,kjb->kij", R, H, R)
+        return H
+
+    def surface_velocity(self, x: np.ndarray, t) -> np.ndarray:
+        return self.motion.surface_velocity(x, self._times(t, len(x)))
+
+    def project(self, x: np.ndarray, t, snap: bool = False) -> np.ndarray:
+        """Points moved along the normal onto the offset surface phi = thickness: those inside it, or with
+        ``snap`` (a particle held in contact) all of them."""
+        out = x.copy()
+        for _ in range(3):  # exact for planes in one pass; curved surfaces converge in two or three
+            phi, n = self.distance(out, t)
+            psi = phi - self.thickness
+            inside = psi != 0.0 if snap else psi < 0.0
+            if not np.any(inside):
+                break
+            out[inside] -= psi[inside, None] * n[inside]
+        return out
+
+    # ---- time of impact ----------------------------------------------------------------------------------
+    def first_hit(self, p, u, a, t0, r):
+        """First time tau in [0, r] at which the path p + u tau + a tau^2/2 (from time t0, per particle)
+        reaches the offset surface phi = thickness while approaching it.
+
+        Returns (tau, split): tau = inf where there is none; ``split`` marks paths where the search was cut
+        short (grazing paths) at a point that is still outside: the caller continues from there.
+        Conservative advancement: phi changes at most as fast as the relative speed, so a step of psi/speed
+        never passes the surface, whatever the speed or thickness."""
+        k = len(p)
+        out = np.full(k, np.inf)
+        split = np.zeros(k, dtype=bool)
+        if k == 0:
+            return out, split
+        tol = self.tolerance
+        reach = norm(u) * r + 0.5 * norm(a) * r * r
+        speed = np.maximum(norm(u), norm(u + a * r[:, None])) + self.motion.speed_bound(p, reach, r, t0)
+        speed = np.maximum(speed, 1e-300)
+        alive = np.arange(k)
+        tau = np.zeros(k)
+        for _ in range(MAX_ADVANCE):
+            q = alive
+            X = p[q] + u[q] * tau[:, None] + 0.5 * a[q] * (tau * tau)[:, None]
+            tt = t0[q] + tau
+            phi, n = self.distance(X, tt)
+            psi = phi - self.thickness
+            vn = dot(u[q] + a[q] * tau[:, None] - self.surface_velocity(X, tt), n)
+            near = psi <= tol
+            hit = near & (vn < 0.0)
+            out[q[hit]] = tau[hit]
+            # on the surface moving with it (resting against it, sliding along it): no impact in this step;
+            # what the rest of the step does there is left to contact and the interference test
+            along = near & ~hit & (vn <= 1e-9 * speed[q])
+            # near the surface and separating: step until it would be 2 tol away at its separation speed
+            step = np.where(near, np.minimum(np.maximum(2.0 * tol / np.maximum(vn, 1e-300), r[q] * 2.0 ** -20),
+                                             r[q] * 2.0 ** -10), psi / speed[q])
+            tau_next = tau + step
+            done = hit | along | (tau_next >= r[q])
+            alive, tau = q[~done], tau_next[~done]
+            if alive.size == 0:
+                break
+        if alive.size:
+            out[alive] = tau
+            split[alive] = True
+        return out, split
+
+    # ---- broad phase -----------------------------------------------------------------------------------
+    def bounding_radius(self) -> float:
+        """Radius of a ball about ``center`` that holds the shape (inf: unbounded)."""
+        return math.inf
+
+    def near(self, x0, x1, v0, v1, h: float, t: float, skin: float) -> np.ndarray:
+        """A boolean mask of the particles that may touch the collider during the step [t, t + h]: every
+        other particle stays farther than its path's reach (|x1 - x0| + |v1 - v0| h bounds how far the path
+        of constant acceleration gets from x0; the test uses a cheaper bound of that) plus the surface's
+        motion."""
+        margin = skin + self.thickness + self.motion.max_translation_speed * h
+        c = self.center + self.motion.offset(np.array([t]))[0]
+        return self._near(x0, x1, v0, v1, h, c, margin)
+
+    def _near(self, x0, x1, v0, v1, h: float, c: np.ndarray, margin: float) -> np.ndarray:
+        """The broad-phase mask for a shape within ``bounding_radius()`` of its centre c at the step's start."""
+        out = np.empty(len(x0), dtype=bool)
+        near_ball(x0, x1, v0, v1, h, c, self.bounding_radius() + margin, out)
+        return out
+
+    # ---- description ---------------------------------------------------------------------------------
+    def material(self) -> dict:
+        return {"restitution": self.restitution, "friction": self.friction,
+                "friction_static": self.friction_static, "thickness": self.thickness,
+                "detection": self.detection}
+
+    def describe(self) -> dict:
+        """Scene keys that rebuild this collider (:func:`build_collider`), as recorded in trajectory.h5."""
+        out = {"type": self.type_name, **self.geometry(), **self.material(), **self.motion.describe()}
+        if self.name is not None:
+            out["name"] = self.name
+        return out
+
+    def geometry(self) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
