@@ -8,7 +8,8 @@ impact by conservative advancement, which never steps past a surface); :mod:`.sh
 ``Plane`` (a line in 2-D), ``Sphere`` (a circle in 2-D), ``Box`` (oriented) and ``Capsule``, with an exact time
 of impact for planes and (zero-thickness, non-spinning) boxes moving at constant velocity; :mod:`.mesh` the
 closed triangle ``Mesh`` (3-D, OBJ / PLY / STL through trimesh); :mod:`._kernels` the compiled loops. Each shape
-gives phi, its gradient and its Hessian (the derivative of the normal, for the repulsion forces' Jacobians).
+gives phi, its gradient and its Hessian (the derivative of the normal, for the repulsion forces' Jacobians),
+and its tessellation for drawing.
 
 The material (``restitution``, ``friction``, ``friction_static``, ``thickness``) has one meaning for every
 integrator; see :mod:`inertia.contact`.

@@ -160,3 +160,9 @@ class Collider:
 
     def geometry(self) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    # ---- drawing -------------------------------------------------------------------------------------
+    def tessellate(self, lo: np.ndarray, hi: np.ndarray):
+        """The shape at rest (t = 0) for drawing: in 2-D a polyline (k, 2), in 3-D (vertices (V, 3), triangles
+        (T, 3)); ``lo``/``hi`` bound the drawing, where unbounded shapes are cut. None: not drawn."""
+        return None

@@ -83,3 +83,8 @@ class Mesh(Collider):
     def geometry(self):
         return {"path": self.path, "scale": self.scale.tolist(), "position": self.position.tolist(),
                 "rotation": self.rotation.tolist()}
+
+    def tessellate(self, lo, hi):
+        """The mesh's own triangles."""
+        return self.vertices, self.faces
+

@@ -1,5 +1,5 @@
 """The analytic shapes: Plane (a line in 2-D), Sphere (a circle in 2-D), Box (oriented) and Capsule, each with
-its signed distance and curvature in closed form and its exact time of impact where it has one."""
+its signed distance and curvature in closed form, its exact time of impact where it has one, and its drawing."""
 from __future__ import annotations
 
 import math
@@ -71,6 +71,24 @@ class Plane(Collider):
     def geometry(self):
         return {"point": self.point.tolist(), "normal": self.normal.tolist()}
 
+    def tessellate(self, lo, hi):
+        """A segment (2-D) or a square (3-D) through the point nearest the bounds' centre, spanning them."""
+        n = self.normal
+        if self.dim == 2:
+            tang = np.array([-n[1], n[0]])
+            L = 2.0 * float(np.linalg.norm(hi - lo)) + 1.0
+            c = self.point + tang * float((0.5 * (lo + hi) - self.point) @ tang)
+            return np.array([c - L * tang, c + L * tang])
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        c = 0.5 * (lo + hi)
+        c = c - float((c - self.point) @ n) * n
+        L = 0.5 * float(np.linalg.norm(hi - lo))
+        verts = np.array([c - L * u - L * w, c + L * u - L * w, c + L * u + L * w, c - L * u + L * w])
+        return verts, np.array([[0, 1, 2], [0, 2, 3]])
+
+
 
 class Sphere(Collider):
     """A solid ball (a disc in 2-D)."""
@@ -112,6 +130,15 @@ class Sphere(Collider):
 
     def geometry(self):
         return {"center": self.center.tolist(), "radius": self.radius}
+
+    def tessellate(self, lo, hi):
+        """A 64-gon (2-D) or an icosphere of three subdivisions (3-D)."""
+        if self.dim == 2:
+            a = np.linspace(0, 2 * np.pi, 65)
+            return self.center + self.radius * np.column_stack([np.cos(a), np.sin(a)])
+        import trimesh
+        m = trimesh.creation.icosphere(3, self.radius)
+        return np.asarray(m.vertices) + self.center, np.asarray(m.faces)
 
 
 class Box(Collider):
@@ -217,6 +244,15 @@ class Box(Collider):
         rot = self.rotation if self.dim == 2 else np.asarray(self.rotation).tolist()
         return {"center": self.center.tolist(), "half_extents": self.half.tolist(), "rotation": rot}
 
+    def tessellate(self, lo, hi):
+        """The outline (2-D) or the twelve triangles of the faces (3-D)."""
+        if self.dim == 2:
+            corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * self.half
+            return self.center + corners @ self.R0.T
+        import trimesh
+        m = trimesh.creation.box(2 * self.half)
+        return np.asarray(m.vertices) @ self.R0.T + self.center, np.asarray(m.faces)
+
 
 class Capsule(Collider):
     """All points within ``radius`` of the segment a-b (a stadium in 2-D)."""
@@ -265,3 +301,27 @@ class Capsule(Collider):
 
     def geometry(self):
         return {"a": self.a.tolist(), "b": self.b.tolist(), "radius": self.radius}
+
+    def tessellate(self, lo, hi):
+        """The stadium (2-D: the convex hull of the end circles) or trimesh's capsule turned onto a-b (3-D)."""
+        if self.dim == 2:
+            from scipy.spatial import ConvexHull
+            ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+            ring = self.radius * np.column_stack([np.cos(ang), np.sin(ang)])
+            pts = np.concatenate([self.a + ring, self.b + ring])
+            hull = pts[ConvexHull(pts).vertices]
+            return np.concatenate([hull, hull[:1]])
+        import trimesh
+        from scipy.spatial.transform import Rotation
+        length = math.sqrt(self.length2)
+        m = trimesh.creation.capsule(height=length, radius=self.radius, count=[16, 16])
+        v = np.asarray(m.vertices)  # along z, centred
+        z = np.array([0.0, 0.0, 1.0])
+        e = self.axis / length if length > 0 else z
+        axis = np.cross(z, e)
+        s = np.linalg.norm(axis)
+        rot = Rotation.from_rotvec(axis / s * math.atan2(s, z @ e)) if s > 1e-12 else \
+            Rotation.from_rotvec([0, 0, 0] if e @ z > 0 else [np.pi, 0, 0])
+        return rot.apply(v) + self.center, np.asarray(m.faces)
+
+
