@@ -1,6 +1,9 @@
 """The JSON Schema of scene files (docs/scene.schema.json is generated from it: ``inertia schema``)."""
 from __future__ import annotations
 
+from .colliders import DETECTIONS
+from .forces.repulsion import LAWS
+from .forces.springs import DAMPING_MODELS
 from .solve import SOLVE_SCHEMA
 
 NUM = {"type": "number"}
@@ -19,7 +22,7 @@ PAIR = {"type": "array", "description": "[group_a, index_a, group_b, index_b]",
         "prefixItems": [{"type": "string"}, {"type": "integer", "minimum": 0},
                         {"type": "string"}, {"type": "integer", "minimum": 0}], "minItems": 4, "maxItems": 4}
 NUM_OR_LIST = {"oneOf": [NONNEG, {"type": "array", "items": NONNEG, "minItems": 1}]}
-DAMPING_MODEL = {"enum": ["along", "simple"],
+DAMPING_MODEL = {"enum": list(DAMPING_MODELS),
                  "description": "along: -D ((v - v0) . u)/L u; simple: -D (v - v0)"}
 INDEX_LIST = {"type": "array", "items": {"type": "integer", "minimum": 0}}
 
@@ -44,7 +47,7 @@ FORCE_PARAMS = {
                     "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["particles", "K"]),
     "repulsion": _obj({"collider": {"type": "integer", "minimum": 0,
                                     "description": "index into [[colliders]] (its normal and distance)"},
-                       "law": {"enum": ["penalty", "linear", "inverse"],
+                       "law": {"enum": list(LAWS),
                                "description": "penalty: -K y (y < 0); linear: -K (y - y0) - D v_N; "
                                               "inverse: K (1/y - 1/y0) - D v_N (y < y0)"},
                        "K": NONNEG, "D": NONNEG, "extent": NONNEG, "group": GROUP}, ["collider", "K"]),
@@ -60,7 +63,7 @@ MATERIAL = {
     "friction": {**NONNEG, "description": "Coulomb mu (kinetic)"},
     "friction_static": {**NONNEG, "description": "mu_static >= friction (default: friction)"},
     "thickness": {**NONNEG, "description": "particles are kept this far outside the surface (m)"},
-    "detection": {"enum": ["continuous", "interference", "none"],
+    "detection": {"enum": list(DETECTIONS),
                   "description": "continuous (default): time of impact along the path; interference: the "
                                  "end-of-step test; none: only for repulsion forces"},
     "velocity": {**VEC, "description": "constant translation velocity (m/s)"},
@@ -96,10 +99,6 @@ def _typed_item(table: dict) -> dict:
         branches.append({"if": {"properties": {"type": {"const": name}}, "required": ["type"]}, "then": then})
     return {"type": "object", "required": ["type"],
             "properties": {"type": {"enum": list(table)}}, "allOf": branches}
-
-
-def _force_item() -> dict:
-    return _typed_item(FORCE_PARAMS)
 
 
 SCENE_SCHEMA = {
@@ -146,7 +145,7 @@ SCENE_SCHEMA = {
             "box": _obj({"min": VEC, "max": VEC}, ["min", "max"]),
             "ball": _obj({"center": VEC, "radius": POS}, ["center", "radius"]),
             "mass": POS, "seed": {"type": "integer"}, "velocity": VEC}, ["name", "count"])},
-        "forces": {"type": "array", "items": _force_item()},
+        "forces": {"type": "array", "items": _typed_item(FORCE_PARAMS)},
         "colliders": {"type": "array", "items": _typed_item(COLLIDER_PARAMS)},
     },
 }
