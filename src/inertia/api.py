@@ -7,7 +7,7 @@ import platform
 import time
 from pathlib import Path
 
-from . import __version__
+from ._version import __version__
 from .errors import DivergenceError
 from .scene import Scene, load_scene
 from .simulation import Simulation
