@@ -37,19 +37,17 @@ def grid_springs(nu: int, nv: int) -> dict[str, np.ndarray]:
 
 
 def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping_model) -> Springs | None:
-    pairs, K, kind = [], [], []
-    for k, name in enumerate(SPRING_KINDS):
+    pairs, K = [], []
+    for name in SPRING_KINDS:
         value = float(stiffness.get(name, 0.0))
         if not np.isfinite(value) or value < 0:
             raise SceneError(f"must be a non-negative number, got {value!r}", key=f"stiffness.{name}")
         if value > 0 and name in sets and len(sets[name]):
             pairs.append(sets[name] + base)
             K.append(np.full(len(sets[name]), value))
-            kind.append(np.full(len(sets[name]), k))
     if not pairs:
         return None
-    return system.add_force(Springs(np.concatenate(pairs), np.concatenate(K), "initial", damping, damping_model,
-                                    kind=np.concatenate(kind)))
+    return system.add_force(Springs(np.concatenate(pairs), np.concatenate(K), "initial", damping, damping_model))
 
 
 def add_grid(system: System, name: str, origin, size, resolution, plane: str = "xz", mass: float = 1.0,

@@ -12,7 +12,7 @@ import math
 import re
 import sys
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import jsonschema
@@ -40,7 +40,6 @@ class Scene:
     system: System
     run: dict
     file: str | None = None
-    extras: dict = field(default_factory=dict)
 
 
 def builtin_scenes() -> dict[str, Path]:

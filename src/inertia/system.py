@@ -1,7 +1,7 @@
 """The static model (System) and the changing state (State) of a particle system."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,9 +30,6 @@ class State:
     def copy(self) -> "State":
         return State(self.t, self.x.copy(), self.v.copy(),
                      {k: (c.copy() if isinstance(c, np.ndarray) else c) for k, c in self.carried.items()})
-
-    def with_(self, **changes) -> "State":
-        return replace(self, **changes)
 
 
 class System:
@@ -191,7 +188,10 @@ class System:
         return self.kinetic_energy(state.v), self.potential_energy(state.x, state.t)
 
     def jacobians(self, x, v, t) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-        """dF/dx and dF/dv of the total force, (N dim, N dim) sparse, row-major by particle."""
+        """dF/dx and dF/dv of the total force, (N dim, N dim) sparse, row-major by particle.
+
+        The reference (slow) assembly, force by force through CSR sums: only the tests use it, to check the
+        fast paths against it (stability's Lanczos estimates)."""
         size = self.n * self.dim
         dfdx = sp.csr_matrix((size, size))
         dfdv = sp.csr_matrix((size, size))

@@ -27,7 +27,8 @@ class Force:
     linear_in_v: bool = True
 
     def bind(self, system: "System") -> None:
-        """Called once by ``System.finalize``: resolve groups and precompute index arrays."""
+        """Called once by ``System.finalize``: resolve groups and precompute index arrays. Keeps ``system``
+        as ``self.system``, which user forces may read (masses, groups) in :meth:`add_forces`."""
         self.system = system
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, t: float, out: np.ndarray) -> None:
@@ -70,7 +71,9 @@ class Force:
             scatter_blocks(data, pos, np.ascontiguousarray(bx, dtype=float), cx)
 
     def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
-        """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero."""
+        """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero. The reference
+        (slow) assembly, a new matrix per call: only the tests use it, to check jacobian_blocks against finite
+        differences; the solvers use :meth:`scatter_jacobian`."""
         rows, cols, bx, bv = self.jacobian_blocks(x, v, t)
         n, dim = x.shape
         return (None if bx is None else blocks_to_csr(rows, cols, bx, n, dim),
@@ -99,7 +102,8 @@ class Force:
 
 def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     """Assemble (m, dim, dim) blocks at particle (row, col) positions into an (n dim, n dim) CSR matrix;
-    duplicate positions are summed."""
+    duplicate positions are summed. The reference (slow) assembly behind :meth:`Force.jacobians` and the
+    tests; the solvers fill a fixed BSR pattern instead."""
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
     blocks = np.asarray(blocks, dtype=float)

@@ -156,12 +156,11 @@ class Springs(_SpringLaw):
         _kernels.spring_jacobian_scatter(data, pos, x, v, self._jac_pairs, self.K, self.L, self.D, self.simple,
                                          SCATTER_MODES[mode], cx, cv)
 
-    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along", kind=None):
+    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along"):
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         if np.any(pairs[:, 0] == pairs[:, 1]):
             raise SceneError("a spring joins a particle to itself", key="pairs")
         self.pairs = pairs
-        self.kind = None if kind is None else np.asarray(kind)
         self._set_law(len(pairs), K, rest_length, damping, damping_model)
 
     def _endpoints(self):
