@@ -1,6 +1,8 @@
 """Exceptions a user can cause. The CLI prints them without a traceback."""
 from __future__ import annotations
 
+import contextlib
+
 
 class InertiaError(Exception):
     """Base class for every error inertia raises on purpose."""
@@ -28,6 +30,16 @@ class SceneError(InertiaError, ValueError):
     def located(self, file: str | None) -> "SceneError":
         """The same error, naming the scene file it came from."""
         return SceneError(self.message, key=self.key, file=file, line=self.line)
+
+
+@contextlib.contextmanager
+def under_key(prefix: str):
+    """Prefix the key of SceneErrors raised inside with ``prefix`` (``forces[2]`` + ``K``: ``forces[2].K``)."""
+    try:
+        yield
+    except SceneError as exc:
+        key = prefix if not exc.key else (exc.key if exc.key.startswith(prefix) else f"{prefix}.{exc.key}")
+        raise SceneError(exc.message, key=key) from None
 
 
 class DivergenceError(InertiaError, ArithmeticError):

@@ -4,7 +4,6 @@ Every mistake raises a SceneError naming the file, the key path (``forces[2].K``
 the line."""
 from __future__ import annotations
 
-import contextlib
 import copy
 import importlib
 import json
@@ -19,10 +18,9 @@ import jsonschema
 
 from . import bodies
 from .colliders import build_collider
-from .errors import SceneError
-from .forces import Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Repulsion, Springs
+from .errors import SceneError, under_key
+from .forces import FORCE_TYPES, Force
 from .integrators import make_integrator
-from .keyframes import Keyframes
 from .schema import SCENE_SCHEMA
 from .system import System
 
@@ -149,26 +147,6 @@ def _expected(schema: dict) -> str:
     return phrase
 
 
-@contextlib.contextmanager
-def _at(prefix: str):
-    """Prefix the key of SceneErrors raised inside with ``prefix``."""
-    try:
-        yield
-    except SceneError as exc:
-        key = prefix if not exc.key else (exc.key if exc.key.startswith(prefix) else f"{prefix}.{exc.key}")
-        raise SceneError(exc.message, key=key) from None
-
-
-def _ref_indices(system: System, ref) -> list[int]:
-    if isinstance(ref, str):
-        return list(system.group(ref))
-    group, i = ref
-    idx = system.group(group)
-    if i >= len(idx):
-        raise SceneError(f"group {group!r} has {len(idx)} particles, index {i} is out of range")
-    return [int(idx[i])]
-
-
 def _python_force(spec: dict, base_dir: Path | None) -> Force:
     module_name, cls_name = spec["class"].split(":")
     added = None
@@ -192,73 +170,41 @@ def _python_force(spec: dict, base_dir: Path | None) -> Force:
 
 
 def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
+    """A force from its ``[[forces]]`` table: a class of FORCE_TYPES, or a user's ``type = "python"`` class."""
     kind = spec["type"]
-    p = {k: v for k, v in spec.items() if k != "type"}
-    dim = system.dim
-    if kind == "gravity":
-        return Gravity(p.get("g"), p.get("group"))
-    if kind == "point_gravity":
-        return PointGravity(p["center"], p["GM"], p.get("softening", 0.0), p.get("group"))
-    if kind == "mutual_gravity":
-        return MutualGravity(p.get("G", 1.0), p.get("softening", 0.0), p.get("group"))
-    if kind == "drag":
-        wind = p.get("wind")
-        if wind is not None and wind and isinstance(wind[0], list):
-            with _at("wind"):
-                wind = Keyframes.from_rows(wind, dim)
-        return Drag(p["D"], wind, p.get("cross_section", 1.0), p.get("group"), p.get("mass_proportional", False))
-    if kind == "springs":
-        pairs = []
-        for k, (ga, ia, gb, ib) in enumerate(p["pairs"]):
-            with _at(f"pairs[{k}]"):
-                pairs.append(_ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib]))
-        return Springs(pairs, p["K"], p.get("rest_length", "initial"), p.get("damping", 0.0),
-                       p.get("damping_model", "along"))
-    if kind == "anchor":
-        particles = []
-        for k, ref in enumerate(p["particles"]):
-            with _at(f"particles[{k}]"):
-                particles += _ref_indices(system, ref)
-        path = None
-        if "keyframes" in p:
-            with _at("keyframes"):
-                path = Keyframes.from_rows(p["keyframes"], dim)
-        return Anchor(particles, p["K"], p.get("target"), path, p.get("rest_length", 0.0),
-                      p.get("damping", 0.0), p.get("damping_model", "along"))
-    if kind == "repulsion":
-        if p["collider"] >= len(system.colliders):
-            raise SceneError(f"no collider {p['collider']}: the scene has {len(system.colliders)}", key="collider")
-        return Repulsion(system.colliders[p["collider"]], p.get("law", "linear"), p["K"], p.get("D", 0.0),
-                         p.get("extent", 0.0), p.get("group"))
+    params = {k: v for k, v in spec.items() if k != "type"}
     if kind == "python":
-        return _python_force(p, base_dir)
-    raise SceneError(f"unknown force type {kind!r}", key="type")  # pragma: no cover - schema catches it
+        return _python_force(params, base_dir)
+    cls = FORCE_TYPES.get(kind)
+    if cls is None:  # pragma: no cover - the schema catches it
+        raise SceneError(f"unknown force type {kind!r}", key="type")
+    return cls.from_scene(params, system, base_dir)
 
 
 def build_system(data: dict, base_dir: Path | None = None) -> System:
     system = System(data.get("dim", 3))
     for i, spec in enumerate(data.get("particles", [])):
-        with _at(f"particles[{i}]"):
+        with under_key(f"particles[{i}]"):
             system.add_particles(spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []),
                                  name=spec["name"])
     for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
         for i, spec in enumerate(data.get(table, [])):
             before = len(system.forces)
-            with _at(f"{table}[{i}]"):
+            with under_key(f"{table}[{i}]"):
                 add(system, **spec)
             for k in range(before, len(system.forces)):
                 system.provenance[k] = f"{table}[{i}]"
     for i, spec in enumerate(data.get("cloud", [])):
-        with _at(f"cloud[{i}]"):
+        with under_key(f"cloud[{i}]"):
             spec = dict(spec)
             box, ball = spec.pop("box", None), spec.pop("ball", None)
             bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
                              ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
     for i, spec in enumerate(data.get("colliders", [])):
-        with _at(f"colliders[{i}]"):
+        with under_key(f"colliders[{i}]"):
             system.add_collider(build_collider(spec, system.dim, base_dir))
     for i, spec in enumerate(data.get("forces", [])):
-        with _at(f"forces[{i}]"):
+        with under_key(f"forces[{i}]"):
             system.add_force(_build_force(system, spec, base_dir), key=f"forces[{i}]")
     return system.finalize()
 

@@ -5,7 +5,7 @@ from .gravity import Gravity, MutualGravity, PointGravity
 from .repulsion import Repulsion
 from .springs import Anchor, Springs, critical_damping
 
-#: scene ``type`` name -> class (the scene loader builds forces through its own schema-checked table)
+#: scene ``type`` name -> class: the scene loader builds each ``[[forces]]`` table with ``cls.from_scene``
 FORCE_TYPES = {cls.type_name: cls for cls in (Gravity, PointGravity, MutualGravity, Drag, Springs, Anchor,
                                                  Repulsion)}
 

@@ -1,6 +1,7 @@
 """The Force interface every physical law implements (users subclass it for their own forces)."""
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,6 +26,13 @@ class Force:
     type_name: str = "force"
     #: F = F0(x, t) + C(x, t) v?
     linear_in_v: bool = True
+
+    @classmethod
+    def from_scene(cls, spec: dict, system: "System", base_dir: Path | None = None) -> "Force":
+        """The force of a schema-checked ``[[forces]]`` table (``spec``, without its ``type``), with the
+        particles and colliders of ``system`` built so far and the scene file's folder ``base_dir``. The
+        classes of ``FORCE_TYPES`` implement it; a ``type = "python"`` force is built from its ``params``."""
+        raise NotImplementedError(f"{cls.__name__} cannot be built from a scene table")
 
     def bind(self, system: "System") -> None:
         """Called once by ``System.finalize``: resolve groups and precompute index arrays. Keeps ``system``

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._checks import per_item
-from ..errors import SceneError
+from ..errors import SceneError, under_key
 from ..keyframes import Keyframes, constant_or_keyframes
 from . import _kernels
 from .base import Force
@@ -25,6 +25,15 @@ class Drag(Force):
         self._cross = cross_section
         self.group = group
         self.mass_proportional = bool(mass_proportional)
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        wind = spec.get("wind")
+        if wind is not None and wind and isinstance(wind[0], list):
+            with under_key("wind"):
+                wind = Keyframes.from_rows(wind, system.dim)
+        return cls(spec["D"], wind, spec.get("cross_section", 1.0), spec.get("group"),
+                   spec.get("mass_proportional", False))
 
     def bind(self, system):
         super().bind(system)

@@ -33,6 +33,10 @@ class Gravity(Force):
         self._g = g
         self.group = group
 
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        return cls(spec.get("g"), spec.get("group"))
+
     def bind(self, system):
         super().bind(system)
         g = self._g if self._g is not None else ([0.0, -9.81, 0.0] if system.dim == 3 else [0.0, -9.81])
@@ -72,6 +76,10 @@ class PointGravity(Force):
         self.GM = float(GM)
         self.eps2 = float(softening) ** 2
         self.group = group
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        return cls(spec["center"], spec["GM"], spec.get("softening", 0.0), spec.get("group"))
 
     def bind(self, system):
         super().bind(system)
@@ -115,6 +123,10 @@ class MutualGravity(Force):
         self.G = float(G)
         self.eps2 = float(softening) ** 2
         self.group = group
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        return cls(spec.get("G", 1.0), spec.get("softening", 0.0), spec.get("group"))
 
     def bind(self, system):
         super().bind(system)

@@ -37,6 +37,15 @@ class Repulsion(Force):
         self.K, self.D, self.y0 = float(K), float(D), float(extent)
         self.group = group
 
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        """``collider`` is an index into the scene's ``[[colliders]]``."""
+        index = spec["collider"]
+        if index >= len(system.colliders):
+            raise SceneError(f"no collider {index}: the scene has {len(system.colliders)}", key="collider")
+        return cls(system.colliders[index], spec.get("law", "linear"), spec["K"], spec.get("D", 0.0),
+                   spec.get("extent", 0.0), spec.get("group"))
+
     def bind(self, system):
         super().bind(system)
         self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .._checks import per_item
-from ..errors import SceneError
+from ..errors import SceneError, under_key
 from ..keyframes import Keyframes
 from . import _kernels
 from .base import Force, pair_blocks, pair_structure
@@ -80,6 +80,17 @@ def critical_damping(K: float, L: float, m1: float, m2: float = math.inf) -> flo
     Ld = L if L > 0 else 1.0
     k = K / Ld
     return 2.0 * math.sqrt(k * mu) * Ld
+
+
+def _ref_indices(system, ref) -> list[int]:
+    """The particles of a scene reference: a group name (all of it) or [group, index]."""
+    if isinstance(ref, str):
+        return list(system.group(ref))
+    group, i = ref
+    idx = system.group(group)
+    if i >= len(idx):
+        raise SceneError(f"group {group!r} has {len(idx)} particles, index {i} is out of range")
+    return [int(idx[i])]
 
 
 class _SpringLaw(Force):
@@ -163,6 +174,16 @@ class Springs(_SpringLaw):
         self.pairs = pairs
         self._set_law(len(pairs), K, rest_length, damping, damping_model)
 
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        """``pairs`` rows are [group_a, index_a, group_b, index_b]."""
+        pairs = []
+        for k, (ga, ia, gb, ib) in enumerate(spec["pairs"]):
+            with under_key(f"pairs[{k}]"):
+                pairs.append(_ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib]))
+        return cls(pairs, spec["K"], spec.get("rest_length", "initial"), spec.get("damping", 0.0),
+                   spec.get("damping_model", "along"))
+
     def _endpoints(self):
         return self.pairs[:, 0], self.pairs[:, 1]
 
@@ -238,6 +259,20 @@ class Anchor(_SpringLaw):
         self._target = target
         self.path = keyframes
         self._set_law(len(self.particles), K, rest_length, damping, damping_model)
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        """``particles`` lists group names or [group, index] references; ``keyframes`` rows [t, x, y(, z)]."""
+        particles = []
+        for k, ref in enumerate(spec["particles"]):
+            with under_key(f"particles[{k}]"):
+                particles += _ref_indices(system, ref)
+        path = None
+        if "keyframes" in spec:
+            with under_key("keyframes"):
+                path = Keyframes.from_rows(spec["keyframes"], system.dim)
+        return cls(particles, spec["K"], spec.get("target"), path, spec.get("rest_length", 0.0),
+                   spec.get("damping", 0.0), spec.get("damping_model", "along"))
 
     def _endpoints(self):
         return (self.particles,)
