@@ -27,3 +27,13 @@ def finite_vector(value, dim: int, key: str) -> np.ndarray:
     if arr.shape != (dim,) or not np.all(np.isfinite(arr)):
         raise SceneError(f"must be a finite {dim}-vector", key=key)
     return arr
+
+
+def number(value, key: str, *, positive: bool = False) -> float:
+    """One finite number >= 0 (> 0 if positive), as a float."""
+    arr = np.asarray(value)
+    if arr.ndim != 0 or arr.dtype.kind not in "biuf" or not np.isfinite(arr):
+        raise SceneError(f"must be a finite number, got {value!r}", key=key)
+    if arr <= 0 if positive else arr < 0:
+        raise SceneError(f"must be {'positive' if positive else 'non-negative'}, got {value!r}", key=key)
+    return float(arr)

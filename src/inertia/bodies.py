@@ -6,19 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import finite_vector
+from ._checks import finite_vector, number
 from .errors import SceneError
 from .forces import Springs
 from .system import System
 
 PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 SPRING_KINDS = ("structural", "shear", "bending")
-
-
-def _positive(value, key):
-    if not np.isfinite(value) or value <= 0:
-        raise SceneError(f"must be positive, got {value!r}", key=key)
-    return float(value)
 
 
 def grid_springs(nu: int, nv: int) -> dict[str, np.ndarray]:
@@ -39,9 +33,7 @@ def grid_springs(nu: int, nv: int) -> dict[str, np.ndarray]:
 def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping_model) -> Springs | None:
     pairs, K = [], []
     for name in SPRING_KINDS:
-        value = float(stiffness.get(name, 0.0))
-        if not np.isfinite(value) or value < 0:
-            raise SceneError(f"must be a non-negative number, got {value!r}", key=f"stiffness.{name}")
+        value = number(stiffness.get(name, 0.0), f"stiffness.{name}")
         if value > 0 and name in sets and len(sets[name]):
             pairs.append(sets[name] + base)
             K.append(np.full(len(sets[name]), value))
@@ -80,7 +72,7 @@ def add_grid(system: System, name: str, origin, size, resolution, plane: str = "
             if not (-nu <= pi < nu and -nv <= pj < nv):
                 raise SceneError(f"grid coordinate {[pi, pj]} outside {nu} x {nv}", key="pinned")
             flat.append((pj % nv) * nu + (pi % nu))
-    idx = system.add_particles(x, mass=_positive(mass, "mass") / (nu * nv), pinned=flat, name=name)
+    idx = system.add_particles(x, mass=number(mass, "mass", positive=True) / (nu * nv), pinned=flat, name=name)
     _add_spring_sets(system, idx[0], grid_springs(nu, nv), stiffness or {}, damping, damping_model)
     return idx
 
@@ -96,7 +88,7 @@ def add_chain(system: System, name: str, start, end, count: int, mass: float = 1
     count = int(count)
     s = np.linspace(0.0, 1.0, count)[:, None]
     x = (1.0 - s) * start + s * end
-    idx = system.add_particles(x, mass=_positive(mass, "mass") / count, pinned=pinned, name=name)
+    idx = system.add_particles(x, mass=number(mass, "mass", positive=True) / count, pinned=pinned, name=name)
     k = np.arange(count)
     sets = {"structural": np.column_stack([k[:-1], k[1:]]), "bending": np.column_stack([k[:-2], k[2:]])}
     _add_spring_sets(system, idx[0], sets, {"structural": stiffness, "bending": bending}, damping, damping_model)
@@ -121,9 +113,9 @@ def add_cloud(system: System, name: str, count: int, box=None, ball=None, mass: 
         x = lo + rng.random((count, dim)) * (hi - lo)
     else:
         center = finite_vector(ball[0], dim, "ball.center")
-        radius = _positive(ball[1], "ball.radius")
+        radius = number(ball[1], "ball.radius", positive=True)
         d = rng.normal(size=(count, dim))
         d /= np.linalg.norm(d, axis=1)[:, None]
         x = center + radius * rng.random(count)[:, None] ** (1.0 / dim) * d
     v = None if velocity is None else np.tile(finite_vector(velocity, dim, "velocity"), (count, 1))
-    return system.add_particles(x, v, mass=_positive(mass, "mass") / count, name=name)
+    return system.add_particles(x, v, mass=number(mass, "mass", positive=True) / count, name=name)

@@ -1,6 +1,6 @@
 """Compiled hot loops. Forces are gathered per particle in a fixed order (no atomics), so results are
 independent of the thread count. Each kernel is compiled twice from one source: serial for small systems
-(no thread start-up per call) and parallel for large ones."""
+(no thread start-up per call) and parallel for large ones, picked by one rule (:data:`PARALLEL_MIN_WORK`)."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-PARALLEL_MIN_SPRINGS = 8192
+#: a kernel runs in parallel once one call does this many loop iterations (springs, particles or particle
+#: pairs): below it, starting the threads costs more than the loop
+PARALLEL_MIN_WORK = 8192
 
 
 #: fast-math without the no-NaN / no-infinity assumptions, so a blow-up still shows as NaN
@@ -49,13 +51,13 @@ def inverse_length(x, pairs):
     return out
 
 
-def _spring_forces(x, v, pairs, law, simple, f, offsets, incident, out):
-    """Pass 1, per spring s: its force on its first particle, f[s] (``law[s]`` = Kl, invL, Kz, dL of
+def _spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
+    """Pass 1, per spring s: its force on its first particle, f[s] (``constants[s]`` = Kl, invL, Kz, dL of
     spring_coefficients). Pass 2, per particle: gather over its incident springs in a fixed order, +f[s] as
     first particle, -f[s] as second (``incident`` holds s, or -1 - s for the second particle).
 
     Written out for 2-D and 3-D (the z terms vanish in 2-D) with register accumulators, 32-bit indices and
-    the four constants of a spring side by side: half the memory traffic of the plain version."""
+    the four constants of a spring side by side, to keep the memory traffic low."""
     m = pairs.shape[0]
     three = x.shape[1] == 3
     for s in prange(m):
@@ -68,7 +70,8 @@ def _spring_forces(x, v, pairs, law, simple, f, offsets, incident, out):
         w1 = v[i, 1] - v[j, 1]
         w2 = v[i, 2] - v[j, 2] if three else 0.0
         c_d, c_v = spring_coefficients(d0 * d0 + d1 * d1 + d2 * d2, d0 * w0 + d1 * w1 + d2 * w2,
-                                       law[s, 0], law[s, 1], law[s, 2], law[s, 3], simple)
+                                       constants[s, 0], constants[s, 1], constants[s, 2], constants[s, 3],
+                                       simple)
         f[s, 0] = c_d * d0 + c_v * w0
         f[s, 1] = c_d * d1 + c_v * w1
         if three:
@@ -147,14 +150,20 @@ mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
 mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
 
 
-def spring_forces(x, v, pairs, law, simple, f, offsets, incident, out):
-    kernel = spring_forces_parallel if pairs.shape[0] >= PARALLEL_MIN_SPRINGS else spring_forces_serial
-    kernel(x, v, pairs, law, simple, f, offsets, incident, out)
+def _variant(work: int, serial, parallel):
+    """The parallel build of a kernel for a call of at least PARALLEL_MIN_WORK iterations, else the serial
+    one (both sum in the same order, so the choice never changes a result)."""
+    return parallel if work >= PARALLEL_MIN_WORK else serial
+
+
+def spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
+    _variant(pairs.shape[0], spring_forces_serial, spring_forces_parallel)(
+        x, v, pairs, constants, simple, f, offsets, incident, out)
 
 
 def mutual_gravity(x, m, idx, G, eps2, out):
-    kernel = mutual_gravity_parallel if idx.shape[0] >= 256 else mutual_gravity_serial
-    kernel(x, m, idx, G, eps2, out)
+    n = idx.shape[0]
+    _variant(n * n, mutual_gravity_serial, mutual_gravity_parallel)(x, m, idx, G, eps2, out)
 
 
 def _symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
@@ -177,7 +186,6 @@ def _drag_add(v, idx, coeff, wind, out):
             out[i, k] -= coeff[a] * (v[i, k] - wind[k])
 
 
-PARALLEL_MIN_PARTICLES = 8192
 _se_serial = njit(cache=True)(_symplectic_euler_update)
 _se_parallel = njit(cache=True, parallel=True)(_symplectic_euler_update)
 _drag_serial = njit(cache=True)(_drag_add)
@@ -185,11 +193,11 @@ _drag_parallel = njit(cache=True, parallel=True)(_drag_add)
 
 
 def symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
-    (_se_parallel if x.shape[0] >= PARALLEL_MIN_PARTICLES else _se_serial)(x, v, f, inv_mass, h, x_out, v_out)
+    _variant(x.shape[0], _se_serial, _se_parallel)(x, v, f, inv_mass, h, x_out, v_out)
 
 
 def drag_add(v, idx, coeff, wind, out):
-    (_drag_parallel if idx.shape[0] >= PARALLEL_MIN_PARTICLES else _drag_serial)(v, idx, coeff, wind, out)
+    _variant(idx.shape[0], _drag_serial, _drag_parallel)(v, idx, coeff, wind, out)
 
 
 @njit(cache=True)

@@ -123,6 +123,17 @@ def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     return sp.coo_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(n * dim, n * dim)).tocsr()
 
 
+def clip_eigenvalues(blocks, lo: float | None = None, hi: float | None = None) -> np.ndarray:
+    """Each symmetric (dim, dim) block with its eigenvalues clipped to [lo, hi] (None: no bound), eigenvectors
+    kept: the definiteness fix of jacobian_blocks' "definite" mode."""
+    w, q = np.linalg.eigh(blocks)
+    if lo is not None:
+        w = np.maximum(w, lo)
+    if hi is not None:
+        w = np.minimum(w, hi)
+    return np.einsum("mab,mb,mcb->mac", q, w, q)
+
+
 def pair_structure(i, j):
     """Block positions of a pair law F_i = f(x_i - x_j, v_i - v_j), F_j = -F_i: (i,i), (i,j), (j,j), (j,i)."""
     return np.concatenate([i, i, j, j]), np.concatenate([i, j, j, i])

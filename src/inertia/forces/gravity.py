@@ -3,10 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import finite_vector
-from ..errors import SceneError
+from .._checks import finite_vector, number
 from . import _kernels
-from .base import Force
+from .base import Force, clip_eigenvalues
 
 
 def inverse_square_jacobian(r, coeff, eps2):
@@ -16,12 +15,6 @@ def inverse_square_jacobian(r, coeff, eps2):
     s3 = s2 * np.sqrt(s2)
     rr = r[:, :, None] * r[:, None, :]
     return -coeff[:, None, None] * (np.eye(dim)[None] / s3[:, None, None] - 3.0 * rr / (s2 * s3)[:, None, None])
-
-
-def _negative_semidefinite(blocks):
-    """Each symmetric block with its positive eigenvalues set to zero (the definiteness fix)."""
-    w, q = np.linalg.eigh(blocks)
-    return np.einsum("mab,mb,mcb->mac", q, np.minimum(w, 0.0), q)
 
 
 class Gravity(Force):
@@ -68,13 +61,9 @@ class PointGravity(Force):
     type_name = "point_gravity"
 
     def __init__(self, center, GM, softening=0.0, group=None):
-        if not np.isfinite(GM) or GM <= 0:
-            raise SceneError(f"GM must be positive, got {GM!r}", key="GM")
-        if not np.isfinite(softening) or softening < 0:
-            raise SceneError(f"softening must be >= 0, got {softening!r}", key="softening")
         self._center = center
-        self.GM = float(GM)
-        self.eps2 = float(softening) ** 2
+        self.GM = number(GM, "GM", positive=True)
+        self.eps2 = number(softening, "softening") ** 2
         self.group = group
 
     @classmethod
@@ -102,7 +91,7 @@ class PointGravity(Force):
     def jacobian_blocks(self, x, v, t, mode="exact"):
         blocks = inverse_square_jacobian(self._r(x), self._coeff, self.eps2)
         if mode == "definite":  # -dF/dx = GM m (I/s^3 - 3 r r^T/s^5) has a negative radial part: drop it
-            blocks = _negative_semidefinite(blocks)
+            blocks = clip_eigenvalues(blocks, hi=0.0)
         return self.idx, self.idx, blocks, None
 
     def describe(self):
@@ -116,12 +105,8 @@ class MutualGravity(Force):
     type_name = "mutual_gravity"
 
     def __init__(self, G=1.0, softening=0.0, group=None):
-        if not np.isfinite(G) or G <= 0:
-            raise SceneError(f"G must be positive, got {G!r}", key="G")
-        if not np.isfinite(softening) or softening < 0:
-            raise SceneError(f"softening must be >= 0, got {softening!r}", key="softening")
-        self.G = float(G)
-        self.eps2 = float(softening) ** 2
+        self.G = number(G, "G", positive=True)
+        self.eps2 = number(softening, "softening") ** 2
         self.group = group
 
     @classmethod

@@ -1,12 +1,11 @@
 """Repulsion (penalty) forces along a collider's normal: the seed's three laws, with Jacobians."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from .._checks import number
 from ..errors import SceneError
-from .base import Force
+from .base import Force, clip_eigenvalues
 
 LAWS = ("penalty", "linear", "inverse")
 
@@ -28,13 +27,10 @@ class Repulsion(Force):
     def __init__(self, collider, law="linear", K=1.0, D=0.0, extent=0.0, group=None):
         if law not in LAWS:
             raise SceneError(f"must be one of {', '.join(LAWS)}, got {law!r}", key="law")
-        for key, value in (("K", K), ("D", D), ("extent", extent)):
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise SceneError(f"must be a number >= 0, got {value!r}", key=key)
-        if law != "penalty" and extent <= 0:
+        self.K, self.D, self.y0 = number(K, "K"), number(D, "D"), number(extent, "extent")
+        if law != "penalty" and self.y0 <= 0:
             raise SceneError(f"the {law} law needs an extent > 0", key="extent")
         self.collider, self.law = collider, law
-        self.K, self.D, self.y0 = float(K), float(D), float(extent)
         self.group = group
 
     @classmethod
@@ -106,8 +102,7 @@ class Repulsion(Force):
         if mode != "exact":
             jx = 0.5 * (jx + jx.transpose(0, 2, 1))
         if mode == "definite":  # keep -dF/dx positive semi-definite
-            w, q = np.linalg.eigh(-jx)
-            jx = -np.einsum("kij,kj,klj->kil", q, np.maximum(w, 0.0), q)
+            jx = -clip_eigenvalues(-jx, lo=0.0)
         jv = np.where(active[:, None, None], -D * nn, 0.0) if D else None
         return self.idx, self.idx, jx, jv
 
