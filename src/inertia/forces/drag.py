@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import per_item
+from .._checks import number, per_item
 from ..errors import SceneError, under_key
 from ..keyframes import Keyframes, constant_or_keyframes
 from . import _kernels
@@ -18,9 +18,7 @@ class Drag(Force):
     type_name = "drag"
 
     def __init__(self, D, wind=None, cross_section=1.0, group=None, mass_proportional=False):
-        if not np.isfinite(D) or D < 0:
-            raise SceneError(f"D must be >= 0, got {D!r}", key="D")
-        self.Dcoef = float(D)
+        self.D = number(D, "D")
         self._wind = wind
         self._cross = cross_section
         self.group = group
@@ -45,7 +43,7 @@ class Drag(Force):
         c = per_item(self._cross, len(self.idx), "cross_section", what="particle")
         if self.mass_proportional:
             c = c * system.mass[self.idx]
-        self.coeff = self.Dcoef * c
+        self.coeff = self.D * c
 
     def add_forces(self, x, v, t, out):
         _kernels.drag_add(v, self.idx, self.coeff, self.wind.value(t), out)
@@ -58,4 +56,4 @@ class Drag(Force):
         return self.idx, self.idx, None, self.coeff
 
     def describe(self):
-        return {"type": self.type_name, "D": self.Dcoef, "mass_proportional": self.mass_proportional}
+        return {"type": self.type_name, "D": self.D, "mass_proportional": self.mass_proportional}

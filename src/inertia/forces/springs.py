@@ -123,12 +123,13 @@ class _SpringLaw(Force):
             self.L = per_item(self._rest, self.count, "rest_length", what="spring")
             inv = np.where(self.L > 0, 1.0 / np.where(self.L > 0, self.L, 1.0), 0.0)
         pos = self.L > 0
-        # constants of spring_coefficients (see there)
-        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))
-        self._invL = np.ascontiguousarray(inv)
-        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))
-        self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))
-        self._law = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
+        # the per-spring constants of _kernels.spring_coefficients:
+        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))  # K of a spring with L > 0, else 0
+        self._invL = np.ascontiguousarray(inv)  # 1/L (0 for L = 0)
+        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))  # K of a zero-rest-length spring, else 0
+        self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))  # D/L or D
+        # the same four side by side, one row per spring, as the pair kernel reads them
+        self._constants = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
     def linear_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Per spring, the linear stiffness k = K/L (K for L = 0), N/m, and the damping coefficient, N s/m:
@@ -209,14 +210,14 @@ class Springs(_SpringLaw):
         self._offsets = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=n), out=self._offsets[1:])
         self._pairs = np.ascontiguousarray(np.column_stack([pi, pj]), dtype=np.int32)
-        self._law = np.ascontiguousarray(self._law[perm])
-        self._f = np.zeros((m, system.dim))
+        self._constants = np.ascontiguousarray(self._constants[perm])
+        self._spring_force = np.zeros((m, system.dim))  # scratch: each spring's force on its first particle
         self._jac_pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
         self.K, self.L, self.D = (np.ascontiguousarray(a, dtype=float) for a in (self.K, self.L, self.D))
 
     def add_forces(self, x, v, t, out):
-        _kernels.spring_forces(x, v, self._pairs, self._law, self.simple, self._f, self._offsets,
-                               self._incident, out)
+        _kernels.spring_forces(x, v, self._pairs, self._constants, self.simple, self._spring_force,
+                               self._offsets, self._incident, out)
 
     def energy(self, x, t):
         d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
