@@ -124,10 +124,11 @@ class _SpringLaw(Force):
             inv = np.where(self.L > 0, 1.0 / np.where(self.L > 0, self.L, 1.0), 0.0)
         pos = self.L > 0
         # the per-spring constants of _kernels.spring_coefficients:
-        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))  # K of a spring with L > 0, else 0
-        self._invL = np.ascontiguousarray(inv)  # 1/L (0 for L = 0)
-        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))  # K of a zero-rest-length spring, else 0
-        self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))  # D/L or D
+        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))  # K where L > 0, else 0
+        self._invL = np.ascontiguousarray(inv)  # 1/L, 0 where L = 0
+        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))  # K where L = 0, else 0
+        dL = self.D if self.simple else self.D * np.where(pos, inv, 1.0)
+        self._dL = np.ascontiguousarray(dL)  # D/L; D where L = 0 or the damping is simple
         # the same four side by side, one row per spring, as the pair kernel reads them
         self._constants = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
