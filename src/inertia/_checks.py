@@ -31,6 +31,16 @@ def finite_vector(value, dim: int, key: str) -> np.ndarray:
     return arr
 
 
+def number(value, key: str, *, positive: bool = False) -> float:
+    """One finite number >= 0 (> 0 if positive), as a float."""
+    arr = np.asarray(value)
+    if arr.ndim != 0 or arr.dtype.kind not in "biuf" or not np.isfinite(arr):
+        raise SceneError(f"must be a finite number, got {value!r}", key=key)
+    if arr <= 0 if positive else arr < 0:
+        raise SceneError(f"must be {'positive' if positive else 'non-negative'}, got {value!r}", key=key)
+    return float(arr)
+
+
 def number_in(value, key: str, lo: float = 0.0, hi: float = math.inf, *, lo_name: str = "") -> float:
     """A finite int or float in [lo, hi], as a float; ``lo_name`` names the lower bound in the error."""
     if not isinstance(value, (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
@@ -40,11 +50,4 @@ def number_in(value, key: str, lo: float = 0.0, hi: float = math.inf, *, lo_name
         else:
             rng = f" >= {low}" if math.isfinite(lo) else ""
         raise SceneError(f"must be a finite number{rng}, got {value!r}", key=key)
-    return float(value)
-
-
-def positive_number(value, key: str) -> float:
-    """A finite int or float > 0, as a float."""
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise SceneError(f"must be a positive number, got {value!r}", key=key)
     return float(value)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .._checks import finite_vector, positive_number
+from .._checks import finite_vector, number
 from .._vec import dot, norm
 from ..errors import SceneError
 from ._kernels import near_halfspace, sphere_advance
@@ -98,7 +98,7 @@ class Sphere(Collider):
     def __init__(self, center, radius, dim: int | None = None, **material):
         dim = dim or len(center)
         self.center = finite_vector(center, dim, "center")
-        self.radius = positive_number(radius, "radius")
+        self.radius = number(radius, "radius", positive=True)
         self.size = self.radius
         super().__init__(dim, **material)
 
@@ -263,7 +263,7 @@ class Capsule(Collider):
         dim = dim or len(a)
         self.a = finite_vector(a, dim, "a")
         self.b = finite_vector(b, dim, "b")
-        self.radius = positive_number(radius, "radius")
+        self.radius = number(radius, "radius", positive=True)
         self.axis = self.b - self.a
         self.length2 = float(self.axis @ self.axis)
         self.center = 0.5 * (self.a + self.b)

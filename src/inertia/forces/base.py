@@ -1,6 +1,7 @@
 """The Force interface every physical law implements (users subclass it for their own forces)."""
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,8 +27,16 @@ class Force:
     #: F = F0(x, t) + C(x, t) v?
     linear_in_v: bool = True
 
+    @classmethod
+    def from_scene(cls, spec: dict, system: "System", base_dir: Path | None = None) -> "Force":
+        """The force of a schema-checked ``[[forces]]`` table (``spec``, without its ``type``), with the
+        particles and colliders of ``system`` built so far and the scene file's folder ``base_dir``. The
+        classes of ``FORCE_TYPES`` implement it; a ``type = "python"`` force is built from its ``params``."""
+        raise NotImplementedError(f"{cls.__name__} cannot be built from a scene table")
+
     def bind(self, system: "System") -> None:
-        """Called once by ``System.finalize``: resolve groups and precompute index arrays."""
+        """Called once by ``System.finalize``: resolve groups and precompute index arrays. Keeps ``system``
+        as ``self.system``, which user forces may read (masses, groups) in :meth:`add_forces`."""
         self.system = system
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, t: float, out: np.ndarray) -> None:
@@ -70,7 +79,9 @@ class Force:
             scatter_blocks(data, pos, np.ascontiguousarray(bx, dtype=float), cx)
 
     def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
-        """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero."""
+        """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero. The reference
+        (slow) assembly, a new matrix per call: only the tests use it, to check jacobian_blocks against finite
+        differences; the solvers use :meth:`scatter_jacobian`."""
         rows, cols, bx, bv = self.jacobian_blocks(x, v, t)
         n, dim = x.shape
         return (None if bx is None else blocks_to_csr(rows, cols, bx, n, dim),
@@ -99,7 +110,8 @@ class Force:
 
 def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     """Assemble (m, dim, dim) blocks at particle (row, col) positions into an (n dim, n dim) CSR matrix;
-    duplicate positions are summed."""
+    duplicate positions are summed. The reference (slow) assembly behind :meth:`Force.jacobians` and the
+    tests; the solvers fill a fixed BSR pattern instead."""
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
     blocks = np.asarray(blocks, dtype=float)
@@ -109,6 +121,17 @@ def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     r = (rows[:, None, None] * dim + a[None, :, None]) + 0 * a[None, None, :]
     c = (cols[:, None, None] * dim + a[None, None, :]) + 0 * a[None, :, None]
     return sp.coo_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(n * dim, n * dim)).tocsr()
+
+
+def clip_eigenvalues(blocks, lo: float | None = None, hi: float | None = None) -> np.ndarray:
+    """Each symmetric (dim, dim) block with its eigenvalues clipped to [lo, hi] (None: no bound), eigenvectors
+    kept: the definiteness fix of jacobian_blocks' "definite" mode."""
+    w, q = np.linalg.eigh(blocks)
+    if lo is not None:
+        w = np.maximum(w, lo)
+    if hi is not None:
+        w = np.minimum(w, hi)
+    return np.einsum("mab,mb,mcb->mac", q, w, q)
 
 
 def pair_structure(i, j):

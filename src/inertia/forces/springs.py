@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .._checks import per_item
-from ..errors import SceneError
+from ..errors import SceneError, under_key
 from ..keyframes import Keyframes
 from . import _kernels
 from .base import Force, pair_blocks, pair_structure
@@ -82,6 +82,17 @@ def critical_damping(K: float, L: float, m1: float, m2: float = math.inf) -> flo
     return 2.0 * math.sqrt(k * mu) * Ld
 
 
+def _ref_indices(system, ref) -> list[int]:
+    """The particles of a scene reference: a group name (all of it) or [group, index]."""
+    if isinstance(ref, str):
+        return list(system.group(ref))
+    group, i = ref
+    idx = system.group(group)
+    if i >= len(idx):
+        raise SceneError(f"group {group!r} has {len(idx)} particles, index {i} is out of range")
+    return [int(idx[i])]
+
+
 class _SpringLaw(Force):
     """Shared parameters of pair springs and anchors."""
 
@@ -112,12 +123,14 @@ class _SpringLaw(Force):
             self.L = per_item(self._rest, self.count, "rest_length", what="spring")
             inv = np.where(self.L > 0, 1.0 / np.where(self.L > 0, self.L, 1.0), 0.0)
         pos = self.L > 0
-        # constants of spring_coefficients (see there)
-        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))
-        self._invL = np.ascontiguousarray(inv)
-        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))
-        self._dL = np.ascontiguousarray(self.D if self.simple else self.D * np.where(pos, inv, 1.0))
-        self._law = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
+        # the per-spring constants of _kernels.spring_coefficients:
+        self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))  # K where L > 0, else 0
+        self._invL = np.ascontiguousarray(inv)  # 1/L, 0 where L = 0
+        self._Kz = np.ascontiguousarray(np.where(pos, 0.0, self.K))  # K where L = 0, else 0
+        dL = self.D if self.simple else self.D * np.where(pos, inv, 1.0)
+        self._dL = np.ascontiguousarray(dL)  # D/L; D where L = 0 or the damping is simple
+        # the same four side by side, one row per spring, as the pair kernel reads them
+        self._constants = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
     def linear_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Per spring, the linear stiffness k = K/L (K for L = 0), N/m, and the damping coefficient, N s/m:
@@ -156,13 +169,22 @@ class Springs(_SpringLaw):
         _kernels.spring_jacobian_scatter(data, pos, x, v, self._jac_pairs, self.K, self.L, self.D, self.simple,
                                          SCATTER_MODES[mode], cx, cv)
 
-    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along", kind=None):
+    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along"):
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         if np.any(pairs[:, 0] == pairs[:, 1]):
             raise SceneError("a spring joins a particle to itself", key="pairs")
         self.pairs = pairs
-        self.kind = None if kind is None else np.asarray(kind)
         self._set_law(len(pairs), K, rest_length, damping, damping_model)
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        """``pairs`` rows are [group_a, index_a, group_b, index_b]."""
+        pairs = []
+        for k, (ga, ia, gb, ib) in enumerate(spec["pairs"]):
+            with under_key(f"pairs[{k}]"):
+                pairs.append(_ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib]))
+        return cls(pairs, spec["K"], spec.get("rest_length", "initial"), spec.get("damping", 0.0),
+                   spec.get("damping_model", "along"))
 
     def _endpoints(self):
         return self.pairs[:, 0], self.pairs[:, 1]
@@ -189,14 +211,14 @@ class Springs(_SpringLaw):
         self._offsets = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=n), out=self._offsets[1:])
         self._pairs = np.ascontiguousarray(np.column_stack([pi, pj]), dtype=np.int32)
-        self._law = np.ascontiguousarray(self._law[perm])
-        self._f = np.zeros((m, system.dim))
+        self._constants = np.ascontiguousarray(self._constants[perm])
+        self._spring_force = np.zeros((m, system.dim))  # scratch: each spring's force on its first particle
         self._jac_pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
         self.K, self.L, self.D = (np.ascontiguousarray(a, dtype=float) for a in (self.K, self.L, self.D))
 
     def add_forces(self, x, v, t, out):
-        _kernels.spring_forces(x, v, self._pairs, self._law, self.simple, self._f, self._offsets,
-                               self._incident, out)
+        _kernels.spring_forces(x, v, self._pairs, self._constants, self.simple, self._spring_force,
+                               self._offsets, self._incident, out)
 
     def energy(self, x, t):
         d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
@@ -239,6 +261,20 @@ class Anchor(_SpringLaw):
         self._target = target
         self.path = keyframes
         self._set_law(len(self.particles), K, rest_length, damping, damping_model)
+
+    @classmethod
+    def from_scene(cls, spec, system, base_dir=None):
+        """``particles`` lists group names or [group, index] references; ``keyframes`` rows [t, x, y(, z)]."""
+        particles = []
+        for k, ref in enumerate(spec["particles"]):
+            with under_key(f"particles[{k}]"):
+                particles += _ref_indices(system, ref)
+        path = None
+        if "keyframes" in spec:
+            with under_key("keyframes"):
+                path = Keyframes.from_rows(spec["keyframes"], system.dim)
+        return cls(particles, spec["K"], spec.get("target"), path, spec.get("rest_length", 0.0),
+                   spec.get("damping", 0.0), spec.get("damping_model", "along"))
 
     def _endpoints(self):
         return (self.particles,)
