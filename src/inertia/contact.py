@@ -35,56 +35,13 @@ import numpy as np
 
 from ._vec import dot, norm
 from .colliders import Collider
+from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
 #: impacts handled per particle per step before the rest of the step is left to the interference test
 MAX_PASSES = 8
 #: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
 SKIN = 1e-9
-COLLISION, CONTACT, INTERFERENCE = 0, 1, 2
-KIND_NAMES = ("collision", "contact", "interference")
-
-
-@dataclass
-class Events:
-    """Contacts as data: one row per event. ``kind`` 0 = collision, 1 = contact, 2 = interference push-out;
-    ``time`` the time of impact (the step's end for contact); ``impulse`` m dv, the change the collider made."""
-
-    particle: np.ndarray
-    collider: np.ndarray
-    time: np.ndarray
-    normal: np.ndarray
-    impulse: np.ndarray
-    kind: np.ndarray
-
-    @classmethod
-    def empty(cls, dim: int) -> "Events":
-        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
-                   np.zeros((0, dim)), np.zeros(0, np.int8))
-
-    @classmethod
-    def concat(cls, items: list["Events"], dim: int) -> "Events":
-        if not items:
-            return cls.empty(dim)
-        return cls(*(np.concatenate([getattr(e, f) for e in items]) for f in
-                     ("particle", "collider", "time", "normal", "impulse", "kind")))
-
-    def __len__(self) -> int:
-        return len(self.particle)
-
-    def select(self, mask) -> "Events":
-        return Events(*(getattr(self, f)[mask] for f in
-                        ("particle", "collider", "time", "normal", "impulse", "kind")))
-
-    def only(self, kind: int) -> "Events":
-        return self.select(self.kind == kind)
-
-    def without(self, kind: int) -> "Events":
-        return self.select(self.kind != kind)
-
-    def as_dict(self) -> dict:
-        return {"particle": self.particle, "collider": self.collider, "time": self.time, "normal": self.normal,
-                "impulse": self.impulse, "kind": self.kind}
 
 
 def respond(w, n, vs, eps, mu):

@@ -1,0 +1,52 @@
+"""Contact events as data: what the contact stage produces, the recorders store and the plots count."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: event kinds, the values of ``Events.kind``; KIND_NAMES[kind] is the kind's name
+COLLISION, CONTACT, INTERFERENCE = 0, 1, 2
+KIND_NAMES = ("collision", "contact", "interference")
+
+
+@dataclass
+class Events:
+    """Contacts as data: one row per event. ``kind`` 0 = collision, 1 = contact, 2 = interference push-out;
+    ``time`` the time of impact (the step's end for contact); ``impulse`` m dv, the change the collider made."""
+
+    particle: np.ndarray
+    collider: np.ndarray
+    time: np.ndarray
+    normal: np.ndarray
+    impulse: np.ndarray
+    kind: np.ndarray
+
+    @classmethod
+    def empty(cls, dim: int) -> "Events":
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
+                   np.zeros((0, dim)), np.zeros(0, np.int8))
+
+    @classmethod
+    def concat(cls, items: list["Events"], dim: int) -> "Events":
+        if not items:
+            return cls.empty(dim)
+        return cls(*(np.concatenate([getattr(e, f) for e in items]) for f in
+                     ("particle", "collider", "time", "normal", "impulse", "kind")))
+
+    def __len__(self) -> int:
+        return len(self.particle)
+
+    def select(self, mask) -> "Events":
+        return Events(*(getattr(self, f)[mask] for f in
+                        ("particle", "collider", "time", "normal", "impulse", "kind")))
+
+    def only(self, kind: int) -> "Events":
+        return self.select(self.kind == kind)
+
+    def without(self, kind: int) -> "Events":
+        return self.select(self.kind != kind)
+
+    def as_dict(self) -> dict:
+        return {"particle": self.particle, "collider": self.collider, "time": self.time, "normal": self.normal,
+                "impulse": self.impulse, "kind": self.kind}
