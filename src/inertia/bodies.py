@@ -1,7 +1,8 @@
 """Generators for common bodies: cloth grids, chains (ropes), random clouds.
 
 Each adds its particles as a named group and, for grids and chains, one Springs force holding all of its
-springs (per-spring K, rest length = initial length, along-spring damping)."""
+springs (per-spring K, rest length = initial length, along-spring damping); a grid also records its quads
+as the system's faces (drawn as the cloth's surface)."""
 from __future__ import annotations
 
 import numpy as np
@@ -34,6 +35,13 @@ def grid_springs(nu: int, nv: int) -> dict[str, np.ndarray]:
         "shear": np.concatenate([pairs(idx[:-1, :-1], idx[1:, 1:]), pairs(idx[:-1, 1:], idx[1:, :-1])]),
         "bending": np.concatenate([pairs(idx[:, :-2], idx[:, 2:]), pairs(idx[:-2, :], idx[2:, :])]),
     }
+
+
+def grid_quads(nu: int, nv: int) -> np.ndarray:
+    """(Q, 4) quads of an nu x nv grid (particle (i, j) at index j nu + i), corners in order round each:
+    (i, j), (i+1, j), (i+1, j+1), (i, j+1)."""
+    idx = np.arange(nu * nv).reshape(nv, nu)  # idx[j, i]
+    return np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], axis=-1).reshape(-1, 4)
 
 
 def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping_model) -> Springs | None:
@@ -84,6 +92,7 @@ def add_grid(system: System, name: str, origin, size, resolution, plane: str = "
             flat.append((pj % nv) * nu + (pi % nu))
     idx = system.add_particles(x, mass=_positive(mass, "mass") / (nu * nv), pinned=flat, name=name)
     _add_spring_sets(system, idx[0], grid_springs(nu, nv), stiffness or {}, damping, damping_model)
+    system.add_faces(idx[0] + grid_quads(nu, nv))
     return idx
 
 

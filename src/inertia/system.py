@@ -40,6 +40,10 @@ class System:
 
     Build it with :meth:`add_particles` (or the generators in :mod:`inertia.bodies`) and :meth:`add_force`,
     then :meth:`finalize` validates it once and lets each force precompute its index arrays.
+
+    ``faces`` is the surface that outputs draw, (F, 4) int64 particle indices of quads with their corners in
+    order round each; :meth:`add_faces` records them (``bodies.add_grid`` its cloth's quads). It takes no part
+    in the dynamics.
     """
 
     def __init__(self, dim: int = 3):
@@ -53,6 +57,7 @@ class System:
         self.groups: dict[str, np.ndarray] = {}
         self.forces: list[Force] = []
         self.colliders: list = []
+        self.faces = np.zeros((0, 4), dtype=np.int64)
         #: force index -> the scene key path that built it (``forces[2]``, ``grid[0]``), for error messages
         self.provenance: dict[int, str] = {}
         self.n = 0
@@ -109,6 +114,15 @@ class System:
             if f is force:
                 return self.provenance.get(i)
         return None
+
+    def add_faces(self, quads) -> None:
+        """Record quads (F, 4) of global particle indices, corners in order round each, as surface to draw."""
+        if self.finalized:
+            raise SceneError("cannot add faces after finalize()")
+        quads = np.asarray(quads, dtype=np.int64).reshape(-1, 4)
+        if quads.size and (quads.min() < 0 or quads.max() >= self.n):
+            raise SceneError(f"face index out of range for {self.n} particles", key="faces")
+        self.faces = np.concatenate([self.faces, quads])
 
     def add_collider(self, collider):
         """Add a collider (:mod:`inertia.colliders`); returns it."""
