@@ -171,7 +171,7 @@ def test_view_writes_a_self_contained_page(name, runs, tmp_path):
 
 
 def test_large_runs_are_decimated_with_a_visible_note():
-    from inertia.viewer import figure
+    from inertia.output.viewer import figure
     traj = inertia.run("nbody", duration=0.5)
     fig = figure(traj, budget=traj.x.shape[1] * 3 * 3)
     assert "decimated" in fig.layout.title.text
@@ -205,12 +205,12 @@ def _screenshot(html, png, frame, tmp_path):
 def test_viewer_in_headless_chromium_draws_particles_and_follows_the_slider(runs, tmp_path):
     """The rope (2-D, fixed axes): every particle's projected pixel is drawn in the particle colour; showing
     another frame changes the picture; the page asks for nothing over the network."""
-    from inertia.drawing import Look
-    from inertia.viewer import to_pixels
+    from inertia.output.drawing import Scenery
+    from inertia.output.viewer import to_pixels
     traj = inertia.read_trajectory(runs["rope"] / "trajectory.h5")
     html = tmp_path / "view.html"
     assert main(["view", str(runs["rope"] / "trajectory.h5"), "-o", str(html)]) == 0
-    lo, hi = Look(traj).bounds()
+    lo, hi = Scenery(traj).bounds()
     shots = {}
     for k in (0, traj.frames - 1):
         img, net = _screenshot(html, tmp_path / f"shot{k}.png", k, tmp_path)

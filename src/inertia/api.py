@@ -9,6 +9,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import DivergenceError
+from .output._atomic import atomic_path
 from .scene import Scene, load_scene
 from .simulation import Simulation
 from .solve import SOLVE_KEYS
@@ -21,9 +22,8 @@ def _settings(scene: Scene, sim: Simulation) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
 
 
 def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool | None = None,
@@ -47,8 +47,10 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     except DivergenceError as exc:
         failure = exc
         steps = exc.step
-    finally:
-        recorder.close()
+    except BaseException:  # interrupted or crashed: the outputs the user already had stay as they were
+        recorder.discard()
+        raise
+    recorder.finish()
     wall = time.perf_counter() - start
     traj = recorder.trajectory()
     summary = {
@@ -64,7 +66,7 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     if out is not None:
         _write_json(out / "summary.json", summary)
         if preview:
-            from .preview import write_preview
+            from .output.preview import write_preview
             write_preview(traj, out / "preview.png", title=f"{scene.name} ({sim.integrator.name})")
     return traj, summary, failure
 

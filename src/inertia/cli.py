@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 from .errors import SceneError
+from .output.export import FORMATS, export
+from .output.plots import PLOTS, plot
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
 
@@ -35,7 +37,7 @@ def cmd_run(args) -> int:
         print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)
         return EXIT_DIVERGED
     if not args.no_movie:
-        from .render import render
+        from .output.movie import render
         render(traj, out / "movie.mp4", progress=None if not args.quiet else False)
     if not args.quiet:
         print(f"{scene.name}: {summary['particles']} particles, {summary['steps']} steps of {summary['integrator']} "
@@ -60,7 +62,7 @@ def _read(path):
 
 
 def cmd_render(args) -> int:
-    from .render import render
+    from .output.movie import render
     traj = _read(args.trajectory)
     out = Path(args.output) if args.output else Path(args.trajectory).with_name("movie.mp4")
     n = render(traj, out, fps=args.fps, size=_size(args.size), progress=None)
@@ -69,7 +71,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .render import plot
     traj = _read(args.trajectory)
     out = Path(args.output) if args.output else Path(args.trajectory).with_name(f"{args.what}.png")
     plot(traj, out, args.what, args.particles)
@@ -78,7 +79,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from .viewer import write_view
+    from .output.viewer import write_view
     traj = _read(args.trajectory)
     out = Path(args.output) if args.output else Path(args.trajectory).with_name("view.html")
     write_view(traj, out)
@@ -87,7 +88,6 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import export
     traj = _read(args.trajectory)
     written = export(traj, args.output, args.format)
     print(f"wrote {written}")
@@ -224,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=cmd_render)
     pl = sub.add_parser("plot", help="plot energy, particle paths or contact counts of a trajectory")
     pl.add_argument("trajectory")
-    pl.add_argument("--what", default="energy", choices=["energy", "paths", "contacts"])
+    pl.add_argument("--what", default="energy", choices=PLOTS)
     pl.add_argument("--particles", type=int, nargs="+", help="paths: particle indices (default: 8 spread)")
     pl.add_argument("-o", "--output", help="image file (default WHAT.png beside the trajectory)")
     pl.set_defaults(func=cmd_plot)
@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     vw.set_defaults(func=cmd_view)
     ex = sub.add_parser("export", help="export a trajectory to USD, VTK (ParaView), PLY frames or CSV")
     ex.add_argument("trajectory")
-    ex.add_argument("--format", required=True, choices=["usd", "vtk", "ply", "csv"])
+    ex.add_argument("--format", required=True, choices=FORMATS)
     ex.add_argument("-o", "--output", required=True,
                     help="a .usd/.usda/.usdc or .csv file; a folder for vtk (series.pvd + .vtu) and ply")
     ex.set_defaults(func=cmd_export)

@@ -1,30 +1,38 @@
-"""The trajectory store: frames streamed to HDF5 as they are produced, and read back.
+"""The trajectory store: the frames of a run, the recorders the simulation loop writes them through (in
+memory, or streamed to HDF5 as they are produced), and reading them back.
 
 Layout of ``trajectory.h5``: datasets ``t`` (F,), ``x`` (F, N, dim), ``v`` (F, N, dim), ``energy/kinetic``,
-``energy/potential`` (F,); ``particles/mass``, ``particles/pinned``, ``topology/springs`` (S, 2) and
-``groups/<name>`` (indices); with colliders, ``contacts/`` (one row per event: ``particle``, ``collider``,
-``time``, ``normal``, ``impulse``, ``kind`` 0 collision / 1 contact / 2 interference; ``frame_start`` (F + 1,)
-gives frame k's rows, the collisions since the previous frame and the contacts of its last step) and the
-attribute ``colliders`` (their descriptions, JSON); attributes ``scene`` (the resolved scene, JSON), ``settings`` (run settings,
-JSON), ``format`` and ``version``. The file is written as ``trajectory.h5.part`` and renamed when the run
-ends, so a failed run never replaces a trajectory the user already had; each frame is flushed, so a crash
-loses at most the frame in flight.
+``energy/potential`` (F,); ``particles/mass``, ``particles/pinned``, ``topology/springs`` (S, 2),
+``topology/faces`` (Q, 4; the drawn quads) and ``groups/<name>`` (indices); with colliders, ``contacts/`` (one
+row per event: ``particle``, ``collider``, ``time``, ``normal``, ``impulse``, ``kind`` 0 collision / 1 contact /
+2 interference; ``frame_start`` (F + 1,) gives frame k's rows, the collisions since the previous frame and the
+contacts of its last step) and the attribute ``colliders`` (their descriptions, JSON); attributes ``scene``
+(the resolved scene, JSON), ``settings`` (run settings, JSON), ``format`` and ``version``.
+
+The file is streamed to ``trajectory.h5.part`` (each frame flushed) and replaces ``trajectory.h5`` only when
+the run completed or diverged; an interrupted or crashed run removes the ``.part`` and leaves the trajectory
+the user already had untouched.
 """
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import h5py
 import numpy as np
 
+from .bodies import grid_quads
 from .errors import InertiaError
+from .events import Events
+from .output._atomic import atomic_path
 from .system import State, System
 
 FORMAT = "inertia-trajectory"
 VERSION = 1
+#: the frame rate of a trajectory of one frame, which has neither an fps setting nor a spacing of t
+DEFAULT_FPS = 30.0
 
 
 def spring_pairs(system: System) -> np.ndarray:
@@ -52,6 +60,8 @@ class Trajectory:
     #: contact events, arrays of one row per event plus ``frame_start`` (F + 1,); empty without colliders
     contacts: dict = field(default_factory=dict)
     colliders: list = field(default_factory=list)
+    #: (Q, 4) particle indices of the quads drawn as surfaces (cloth), or None
+    faces: np.ndarray | None = None
 
     def frame_contacts(self, k: int) -> dict:
         """The events recorded with frame k (collisions since frame k - 1, the contacts of its last step)."""
@@ -62,12 +72,12 @@ class Trajectory:
 
     def _repr_html_(self) -> str:
         """Jupyter shows a trajectory as the browser viewer (self-contained, decimated when large)."""
-        from .viewer import html
+        from .output.viewer import html
         return html(self, budget=1_000_000, full_html=False)
 
     def animate(self, size=(640, 480)):
         """A matplotlib FuncAnimation of the run (in Jupyter: ``HTML(traj.animate().to_jshtml())``)."""
-        from .render import animate
+        from .output.movie import animate
         return animate(self, size)
 
     @property
@@ -77,6 +87,14 @@ class Trajectory:
     @property
     def dim(self) -> int:
         return self.x.shape[2]
+
+    @property
+    def fps(self) -> float:
+        """Frames per second: the run's ``fps`` setting when recorded, else 1 / the median spacing of ``t``,
+        else (one frame) DEFAULT_FPS."""
+        if self.settings.get("fps"):
+            return float(self.settings["fps"])
+        return 1.0 / float(np.median(np.diff(self.t))) if self.frames > 1 else DEFAULT_FPS
 
     @property
     def energy(self) -> np.ndarray | None:
@@ -102,6 +120,9 @@ class Trajectory:
                     groups={k: g[()] for k, g in f["groups"].items()} if "groups" in f else {},
                     scene=json.loads(f.attrs["scene"]), settings=json.loads(f.attrs["settings"]),
                     colliders=json.loads(f.attrs.get("colliders", "[]")))
+                # files written before faces were recorded: the quads of the scene's [[grid]] tables
+                traj.faces = f["topology/faces"][()] if "topology/faces" in f else \
+                    _grid_faces(traj.scene, traj.groups)
                 if "contacts" in f:
                     traj.contacts = {k: d[()] for k, d in f["contacts"].items()}
         except (OSError, KeyError) as exc:
@@ -112,26 +133,47 @@ class Trajectory:
         return traj
 
 
+def _grid_faces(scene: dict, groups: dict) -> np.ndarray:
+    """The quads of every [[grid]] of a scene, from its resolution and particle group."""
+    quads = []
+    for spec in scene.get("grid", []):
+        idx = groups.get(spec["name"])
+        res = spec["resolution"]
+        nu, nv = (res, res) if isinstance(res, int) else res
+        if idx is not None and len(idx) == nu * nv:
+            quads.append(np.asarray(idx)[grid_quads(nu, nv)])
+    return np.concatenate(quads).astype(np.int64) if quads else np.zeros((0, 4), np.int64)
+
+
+class Recorder(Protocol):
+    """What a run is recorded through. :meth:`Simulation.run` calls :meth:`append_events` (with colliders)
+    and :meth:`append` once per frame; its caller then calls :meth:`finish` when the run completed or
+    diverged, :meth:`discard` when it was interrupted, and reads the frames with :meth:`trajectory`."""
+
+    def append(self, state: State, kinetic: float, potential: float) -> None:
+        """Record a frame: the state and its kinetic and potential energy."""
+
+    def append_events(self, events: Events) -> None:
+        """Record the contact events that belong to the frame appended next."""
+
+    def finish(self) -> None:
+        """The run ended (completed or diverged): keep what was recorded."""
+
+    def discard(self) -> None:
+        """The run was interrupted: drop what was recorded, leaving any earlier output untouched."""
+
+    def trajectory(self) -> Trajectory:
+        """The recorded frames."""
+
+
 class MemoryRecorder:
-    """Keeps frames in memory (the Python API's default)."""
+    """Keeps frames in memory (the Python API's default). ``t``, ``x``, ``v``, ``ke``, ``pe`` and ``events``
+    are the lists of what was appended."""
 
     def __init__(self, system: System, scene: dict, settings: dict):
         self.system, self.scene, self.settings = system, scene, settings
         self.t, self.x, self.v, self.ke, self.pe = [], [], [], [], []
-        self.events: list = []
-        self.colliders = [c.describe() for c in system.colliders]
-
-    def append_events(self, events) -> None:
-        """The contact events that belong to the frame appended next."""
-        self.events.append(events)
-
-    def _contacts(self) -> dict:
-        if not self.events:
-            return {}
-        from .contact import Events
-        out = Events.concat(self.events, self.system.dim).as_dict()
-        out["frame_start"] = np.concatenate([[0], np.cumsum([len(e) for e in self.events])]).astype(np.int64)
-        return out
+        self.events: list[Events] = []
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
         self.t.append(state.t)
@@ -140,48 +182,70 @@ class MemoryRecorder:
         self.ke.append(kinetic)
         self.pe.append(potential)
 
-    def close(self) -> None:
+    def append_events(self, events: Events) -> None:
+        self.events.append(events)
+
+    def finish(self) -> None:
         pass
+
+    def discard(self) -> None:
+        pass
+
+    def _contacts(self) -> dict:
+        if not self.events:
+            return {}
+        out = Events.concat(self.events, self.system.dim).as_dict()
+        out["frame_start"] = np.concatenate([[0], np.cumsum([len(e) for e in self.events])]).astype(np.int64)
+        return out
 
     def trajectory(self) -> Trajectory:
         s = self.system
         return Trajectory(np.array(self.t), np.array(self.x), np.array(self.v), np.array(self.ke),
                           np.array(self.pe), s.mass.copy(), s.pinned.copy(), spring_pairs(s),
                           {k: v.copy() for k, v in s.groups.items()}, self.scene, self.settings,
-                          contacts=self._contacts(), colliders=self.colliders)
+                          contacts=self._contacts(), colliders=[c.describe() for c in s.colliders],
+                          faces=s.faces.copy())
 
 
-class H5Recorder(MemoryRecorder):
-    """Streams frames to ``path`` (through ``path.part``, renamed on close)."""
+class H5Recorder:
+    """Streams frames to ``path`` through ``path.part``, which :meth:`finish` publishes onto ``path`` and
+    :meth:`discard` removes (an earlier ``path`` stays untouched)."""
 
     def __init__(self, path, system: System, scene: dict, settings: dict):
-        super().__init__(system, scene, settings)
+        self.system = system
         self.path = Path(path)
-        self.part = self.path.with_name(self.path.name + ".part")
+        self._target = atomic_path(self.path)
+        self.part = self._target.part
         n, dim = system.n, system.dim
         f = self.file = h5py.File(self.part, "w")
-        f.attrs["format"] = FORMAT
-        f.attrs["version"] = VERSION
-        f.attrs["scene"] = json.dumps(scene)
-        f.attrs["settings"] = json.dumps(settings)
-        f.attrs["colliders"] = json.dumps(self.colliders)
-        self.contact_rows = 0
-        self.dt = f.create_dataset("t", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
-        chunk = (1, n, dim)
-        self.dx = f.create_dataset("x", (0, n, dim), maxshape=(None, n, dim), dtype="f8", chunks=chunk)
-        self.dv = f.create_dataset("v", (0, n, dim), maxshape=(None, n, dim), dtype="f8", chunks=chunk)
-        e = f.create_group("energy")
-        self.dke = e.create_dataset("kinetic", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
-        self.dpe = e.create_dataset("potential", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
-        f.create_dataset("particles/mass", data=system.mass)
-        f.create_dataset("particles/pinned", data=system.pinned.astype(np.uint8))
-        f.create_dataset("topology/springs", data=spring_pairs(system))
-        g = f.create_group("groups")
-        for name, idx in system.groups.items():
-            g.create_dataset(name, data=idx)
+        try:
+            f.attrs["format"] = FORMAT
+            f.attrs["version"] = VERSION
+            f.attrs["scene"] = json.dumps(scene)
+            f.attrs["settings"] = json.dumps(settings)
+            f.attrs["colliders"] = json.dumps([c.describe() for c in system.colliders])
+            self.dt = f.create_dataset("t", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+            chunk = (1, n, dim)
+            self.dx = f.create_dataset("x", (0, n, dim), maxshape=(None, n, dim), dtype="f8", chunks=chunk)
+            self.dv = f.create_dataset("v", (0, n, dim), maxshape=(None, n, dim), dtype="f8", chunks=chunk)
+            e = f.create_group("energy")
+            self.dke = e.create_dataset("kinetic", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+            self.dpe = e.create_dataset("potential", (0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+            f.create_dataset("particles/mass", data=system.mass)
+            f.create_dataset("particles/pinned", data=system.pinned.astype(np.uint8))
+            f.create_dataset("topology/springs", data=spring_pairs(system))
+            f.create_dataset("topology/faces", data=system.faces)
+            g = f.create_group("groups")
+            for name, idx in system.groups.items():
+                g.create_dataset(name, data=idx)
+        except BaseException:
+            self.discard()
+            raise
         self.frames = 0
+        self.contact_rows = 0
+        self.finished = False
 
-    def append(self, state, kinetic, potential):
+    def append(self, state: State, kinetic: float, potential: float) -> None:
         k = self.frames
         for ds, value in ((self.dt, state.t), (self.dke, kinetic), (self.dpe, potential)):
             ds.resize((k + 1,))
@@ -192,7 +256,7 @@ class H5Recorder(MemoryRecorder):
         self.frames += 1
         self.file.flush()
 
-    def append_events(self, events):
+    def append_events(self, events: Events) -> None:
         f = self.file
         dim = self.system.dim
         if "contacts" not in f:
@@ -213,14 +277,24 @@ class H5Recorder(MemoryRecorder):
         fs.resize((len(fs) + 1,))
         fs[-1] = self.contact_rows
 
-    def close(self):
+    def finish(self) -> None:
         if self.file:
             self.file.close()
             self.file = None
-            os.replace(self.part, self.path)
+            self._target.commit()
+            self.finished = True
+
+    def discard(self) -> None:
+        if self.file:
+            self.file.close()
+            self.file = None
+            self._target.discard()
 
     def trajectory(self) -> Trajectory:
-        self.close()
+        """The frames read back from ``path`` (finishing the recording if it is still open)."""
+        self.finish()
+        if not self.finished:
+            raise InertiaError(f"{self.path}: this recording was discarded")
         return Trajectory.read(self.path)
 
 

@@ -6,8 +6,8 @@ sequences (meshio), CSV.
     export(traj, "ply/", "ply")          # frame_00000.ply ... (Blender / Houdini sequence import)
     export(traj, "run.csv", "csv")       # frame, t, particle, x, y, z, vx, vy, vz
 
-A file export is written beside its target and renamed at the end; a folder export writes into a fresh
-temporary folder that replaces nothing the user had until it is complete."""
+A file export is written atomically (:mod:`._atomic`); a folder export writes into a fresh temporary folder
+that replaces nothing the user had until it is complete."""
 from __future__ import annotations
 
 import csv
@@ -15,14 +15,19 @@ import re
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .drawing import Look
-from .errors import InertiaError
-from .trajectory import Trajectory
+from ..errors import InertiaError
+from ._atomic import atomic_path
+from .drawing import Scenery
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ..trajectory import Trajectory
+
+#: the export formats (the CLI's ``export --format`` choices)
 FORMATS = ("usd", "vtk", "ply", "csv")
 
 
@@ -31,12 +36,12 @@ def _points3(x: np.ndarray) -> np.ndarray:
     return x if x.shape[1] == 3 else np.column_stack([x, np.zeros(len(x))])
 
 
-def _cells(look: Look, n: int):
+def _cells(scenery: Scenery, n: int):
     cells = []
-    if len(look.quads):
-        cells.append(("quad", look.quads))
-    if len(look.segments):
-        cells.append(("line", look.segments))
+    if len(scenery.quads):
+        cells.append(("quad", scenery.quads))
+    if len(scenery.segments):
+        cells.append(("line", scenery.segments))
     cells.append(("vertex", np.arange(n)[:, None]))
     return cells
 
@@ -61,11 +66,11 @@ def _publish(tmp: Path, target: Path):
 
 def export_vtk(traj: Trajectory, folder: Path) -> Path:
     import meshio
-    look = Look(traj)
+    scenery = Scenery(traj)
     tmp = _folder(folder)
     try:
         entries = []
-        cells = _cells(look, traj.x.shape[1])
+        cells = _cells(scenery, traj.x.shape[1])
         for k in range(traj.frames):
             name = f"frame_{k:05d}.vtu"
             mesh = meshio.Mesh(_points3(traj.x[k]), cells,
@@ -84,10 +89,10 @@ def export_vtk(traj: Trajectory, folder: Path) -> Path:
 
 def export_ply(traj: Trajectory, folder: Path) -> Path:
     import meshio
-    look = Look(traj)
+    scenery = Scenery(traj)
     tmp = _folder(folder)
     try:
-        cells = [("quad", look.quads.astype(np.int32))] if len(look.quads) else []
+        cells = [("quad", scenery.quads.astype(np.int32))] if len(scenery.quads) else []
         for k in range(traj.frames):
             mesh = meshio.Mesh(_points3(traj.x[k]), cells)
             meshio.write(tmp / f"frame_{k:05d}.ply", mesh, file_format="ply", binary=True)
@@ -101,16 +106,14 @@ def export_ply(traj: Trajectory, folder: Path) -> Path:
 def export_csv(traj: Trajectory, path: Path) -> Path:
     dim = traj.dim
     axes = "xyz"[:dim]
-    tmp = path.with_name(path.name + ".part")
     n = traj.x.shape[1]
-    with open(tmp, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["frame", "t", "particle", *axes, *(f"v{a}" for a in axes)])
         for k in range(traj.frames):
             block = np.column_stack([np.full(n, k), np.full(n, traj.t[k]), np.arange(n), traj.x[k], traj.v[k]])
             for row in block:
                 w.writerow([int(row[0]), repr(float(row[1])), int(row[2]), *(repr(float(c)) for c in row[3:])])
-    tmp.replace(path)
     return path
 
 
@@ -120,15 +123,23 @@ def export_usd(traj: Trajectory, path: Path) -> Path:
     the trajectory's frame rate, time code k = frame k. Positions are also kept in double precision in the
     primvar ``inertia:positions`` (point3d[])."""
     try:
-        from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401
+        from pxr import Usd
     except ImportError:
         raise InertiaError("USD export needs usd-core: pip install 'inertia[usd]'") from None
-    look = Look(traj)
-    fps = float(traj.settings.get("fps") or (1.0 / np.median(np.diff(traj.t)) if traj.frames > 1 else 24.0))
-    tmp = path.with_name(path.stem + ".part" + path.suffix)
-    stage = Usd.Stage.CreateNew(str(tmp))
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
+    with atomic_path(path, keep_suffix=True) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        _fill_stage(stage, traj)
+        stage.GetRootLayer().Save()
+        del stage
+    return path
+
+
+def _fill_stage(stage, traj: Trajectory) -> None:
+    from pxr import Sdf, UsdGeom, Vt
+    scenery = Scenery(traj)
+    segments, quads = scenery.segments, scenery.quads
+    stage.SetTimeCodesPerSecond(traj.fps)
+    stage.SetFramesPerSecond(traj.fps)
     stage.SetStartTimeCode(0)
     stage.SetEndTimeCode(traj.frames - 1)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -137,19 +148,19 @@ def export_usd(traj: Trajectory, path: Path) -> Path:
     stage.SetDefaultPrim(root.GetPrim())
     root.GetPrim().SetCustomDataByKey("inertia:scene", traj.scene.get("name", ""))
     pts = UsdGeom.Points.Define(stage, "/Run/particles")
-    widths = 0.01 * look.span * np.sqrt(traj.mass / traj.mass.max())
+    widths = 0.01 * scenery.span * np.sqrt(traj.mass / traj.mass.max())
     pts.CreateWidthsAttr(Vt.FloatArray.FromNumpy(widths.astype(np.float32)))
     pos64 = pts.GetPrim().CreateAttribute("primvars:inertia:positions", Sdf.ValueTypeNames.Point3dArray)
     springs = cloth = None
-    if len(look.segments):
+    if len(segments):
         springs = UsdGeom.BasisCurves.Define(stage, "/Run/springs")
         springs.CreateTypeAttr(UsdGeom.Tokens.linear)
-        springs.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(look.segments), 2, np.int32)))
-        springs.CreateWidthsAttr(Vt.FloatArray([0.002 * look.span]))
-    if len(look.quads):
+        springs.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(segments), 2, np.int32)))
+        springs.CreateWidthsAttr(Vt.FloatArray([0.002 * scenery.span]))
+    if len(quads):
         cloth = UsdGeom.Mesh.Define(stage, "/Run/cloth")
-        cloth.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(look.quads), 4, np.int32)))
-        cloth.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(look.quads.ravel().astype(np.int32)))
+        cloth.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(quads), 4, np.int32)))
+        cloth.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.ravel().astype(np.int32)))
         cloth.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     for k in range(traj.frames):
         P = _points3(traj.x[k])
@@ -158,14 +169,9 @@ def export_usd(traj: Trajectory, path: Path) -> Path:
         pts.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(V.astype(np.float32)), k)
         pos64.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(P)), k)
         if springs is not None:
-            springs.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P[look.segments].reshape(-1, 3)
-                                                                .astype(np.float32)), k)
+            springs.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P[segments].reshape(-1, 3).astype(np.float32)), k)
         if cloth is not None:
             cloth.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P.astype(np.float32)), k)
-    stage.GetRootLayer().Save()
-    del stage
-    tmp.replace(path)
-    return path
 
 
 def export(traj: Trajectory, path, fmt: str) -> Path:

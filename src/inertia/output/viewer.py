@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .drawing import Look, marker_sizes, quads_to_triangles
-from .trajectory import Trajectory
+from ._atomic import atomic_path
+from .drawing import Scenery, marker_sizes, quads_to_triangles, z_up
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..trajectory import Trajectory
 
 #: about this many particle coordinates (frames x particles x dim) go into one file (~ tens of MB of HTML)
 BUDGET = 3_000_000
@@ -58,11 +62,11 @@ def _decimate(traj: Trajectory, budget: int):
 def figure(traj: Trajectory, budget: int = BUDGET):
     """The plotly Figure with one animation frame per (kept) trajectory frame."""
     import plotly.graph_objects as go
-    look = Look(traj)
+    scenery = Scenery(traj)
     frames, particles, notes = _decimate(traj, budget)
     full = len(particles) == traj.x.shape[1]
-    quads = look.quads if full else np.zeros((0, 4), int)
-    segments = look.segments if full else np.zeros((0, 2), int)
+    quads = scenery.quads if full else np.zeros((0, 4), int)
+    segments = scenery.segments if full else np.zeros((0, 2), int)
     tris = quads_to_triangles(quads)
     sizes = marker_sizes(traj.mass[particles]) * (7.0 if len(particles) < 400 else 3.0)
     in_cloth = np.zeros(traj.x.shape[1], dtype=bool)
@@ -70,7 +74,7 @@ def figure(traj: Trajectory, budget: int = BUDGET):
     dots = particles[~in_cloth[particles]] if len(quads) else particles
     dot_sizes = sizes[~in_cloth[particles]] if len(quads) else sizes
     dim = traj.dim
-    moving = any(not c.motion.static for c in look.colliders)
+    moving = any(not c.motion.static for c in scenery.colliders)
 
     def lines(x):
         if not len(segments):
@@ -84,10 +88,9 @@ def figure(traj: Trajectory, budget: int = BUDGET):
         t = float(traj.t[k])
         out = []
         if dim == 3:
-            # scenes have y up: show (x, z, y) so plotly's vertical axis is the scene's y
-            P = x[:, [0, 2, 1]]
-            for verts, faces in look.collider_surfaces(t):
-                V = verts[:, [0, 2, 1]]
+            P = z_up(x)  # plotly's vertical axis is z
+            for verts, faces in scenery.collider_surfaces(t):
+                V = z_up(verts)
                 out.append(go.Mesh3d(x=V[:, 0], y=V[:, 1], z=V[:, 2], i=faces[:, 0], j=faces[:, 1],
                                      k=faces[:, 2], color="#9aa4ad", opacity=0.35, name="collider",
                                      hoverinfo="skip", flatshading=True))
@@ -97,13 +100,13 @@ def figure(traj: Trajectory, budget: int = BUDGET):
                                      flatshading=False, lighting={"ambient": 0.5, "diffuse": 0.7}))
             seg = lines(x)
             if seg is not None:
-                S = seg[:, [0, 2, 1]]
+                S = z_up(seg)
                 out.append(go.Scatter3d(x=S[:, 0], y=S[:, 1], z=S[:, 2], mode="lines", name="springs",
                                         line={"color": "#2c3e50", "width": 2}, hoverinfo="skip"))
             out.append(go.Scatter3d(x=P[dots, 0], y=P[dots, 1], z=P[dots, 2], mode="markers", name="particles",
                                     marker={"size": dot_sizes, "color": "#1f77b4"}))
         else:
-            for line in look.collider_surfaces(t):
+            for line in scenery.collider_surfaces(t):
                 closed = len(line) > 2
                 out.append(go.Scatter(x=line[:, 0], y=line[:, 1], mode="lines", name="collider",
                                       fill="toself" if closed else None, fillcolor="rgba(154,164,173,0.35)",
@@ -117,16 +120,18 @@ def figure(traj: Trajectory, budget: int = BUDGET):
         return out
 
     first = traces(frames[0])
-    n_static = 0 if moving else len(look.collider_surfaces(0.0))
+    n_static = 0 if moving else len(scenery.collider_surfaces(0.0))
     animated = list(range(n_static, len(first)))
     anim_frames = [go.Frame(data=traces(k)[n_static:], traces=animated, name=str(i))
                    for i, k in enumerate(frames)]
     fig = go.Figure(data=first, frames=anim_frames)
-    lo, hi = look.bounds()
+    lo, hi = scenery.bounds()
     steps = [{"args": [[str(i)], {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
                                   "transition": {"duration": 0}}],
               "label": f"{traj.t[k]:.2f}", "method": "animate"} for i, k in enumerate(frames)]
-    dt_ms = 1000.0 * (float(np.median(np.diff(traj.t[frames]))) if len(frames) > 1 else 0.04)
+    # play in real time: each shown frame lasts as many trajectory frames as it stands for
+    stride = float(np.median(np.diff(frames))) if len(frames) > 1 else 1.0
+    dt_ms = 1000.0 * stride / traj.fps
     title = f"{traj.scene.get('name', 'trajectory')} ({traj.settings.get('integrator', '')})"
     if notes:
         title += f" <span style='color:#b00'>[decimated for the browser: {', '.join(notes)}]</span>"
@@ -145,7 +150,7 @@ def figure(traj: Trajectory, budget: int = BUDGET):
                      "currentvalue": {"prefix": "t = ", "suffix": " s"}, "pad": {"t": 10}}],
     }
     if dim == 3:
-        L, H = lo[[0, 2, 1]], hi[[0, 2, 1]]
+        L, H = z_up(lo), z_up(hi)
         layout["scene"] = {"xaxis": {"range": [L[0], H[0]], "title": "x"},
                            "yaxis": {"range": [L[1], H[1]], "title": "z"},
                            "zaxis": {"range": [L[2], H[2]], "title": "y"},
@@ -189,9 +194,9 @@ def html(traj: Trajectory, budget: int = BUDGET, full_html: bool = True) -> str:
 
 
 def write_view(traj: Trajectory, path, budget: int = BUDGET) -> Path:
-    """Write the viewer to ``path`` (through path.part, replaced at the end)."""
+    """Write the viewer to ``path`` atomically."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(html(traj, budget), encoding="utf-8")
-    tmp.replace(path)
+    page = html(traj, budget)
+    with atomic_path(path) as tmp:
+        tmp.write_text(page, encoding="utf-8")
     return path

@@ -1,29 +1,39 @@
-"""What every picture of a trajectory draws, computed once: cloth grids as quads, springs as segments,
-particle sizes by mass, colliders as surfaces (3-D triangle meshes) or outlines (2-D polylines) at time t.
+"""What every picture of a trajectory draws, computed once: cloth as quads (the faces the bodies recorded),
+other springs as segments, particle sizes by mass, colliders as surfaces (3-D triangle meshes) or outlines
+(2-D polylines) at time t.
 
-Shared by the movie renderer, the browser viewer and the exporters, so they all show the same thing."""
+Shared by the movie, preview.png, the browser viewer and the exporters, so they all show the same thing."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .trajectory import Trajectory
+from ..colliders import build_collider
+from ..errors import InertiaError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..trajectory import Trajectory
+
+BACKGROUND = "#ffffff"
 
 
-def cloth_quads(traj: Trajectory) -> np.ndarray:
-    """(Q, 4) particle indices of the quads of every [[grid]] in the scene (counter-clockwise)."""
-    quads = []
-    for spec in traj.scene.get("grid", []):
-        idx = traj.groups.get(spec["name"])
-        res = spec["resolution"]
-        nu, nv = (res, res) if isinstance(res, int) else res
-        if idx is None or len(idx) != nu * nv:
-            continue
-        g = np.asarray(idx).reshape(nv, nu)  # add_grid numbers particles j * nu + i
-        quads.append(np.stack([g[:-1, :-1], g[:-1, 1:], g[1:, 1:], g[1:, :-1]], axis=-1).reshape(-1, 4))
-    return np.concatenate(quads).astype(np.int64) if quads else np.zeros((0, 4), np.int64)
+def agg_figure(size):
+    """A matplotlib Figure of ``size`` = (width, height) pixels on its own Agg canvas (no pyplot, no backend
+    switch)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    w, h = size
+    fig = Figure(figsize=(w / 100.0, h / 100.0), dpi=100, facecolor=BACKGROUND)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def z_up(points: np.ndarray) -> np.ndarray:
+    """Scene coordinates (x, y, z) with y up as (x, z, y), for plotting libraries whose vertical axis is z."""
+    return points[..., [0, 2, 1]]
 
 
 def quads_to_triangles(quads: np.ndarray) -> np.ndarray:
@@ -40,8 +50,9 @@ def marker_sizes(mass: np.ndarray, smallest: float = 1.0, largest: float = 4.0) 
 
 
 @dataclass
-class Look:
-    """The drawable content of a trajectory (topology and colliders), and its bounds."""
+class Scenery:
+    """The drawable content of a trajectory: cloth quads (Q, 4) and spring segments (S, 2) as particle
+    indices, the colliders, and the bounds of every frame (``lo``, ``hi``, largest extent ``span``)."""
 
     traj: Trajectory
     quads: np.ndarray = field(init=False)
@@ -49,10 +60,11 @@ class Look:
     colliders: list = field(init=False)
     lo: np.ndarray = field(init=False)
     hi: np.ndarray = field(init=False)
+    span: float = field(init=False)
 
     def __post_init__(self):
         t = self.traj
-        self.quads = cloth_quads(t)
+        self.quads = np.asarray(t.faces if t.faces is not None else np.zeros((0, 4)), dtype=np.int64)
         springs = t.springs if t.springs is not None else np.zeros((0, 2), np.int64)
         if len(self.quads):  # cloth drawn as a surface: leave out its springs
             in_cloth = np.zeros(t.x.shape[1], dtype=bool)
@@ -63,15 +75,12 @@ class Look:
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         self.lo, self.hi = (pts.min(0), pts.max(0)) if len(pts) else (np.zeros(t.dim), np.ones(t.dim))
         self.colliders = []
-        from .colliders import build_collider
-        from .errors import InertiaError
         for spec in t.colliders:
             try:
                 self.colliders.append(build_collider(spec, t.dim))
             except InertiaError:  # a mesh file that is not on this machine: not drawn
                 continue
-        span = float(np.max(self.hi - self.lo)) or 1.0
-        self.span = span
+        self.span = float(np.max(self.hi - self.lo)) or 1.0
 
     def bounds(self, pad: float = 0.05):
         """Axis bounds holding every frame's particles (and the bounded colliders), padded."""

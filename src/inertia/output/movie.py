@@ -1,0 +1,173 @@
+"""Animations of a trajectory: MP4 through imageio-ffmpeg's bundled encoder, GIF through Pillow, and a
+matplotlib animation for notebooks; every frame drawn by :class:`FrameDrawer`.
+
+    render(traj, "movie.mp4", fps=30, size=(960, 720))
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InertiaError
+from ._atomic import atomic_path
+from .drawing import Scenery, agg_figure, marker_sizes, z_up
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..trajectory import Trajectory
+
+#: the rectangle of a 3-D frame's axes on a figure of its own (the axes draw inside their own margin)
+FULL_3D = (-0.05, -0.05, 1.1, 1.05)
+
+
+class FrameDrawer:
+    """Draws frame k of a trajectory: 3-D with a fixed camera looking at the bounds of the whole run, or
+    2-D with equal axes. Cloth is a shaded surface, other springs lines, particles dots sized by mass,
+    colliders translucent grey."""
+
+    def __init__(self, traj: Trajectory, size=(960, 720), title: str | None = None):
+        self.traj, self.size = traj, size
+        self.scenery = Scenery(traj)
+        self.fig = None  # the figure draw() renders onto, made at its first call
+        self.lo, self.hi = self.scenery.bounds()
+        self.title = title or traj.scene.get("name", "")
+        n = traj.x.shape[1]
+        self.sizes = marker_sizes(traj.mass) * (60.0 if n < 50 else 12.0 if n < 400 else 3.0)
+
+    def axes(self, fig, *subplot):
+        """New axes on ``fig`` for a frame: add_subplot's arguments, or none for the whole figure."""
+        kw = {"projection": "3d", "computed_zorder": False} if self.traj.dim == 3 else {}
+        if subplot:
+            return fig.add_subplot(*subplot, **kw)
+        return fig.add_axes(FULL_3D, **kw) if self.traj.dim == 3 else fig.add_subplot(111)
+
+    def draw_into(self, ax, k: int) -> None:
+        """Draw frame k onto ``ax`` (made by :meth:`axes`)."""
+        traj, scenery = self.traj, self.scenery
+        x = traj.x[k]
+        if traj.dim == 3:
+            from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+            P = z_up(x)
+            for verts, faces in scenery.collider_surfaces(float(traj.t[k])):
+                ax.add_collection3d(Poly3DCollection(z_up(verts)[faces], facecolor="#9aa4ad",
+                                                     edgecolor="none", alpha=0.35, zorder=0))
+            if len(scenery.quads):
+                ax.add_collection3d(Poly3DCollection(P[scenery.quads], facecolors="#d9534f",
+                                                     edgecolors="#8b1e1b", linewidths=0.2, alpha=0.9,
+                                                     shade=True, zorder=2))
+            if len(scenery.segments):
+                ax.add_collection3d(Line3DCollection(P[scenery.segments], colors="#2c3e50", linewidths=0.6,
+                                                     zorder=3))
+            rest = np.ones(len(x), dtype=bool)
+            if len(scenery.quads):
+                rest[scenery.quads.ravel()] = False
+            if np.any(rest) or not len(scenery.quads):
+                ax.scatter(P[rest, 0], P[rest, 1], P[rest, 2], s=self.sizes[rest], c="#1f77b4", depthshade=False,
+                           zorder=4)
+            lo, hi = z_up(self.lo), z_up(self.hi)
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
+            ax.set_zlim(lo[2], hi[2])
+            ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
+            ax.view_init(elev=22, azim=-60)
+            ax.set_xlabel("x")
+            ax.set_ylabel("z")
+            ax.set_zlabel("y")
+        else:
+            from matplotlib.collections import LineCollection
+            for line in scenery.collider_surfaces(float(traj.t[k])):
+                ax.fill(line[:, 0], line[:, 1], color="#9aa4ad", alpha=0.35) if len(line) > 2 else \
+                    ax.plot(line[:, 0], line[:, 1], color="#59636b", lw=2)
+            if len(scenery.segments):
+                ax.add_collection(LineCollection(x[scenery.segments], colors="#2c3e50", linewidths=0.8))
+            ax.scatter(x[:, 0], x[:, 1], s=self.sizes, c="#1f77b4", zorder=3)
+            ax.set_xlim(self.lo[0], self.hi[0])
+            ax.set_ylim(self.lo[1], self.hi[1])
+            ax.set_aspect("equal")
+
+    def draw(self, k: int) -> np.ndarray:
+        """Frame k as an RGB image (H, W, 3) of ``size``, titled with the scene's name and the time."""
+        if self.fig is None:
+            self.fig = agg_figure(self.size)
+        fig = self.fig
+        fig.clear()
+        self.draw_into(self.axes(fig), k)
+        fig.suptitle(f"{self.title}   t = {self.traj.t[k]:.3f} s", fontsize=11, y=0.97)
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        return rgba[:, :, :3].copy()
+
+
+def _frame_indices(traj: Trajectory, fps: float | None):
+    """Frames to show for a movie at ``fps`` (default: the trajectory's own rate)."""
+    fps = float(fps or traj.fps)
+    if traj.frames < 2:
+        return np.arange(traj.frames), fps
+    times = np.arange(traj.t[0], traj.t[-1] + 1e-9, 1.0 / fps)
+    return np.searchsorted(traj.t, times - 1e-9).clip(0, traj.frames - 1), fps
+
+
+def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), progress: bool | None = None):
+    """Write an MP4 (H.264, yuv420p) or a GIF of every frame; returns the number of frames written."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise InertiaError(f"{path}: the movie must be .mp4 or .gif")
+    w, h = (int(size[0]) // 2 * 2, int(size[1]) // 2 * 2)  # H.264 wants even sizes
+    if w < 16 or h < 16:
+        raise InertiaError(f"movie size {size[0]}x{size[1]} is too small")
+    frames, fps = _frame_indices(traj, fps)
+    drawer = FrameDrawer(traj, (w, h))
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(frames), unit="frame", desc=f"render {path.name}", file=sys.stderr, leave=False)
+    try:
+        with atomic_path(path, keep_suffix=True) as tmp:
+            if suffix == ".mp4":
+                import imageio_ffmpeg
+                writer = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=fps, codec="libx264",
+                                                     pix_fmt_out="yuv420p", quality=7, macro_block_size=2,
+                                                     ffmpeg_log_level="error")
+                writer.send(None)
+                for k in frames:
+                    writer.send(np.ascontiguousarray(drawer.draw(int(k))))
+                    if bar is not None:
+                        bar.update(1)
+                writer.close()
+            else:
+                from PIL import Image
+                images = []
+                for k in frames:
+                    images.append(Image.fromarray(drawer.draw(int(k))).quantize(colors=128))
+                    if bar is not None:
+                        bar.update(1)
+                images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
+                               loop=0)
+    finally:
+        if bar is not None:
+            bar.close()
+    return len(frames)
+
+
+def animate(traj: Trajectory, size=(640, 480), interval: float | None = None):
+    """A matplotlib FuncAnimation of the run (shows itself in Jupyter with ``.to_jshtml()``)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation
+    drawer = FrameDrawer(traj, size)
+    fig, ax = plt.subplots(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+    ax.axis("off")
+    image = ax.imshow(drawer.draw(0))
+    fig.tight_layout(pad=0)
+
+    def update(k):
+        image.set_data(drawer.draw(k))
+        return (image,)
+
+    anim = FuncAnimation(fig, update, frames=traj.frames, interval=interval or 1000.0 / traj.fps, blit=True)
+    plt.close(fig)
+    return anim

@@ -1,0 +1,77 @@
+"""Plots of a trajectory over time (matplotlib on an Agg canvas).
+
+    plot(traj, "energy.png", what="energy")
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InertiaError
+from ..events import KIND_NAMES
+from ._atomic import atomic_path
+from .drawing import agg_figure
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..trajectory import Trajectory
+
+#: what :func:`plot` draws (the CLI's ``plot --what`` choices)
+PLOTS = ("energy", "paths", "contacts")
+
+
+def draw_plot(ax, traj: Trajectory, what: str = "energy", particles=None) -> None:
+    """Draw plot ``what`` (one of PLOTS) of ``traj`` onto the matplotlib axes ``ax``."""
+    if what not in PLOTS:
+        raise InertiaError(f"unknown plot {what!r}; plots: {', '.join(PLOTS)}")
+    if what == "energy":
+        if traj.kinetic is None:
+            raise InertiaError("this trajectory has no energy records")
+        ax.plot(traj.t, traj.kinetic, label="kinetic")
+        ax.plot(traj.t, traj.potential, label="potential")
+        ax.plot(traj.t, traj.energy, label="total", color="k", lw=1.5)
+        ax.set_ylabel("energy (J)")
+        ax.legend()
+    elif what == "paths":
+        n = traj.x.shape[1]
+        chosen = np.unique(np.linspace(0, n - 1, min(n, 8)).astype(int)) if particles is None else \
+            np.asarray(particles, dtype=int)
+        if chosen.size and (chosen.min() < 0 or chosen.max() >= n):
+            raise InertiaError(f"particle index out of range for {n} particles")
+        if traj.dim == 2:
+            for i in chosen:
+                ax.plot(traj.x[:, i, 0], traj.x[:, i, 1], label=f"particle {i}")
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            ax.set_aspect("equal", adjustable="datalim")
+        else:
+            for i in chosen:
+                ax.plot(traj.t, traj.x[:, i, 1], label=f"particle {i}")
+            ax.set_ylabel("height y (m)")
+        ax.legend(fontsize=8)
+    else:
+        if not traj.contacts:
+            raise InertiaError("this trajectory has no contact records (no colliders)")
+        fs, kind = traj.contacts["frame_start"], traj.contacts["kind"]
+        for code, name in enumerate(KIND_NAMES):
+            counts = [int(np.sum(kind[fs[k]:fs[k + 1]] == code)) for k in range(traj.frames)]
+            ax.plot(traj.t, counts, label=name)
+        ax.set_ylabel("events per frame")
+        ax.legend()
+    if what != "paths" or traj.dim == 3:
+        ax.set_xlabel("t (s)")
+    ax.grid(alpha=0.3)
+
+
+def plot(traj: Trajectory, path, what: str = "energy", particles=None):
+    """Write plot ``what`` to the image file ``path``: energy: kinetic, potential and total over time; paths:
+    trajectories of chosen particles (default: up to 8 spread over the system); contacts: collisions,
+    contacts and interference push-outs per frame."""
+    fig = agg_figure((900, 560))
+    ax = fig.add_subplot(111)
+    draw_plot(ax, traj, what, particles)
+    ax.set_title(f"{traj.scene.get('name', '')}: {what}")
+    fig.tight_layout()
+    with atomic_path(path, keep_suffix=True) as tmp:
+        fig.savefig(tmp)
+    return path
