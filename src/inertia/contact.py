@@ -42,6 +42,8 @@ from .system import State, System
 MAX_PASSES = 8
 #: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
 SKIN = 1e-9
+
+
 def respond(w, n, vs, eps, mu):
     """The seed's collision response on velocities w (k, dim) at normals n, surface velocities vs:
     approaching particles (v_N < 0) get v_N' = -eps v_N and v_T' = max(0, 1 - mu (1 + eps)|v_N|/|v_T|) v_T."""

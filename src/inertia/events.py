@@ -1,10 +1,11 @@
-"""Contacts as data: the events the contact stage produces and the trajectory records."""
+"""Contact events as data: what the contact stage produces, the recorders store and the plots count."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
+#: event kinds, the values of ``Events.kind``; KIND_NAMES[kind] is the kind's name
 COLLISION, CONTACT, INTERFERENCE = 0, 1, 2
 KIND_NAMES = ("collision", "contact", "interference")
 
