@@ -1,6 +1,6 @@
 """Compiled hot loops. Forces are gathered per particle in a fixed order (no atomics), so results are
 independent of the thread count. Each kernel is compiled twice from one source: serial for small systems
-(no thread start-up per call) and parallel for large ones, picked by one rule (:data:`PARALLEL_MIN_WORK`)."""
+(no thread start-up per call) and parallel for large ones, picked by one rule (:func:`inertia._parallel.variant`)."""
 from __future__ import annotations
 
 import math
@@ -8,10 +8,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: a kernel runs in parallel once one call does this many loop iterations (springs, particles or particle
-#: pairs): below it, starting the threads costs more than the loop
-PARALLEL_MIN_WORK = 8192
-
+from .._parallel import variant
 
 #: fast-math without the no-NaN / no-infinity assumptions, so a blow-up still shows as NaN
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -150,31 +147,14 @@ mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
 mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
 
 
-def _variant(work: int, serial, parallel):
-    """The parallel build of a kernel for a call of at least PARALLEL_MIN_WORK iterations, else the serial
-    one (both sum in the same order, so the choice never changes a result)."""
-    return parallel if work >= PARALLEL_MIN_WORK else serial
-
-
 def spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
-    _variant(pairs.shape[0], spring_forces_serial, spring_forces_parallel)(
+    variant(pairs.shape[0], spring_forces_serial, spring_forces_parallel)(
         x, v, pairs, constants, simple, f, offsets, incident, out)
 
 
 def mutual_gravity(x, m, idx, G, eps2, out):
     n = idx.shape[0]
-    _variant(n * n, mutual_gravity_serial, mutual_gravity_parallel)(x, m, idx, G, eps2, out)
-
-
-def _symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
-    """Symplectic Euler's update, fused: v1 = v + h M^-1 f; x1 = x + h v1."""
-    n, dim = x.shape
-    for i in prange(n):
-        w = h * inv_mass[i]
-        for k in range(dim):
-            vk = v[i, k] + w * f[i, k]
-            v_out[i, k] = vk
-            x_out[i, k] = x[i, k] + h * vk
+    variant(n * n, mutual_gravity_serial, mutual_gravity_parallel)(x, m, idx, G, eps2, out)
 
 
 def _drag_add(v, idx, coeff, wind, out):
@@ -186,18 +166,12 @@ def _drag_add(v, idx, coeff, wind, out):
             out[i, k] -= coeff[a] * (v[i, k] - wind[k])
 
 
-_se_serial = njit(cache=True)(_symplectic_euler_update)
-_se_parallel = njit(cache=True, parallel=True)(_symplectic_euler_update)
 _drag_serial = njit(cache=True)(_drag_add)
 _drag_parallel = njit(cache=True, parallel=True)(_drag_add)
 
 
-def symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
-    _variant(x.shape[0], _se_serial, _se_parallel)(x, v, f, inv_mass, h, x_out, v_out)
-
-
 def drag_add(v, idx, coeff, wind, out):
-    _variant(idx.shape[0], _drag_serial, _drag_parallel)(v, idx, coeff, wind, out)
+    variant(idx.shape[0], _drag_serial, _drag_parallel)(v, idx, coeff, wind, out)
 
 
 @njit(cache=True)

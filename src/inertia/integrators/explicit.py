@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..forces._kernels import symplectic_euler_update
+from ._kernels import symplectic_euler_update
 from ..system import State
 from .base import ACCELERATION, H_PREV, NEVER, V_HALF, Integrator, ModelProblemLimits, register
 
