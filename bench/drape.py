@@ -1,5 +1,7 @@
 """The drape cloth of reference/benchmark-scenes.md: explicit throughput, and drape-1s time to solution.
 
+Run it with the Python that has inertia installed (pip install -e . in the repository root):
+
     python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
     python bench/drape.py --n 32 64 --seconds 1                 # the best method: BEST below
     python bench/drape.py --n 32 --seconds 1 --integrator backward_euler --dt 0.0166667 [--solve KEY=VALUE]
@@ -15,51 +17,32 @@ import argparse
 import json
 import math
 import statistics
-import sys
 import time
 import tomllib
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+import inertia
+from inertia.benchmarks import drape_scene
+from inertia.colliders import Sphere
+from inertia.contact import ContactStage
+from inertia.solve import SOLVE_KEYS
+from inertia.stability import stiffness_rates
 
-import inertia  # noqa: E402
-from inertia.contact import ContactStage  # noqa: E402
-from inertia.stability import stiffness_rates  # noqa: E402
-
-
-SPHERE_CENTER, SPHERE_RADIUS = np.array([0.5, 0.3, 0.5]), 0.3
-
-#: drape-1s's best (integrator, dt, solver settings): backward Euler by local/global iterations (10 per step,
-#: L-BFGS over 5 steps) at dt = 1/240, the largest step tried at which n = 32 and n = 64 pass: 1/180, 1/150 and
-#: 1/120 fail both (max strain 0.09-0.11); 1/240 with 8 or 12 iterations and 1/300 pass (0.030-0.058)
+#: drape-1s's best (integrator, dt, solver settings): the largest step tried at which n = 32 and 64 pass
 BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
 
 
-def drape_system(n: int, pinned=(), obstacles: bool = True) -> inertia.System:
-    """n x n cloth, 1 m x 1 m at y = 1, mass 0.5 kg, K 2000/2000/200 per unit strain, along-spring damping
-    0.5 N s, air drag F = -0.1 m v, gravity; with obstacles a fixed sphere and the ground (restitution 0,
-    friction 0.3)."""
-    s = inertia.System(3)
-    inertia.add_grid(s, "cloth", origin=[0.0, 1.0, 0.0], size=[1.0, 1.0], resolution=[n, n], plane="xz",
-                     mass=0.5, stiffness={"structural": 2000.0, "shear": 2000.0, "bending": 200.0},
-                     damping=0.5, pinned=pinned)
-    s.add_force(inertia.Gravity())
-    s.add_force(inertia.Drag(0.1, mass_proportional=True))
-    if obstacles:
-        from inertia.colliders import Plane, Sphere
-        s.add_collider(Sphere(SPHERE_CENTER, SPHERE_RADIUS, restitution=0.0, friction=0.3))
-        s.add_collider(Plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], restitution=0.0, friction=0.3))
-    return s.finalize()
-
-
 def solve_setting(text: str) -> tuple:
-    """--solve KEY=VALUE: one implicit-solver setting of a scene's [run] table (linear_solver, jacobian,
-    newton_rtol, newton_max_iterations, newton_fixed_iterations), the value written as in TOML."""
+    """--solve KEY=VALUE: one implicit-solver setting of a scene's [run] table (KEY one of
+    inertia.solve.SOLVE_KEYS), the value written as in TOML."""
     key, _, value = text.partition("=")
+    key = key.strip()
+    if key not in SOLVE_KEYS:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown solver setting {key!r}; "
+                                         f"known: {', '.join(SOLVE_KEYS)}")
     try:
-        return key.strip(), tomllib.loads(f"v = {value}")["v"]
+        return key, tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError as exc:
         raise argparse.ArgumentTypeError(f"{text!r}: the value must be TOML ({exc})") from None
 
@@ -72,12 +55,14 @@ def time_to_solution(n, seconds, integrator, dt, solve=None):
     """drape-S: run S simulated seconds; one JSON line."""
     from inertia.simulation import Simulation
     from inertia.trajectory import MemoryRecorder
-    system = drape_system(n)
+    system = drape_scene(n).system
+    sphere = next(c for c in system.colliders if isinstance(c, Sphere))
     omega, _ = stiffness_rates(system)
     if dt is None:  # the mixed methods' position limit omega h < 2, with a margin
         dt = 0.9 * 2.0 / omega
     sim = Simulation(system, integrator, dt, seconds, 1.0 / seconds, solve=solve)
-    warm = Simulation(drape_system(4), integrator, 1e-3, 2e-3, 1000.0, solve=solve)  # compile the kernels first
+    # compile the kernels first, on a small cloth
+    warm = Simulation(drape_scene(4).system, integrator, 1e-3, 2e-3, 1000.0, solve=solve)
     t0 = time.perf_counter()
     warm.run(MemoryRecorder(warm.system, {}, {}), progress=False)
     compile_s = time.perf_counter() - t0
@@ -92,7 +77,7 @@ def time_to_solution(n, seconds, integrator, dt, solve=None):
     wall = time.perf_counter() - t0
     x = rec.x[-1]
     finite = bool(np.all(np.isfinite(x)))
-    depth = float(np.min(np.linalg.norm(x - SPHERE_CENTER, axis=1)) - SPHERE_RADIUS) if finite else None
+    depth = float(np.min(np.linalg.norm(x - sphere.center, axis=1)) - sphere.radius) if finite else None
     strain = max_strain(system, x) if finite else None
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
@@ -123,7 +108,8 @@ def main(argv=None):
                    help="--seconds: step (default BEST's, or 0.9 * 2 / omega_max with --integrator)")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
-                   help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable)")
+                   help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable); "
+                        f"KEY one of {', '.join(SOLVE_KEYS)}")
     args = p.parse_args(argv)
     if args.seconds is not None:
         integrator, dt, solve = args.integrator, args.dt, dict(args.solve)
@@ -134,7 +120,7 @@ def main(argv=None):
         return
     args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:
-        system = drape_system(n, obstacles=not args.no_obstacles)
+        system = drape_scene(n, obstacles=not args.no_obstacles).system
         stage = ContactStage(system)
         springs = sum(f.count for f in system.forces if isinstance(f, inertia.Springs))
         omega, _ = stiffness_rates(system)

@@ -1,5 +1,8 @@
 """The hang-1s cloth's Newton Jacobian through PARDISO: numeric factorisation and solve times.
 
+Run it with the Python that has inertia and pypardiso installed (pip install -e '.[pardiso]' in the repository
+root):
+
     python bench/factor.py --n 32 64 [--repeat 15]
 
 The Jacobian of backward Euler at h = 1/60 (exact, nonsymmetric) on the hang cloth bent out of plane, with
@@ -16,20 +19,16 @@ import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-
-from drape import drape_system  # noqa: E402
-from inertia.integrators.base import SolverStats  # noqa: E402
-from inertia.solve import ImplicitSolver, PardisoFactor, _has_pardiso, _serial_openblas  # noqa: E402
+from inertia.benchmarks import hang_scene
+from inertia.integrators.base import SolverStats
+from inertia.solve import ImplicitSolver, PardisoFactor, _has_pardiso, _serial_openblas
 
 
 def measure(n, repeat):
-    system = drape_system(n, pinned=[[0, 0], [n - 1, 0]], obstacles=False).finalize()
+    system = hang_scene(n).system
     solver = ImplicitSolver(system, SolverStats())
     x = system.x0.copy()
     x[:, 1] -= 0.3 * np.sin(3.0 * x[:, 0]) * x[:, 2]
@@ -54,7 +53,7 @@ def measure(n, repeat):
         times = {k: [] for k in definite}
         for f in definite.values():
             f.factor(J_def.copy())
-        for r in range(repeat):  # interleaved, alternating the order: runs apart differed by 30 %
+        for r in range(repeat):  # interleaved, alternating the order: drift between runs falls on both
             for k in (("cholesky", "ldlt") if r % 2 else ("ldlt", "cholesky")):
                 times[k].append(factor_ms(definite[k], J_def))
         assert definite["cholesky"].mtype == 2  # positive definite: no fallback to LDL^T

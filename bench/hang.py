@@ -1,6 +1,8 @@
 """hang-1s of reference/benchmark-scenes.md: the drape cloth pinned at grid (0, 0) and (n-1, 0), no obstacles,
 1 simulated second from rest. Pass: no NaN and max spring strain at the end <= 0.07.
 
+Run it with the Python that has inertia installed (pip install -e . in the repository root):
+
     python bench/hang.py --n 64 --integrator backward_euler [--dt 0.0166667] [--solve linear_solver=\"cholesky\"]
     python bench/hang.py --n 64 128 --integrator backward_euler --dt 0.0333333333333333 \\
                          --solve newton_fixed_iterations=1          # one Newton iteration per step
@@ -16,26 +18,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+import inertia
+from drape import solve_setting  # bench/drape.py: the script's folder is on sys.path
+from inertia.benchmarks import hang_scene
+from inertia.stability import eigen_rates, step_limits
+from inertia.trajectory import MemoryRecorder
 
-import inertia  # noqa: E402
-from drape import drape_system, solve_setting  # noqa: E402
-from inertia.stability import eigen_rates, step_limits  # noqa: E402
-from inertia.trajectory import MemoryRecorder  # noqa: E402
-
-#: (integrator, step, solver settings): the largest step of a halving sweep from 1/60 at which each method
-#: passed at n = 16 (Newton converged); None: 0.9 of the method's stability limit on the scene (the mixed
-#: methods are explicit in position). Backward Euler with one Newton iteration per step (the linearly
-#: implicit method): the largest of 1/15, 1/30 passing at n = 32, 64 and 128 (1/15 fails n = 128 with max
-#: strain 0.91). Backward Euler by 10 local/global iterations per step at 1/30 passes n = 32, 64 and 128 too
-#: (0.12, 0.47, 2.2 s in one run), its cloth swinging less far (12 x 12: lowest point 0.18 against < 0.1)
+#: (integrator, step, solver settings): each method's largest step tried that passes; None: 0.9 of the
+#: method's stability limit on the scene (the mixed methods are explicit in position)
 BEST = [("backward_euler", 1 / 60, {}), ("backward_euler", 1 / 30, {"newton_fixed_iterations": 1}),
         ("backward_euler", 1 / 30, {"nonlinear_solver": "local_global"}),
         ("implicit_compromise", 1 / 240, {}), ("trapezoidal", 1 / 240, {}),
@@ -43,8 +37,7 @@ BEST = [("backward_euler", 1 / 60, {}), ("backward_euler", 1 / 30, {"newton_fixe
 
 
 def hang(n, integrator, dt, solve=None):
-    n_pin = [[0, 0], [n - 1, 0]]
-    system = drape_system(n, pinned=n_pin, obstacles=False)
+    system = hang_scene(n).system
     springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
     omega, rate = eigen_rates(system)
     integ = inertia.make_integrator(integrator)
