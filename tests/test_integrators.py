@@ -6,7 +6,9 @@ import pytest
 
 import inertia
 from inertia import analysis
-from inertia.integrators import ALWAYS, INTEGRATORS, NEVER
+from inertia.integrators import INTEGRATORS, NEVER
+
+from helpers import _close
 
 EXPLICIT = [n for n, c in INTEGRATORS.items() if c.family == "explicit"]
 
@@ -22,12 +24,6 @@ TABLE = {
 
 def test_every_explicit_method_is_in_the_table():
     assert set(EXPLICIT) == set(TABLE)
-
-
-def _close(measured, expected, rel=0.01):
-    if expected in (ALWAYS, NEVER):
-        return measured == expected
-    return abs(measured - expected) <= rel * expected
 
 
 @pytest.mark.parametrize("name", EXPLICIT)

@@ -10,7 +10,7 @@ from inertia.solve import ImplicitSolver, SolveSettings
 from inertia.forces.base import blocks_to_csr
 from inertia.integrators.base import SolverStats
 
-from test_implicit import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
+from helpers import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
 
 
 def _local_global(spec, iterations=10, history=5):
