@@ -9,7 +9,7 @@ import inertia
 from inertia.solve import ImplicitProblem, ImplicitSolver, SolveSettings
 from inertia.forces.base import blocks_to_csr
 
-from test_implicit import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
+from helpers import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
 
 
 def _local_global(spec, iterations=10, history=5, rtol=1e-8):
