@@ -72,3 +72,12 @@ def test_dt_auto_runs_at_a_stable_step():
     assert traj.frames == 6
     with pytest.raises(inertia.SceneError, match="unstable on this scene's springs"):
         inertia.run({**scene, "run": {**scene["run"], "integrator": "forward_euler"}})
+
+
+def test_the_lanczos_estimates_repeat_bit_for_bit():
+    """eigsh starts from a fixed vector: the estimates behind dt = "auto" and advise repeat exactly."""
+    from inertia.benchmarks import hang_scene
+    from inertia.stability import eigen_rates
+    s = hang_scene(10).system
+    first = eigen_rates(s)
+    assert all(eigen_rates(s) == first for _ in range(3))

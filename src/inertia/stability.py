@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 
-from .forces.drag import Drag
 from .errors import SceneError
 from .system import System
 
@@ -19,11 +18,10 @@ def stiffness_rates(system: System) -> tuple[float, float]:
     k = np.zeros(system.n)
     c = np.zeros(system.n)
     for f in system.forces:
-        if hasattr(f, "stiffness_per_particle"):
-            k += f.stiffness_per_particle(system.n)
-            c += f.damping_per_particle(system.n)
-        elif isinstance(f, Drag):
-            np.add.at(c, f.idx, f.coeff)
+        rates = f.per_particle_rates(system.n)
+        if rates is not None:
+            k += rates[0]
+            c += rates[1]
     free = system.free
     if not np.any(free):
         return 0.0, 0.0
@@ -64,7 +62,9 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
             if A.shape[0] <= 64:
                 lam = float(np.max(np.linalg.eigvalsh(A.toarray())))
             else:
-                lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-6, maxiter=20000,
+                # a fixed start vector: the estimate (and dt = "auto") repeats from run to run
+                v0 = np.random.default_rng(0).standard_normal(A.shape[0])
+                lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-6, maxiter=20000, v0=v0,
                                        return_eigenvectors=False)[0])
         except spla.ArpackNoConvergence:
             return stiffness_rates(system)

@@ -68,6 +68,12 @@ class Force:
         NotImplementedError."""
         raise NotImplementedError(f"{type(self).__name__} gives no constant Hessian bound")
 
+    def per_particle_rates(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """For the cheap stability estimate (inertia.stability.stiffness_rates): the sums over each of the
+        n particles of this force's linear stiffness (N/m) and damping coefficient (N s/m), or None when it
+        has none to offer (the estimate then leaves it out)."""
+        return None
+
     def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
         """Add cx dF/dx + cv dF/dv into BSR block data at the positions ``pos`` of the blocks of
         :meth:`jacobian_blocks` (-1: left out). Forces may override it with a compiled loop; this one is

@@ -55,5 +55,10 @@ class Drag(Force):
     def hessian_bound(self):
         return self.idx, self.idx, None, self.coeff
 
+    def per_particle_rates(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        c = np.zeros(n)
+        np.add.at(c, self.idx, self.coeff)
+        return np.zeros(n), c
+
     def describe(self):
         return {"type": self.type_name, "D": self.D, "mass_proportional": self.mass_proportional}

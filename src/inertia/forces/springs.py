@@ -141,13 +141,11 @@ class _SpringLaw(Force):
         c = self.D if self.simple else np.where(self.L > 0, self.D / Ls, self.D)
         return k, c
 
-    def stiffness_per_particle(self, n: int) -> np.ndarray:
-        """Sum over each particle's springs of the linear stiffness k = K/L (K for L = 0), in N/m."""
-        return self._per_particle(self.linear_coefficients()[0], n)
-
-    def damping_per_particle(self, n: int) -> np.ndarray:
-        """Sum over each particle's springs of the linear damping coefficient (linear_coefficients), N s/m."""
-        return self._per_particle(self.linear_coefficients()[1], n)
+    def per_particle_rates(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sums over each particle's springs of the linear stiffness k = K/L (K for L = 0) and of the linear
+        damping coefficient (linear_coefficients)."""
+        k, c = self.linear_coefficients()
+        return self._per_particle(k, n), self._per_particle(c, n)
 
     def _per_particle(self, values, n):
         out = np.zeros(n)
