@@ -1,4 +1,4 @@
-"""The drape cloth of reference/benchmark-scenes.md: explicit throughput, and drape-1s time to solution.
+"""The drape cloth of docs/reference/benchmark-scenes.md: explicit throughput, and drape-1s time to solution.
 
 Run it with the Python that has inertia installed (pip install -e . in the repository root):
 

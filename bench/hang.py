@@ -1,4 +1,4 @@
-"""hang-1s of reference/benchmark-scenes.md: the drape cloth pinned at grid (0, 0) and (n-1, 0), no obstacles,
+"""hang-1s of docs/reference/benchmark-scenes.md: the drape cloth pinned at grid (0, 0) and (n-1, 0), no obstacles,
 1 simulated second from rest. Pass: no NaN and max spring strain at the end <= 0.07.
 
 Run it with the Python that has inertia installed (pip install -e . in the repository root):

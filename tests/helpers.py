@@ -29,7 +29,7 @@ def _cloth(n=6, damping=0.5, drag=True):
 
 
 def _hang_cloth(n):
-    """The hang-1s cloth of reference/benchmark-scenes.md, n x n, pinned at grid (0, 0) and (n-1, 0): the
+    """The hang-1s cloth of docs/reference/benchmark-scenes.md, n x n, pinned at grid (0, 0) and (n-1, 0): the
     System of inertia.benchmarks.hang_scene, which bench/hang.py runs."""
     return hang_scene(n).system
 

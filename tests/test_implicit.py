@@ -1,4 +1,4 @@
-"""Implicit and mixed integrators against reference/integrators.md, and the shared Newton/linear solver."""
+"""Implicit and mixed integrators against docs/reference/integrators.md, and the shared Newton/linear solver."""
 import math
 
 import numpy as np
@@ -263,7 +263,8 @@ def test_pardiso_analyses_the_pattern_once():
     solver = integ.solver
     assert solver.linear.name == "pardiso"  # auto picks it when installed
     assert integ.stats.factorizations >= 5 and solver.linear.pardiso.analyses == 1
-    lu = inertia.make_integrator("backward_euler").with_solve(SolveSettings(linear_solver="lu", newton_rtol=1e-10)).bind(s)
+    lu = inertia.make_integrator("backward_euler").with_solve(
+        SolveSettings(linear_solver="lu", newton_rtol=1e-10)).bind(s)
     ref = lu.start(s.initial_state())
     for _ in range(5):
         ref = lu.step(ref, 0.02)

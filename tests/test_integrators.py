@@ -1,4 +1,4 @@
-"""Explicit integrators against reference/integrators.md, measured by running their own step code."""
+"""Explicit integrators against docs/reference/integrators.md, measured by running their own step code."""
 import math
 
 import numpy as np
@@ -12,7 +12,7 @@ from helpers import _close
 
 EXPLICIT = [n for n, c in INTEGRATORS.items() if c().family == "explicit"]
 
-# the table of reference/integrators.md: name -> (order, exact on a = g, omega h limit, D h stable, D h monotone)
+# the table of docs/reference/integrators.md: name -> (order, exact on a = g, omega h limit, D h stable, D h monotone)
 TABLE = {
     "forward_euler": (1, False, NEVER, 2.0, 1.0),
     "symplectic_euler": (1, False, 2.0, 2.0, 1.0),

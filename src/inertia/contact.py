@@ -251,10 +251,10 @@ class ContactStage:
         w = u.copy()
         acc = a.copy()
         # contact particles follow the contact-corrected path (through their new end, same construction)
-        c = contact >= 0
-        if np.any(c):
-            acc[c] = (ve[c] - delta[c] - u[c]) / h  # keeps the path through the contact-corrected end
-            w[c] = (xe[c] - p0[c]) / h - 0.5 * h * acc[c]
+        held = contact >= 0
+        if np.any(held):
+            acc[held] = (ve[held] - delta[held] - u[held]) / h  # keeps the path through the contact-corrected end
+            w[held] = (xe[held] - p0[held]) / h - 0.5 * h * acc[held]
         r = np.full(k, h)
         active = np.arange(k)
         for _ in range(MAX_PASSES):
@@ -267,11 +267,11 @@ class ContactStage:
                 col = self.colliders[ci]
                 sel = np.nonzero(contact[active] != ci)[0]
                 q = active[sel]
-                tau, sp = col.first_hit(p[q], w[q], acc[q], t + s[q], r[q])
+                tau, splits = col.first_hit(p[q], w[q], acc[q], t + s[q], r[q])
                 better = tau < best[sel]
                 best[sel[better]] = tau[better]
                 who[sel[better]] = ci
-                split[sel[better]] = sp[better]
+                split[sel[better]] = splits[better]
             hit = np.isfinite(best)
             if not np.any(hit):
                 break

@@ -1,6 +1,6 @@
 """Cheap estimates of a scene's stiffest time scales (the seed's O(1/sqrt(K)) and O(1/D)).
 
-These are the per-particle bounds of reference/integrators.md: omega_max ~ sqrt(max_i sum_s k_s / m_i) over
+These are the per-particle bounds of docs/reference/integrators.md: omega_max ~ sqrt(max_i sum_s k_s / m_i) over
 each particle's springs, and the damping rate ~ max_i sum_s c_s / m_i (c = D/L for along-spring damping).
 """
 from __future__ import annotations

@@ -56,7 +56,7 @@ H_PREV = "h_prev"  # the previous step's length, t_n - t_{n-1}
 
 @dataclass(frozen=True)
 class ModelProblemLimits:
-    """How a method behaves on the three model problems of reference/integrators.md: a = g, a = -K x
+    """How a method behaves on the three model problems of docs/reference/integrators.md: a = g, a = -K x
     (omega = sqrt(K)) and a = -D v. Limits are in omega h and D h; ALWAYS = inf, NEVER = 0."""
 
     exact_constant_acceleration: bool

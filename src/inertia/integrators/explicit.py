@@ -71,8 +71,8 @@ class StaggeredSymplecticEuler(Integrator):
         return State(state.t, state.x, state.v, {V_HALF: state.v.copy(), ACCELERATION: a, H_PREV: 0.0})
 
     def step(self, stepper, state, h):
-        c = state.carried
-        v_half = c[V_HALF] + 0.5 * (c[H_PREV] + h) * c[ACCELERATION]
+        carried = state.carried
+        v_half = carried[V_HALF] + 0.5 * (carried[H_PREV] + h) * carried[ACCELERATION]
         x1 = state.x + h * v_half
         t1 = state.t + h
         a1 = stepper.acceleration(x1, v_half, t1)

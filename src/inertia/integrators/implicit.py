@@ -212,25 +212,25 @@ class StaggeredImplicitExplicit(Integrator):
                                                  ACCELERATION: np.zeros_like(state.v)})
 
     def step(self, stepper, state, h):
-        c = state.carried
-        k = 0.5 * (c[H_PREV] + h)
-        problem = ImplicitProblem(u_base=c[V_HALF], c=k, x_base=state.x, alpha=0.0, t=state.t)
-        vh = stepper.solve(problem, guess=c[V_HALF] + k * c[ACCELERATION])
+        carried = state.carried
+        k = 0.5 * (carried[H_PREV] + h)
+        problem = ImplicitProblem(u_base=carried[V_HALF], c=k, x_base=state.x, alpha=0.0, t=state.t)
+        vh = stepper.solve(problem, guess=carried[V_HALF] + k * carried[ACCELERATION])
         # v is left at the half step until synchronize() is asked for the whole-step estimate
         return State(state.t + h, state.x + h * vh, vh, {V_HALF: vh, H_PREV: h, H_LAST: h,
-                                                         ACCELERATION: (vh - c[V_HALF]) / k})
+                                                         ACCELERATION: (vh - carried[V_HALF]) / k})
 
     def path(self, s0, s1, h):
         """v_half of a step's start and end are the velocities at t_n - h_prev/2 and t_{n+1} - h/2."""
         return StepPath(s0.x, s0.carried[V_HALF], s1.x, s1.carried[V_HALF], 0.5 * s0.carried[H_PREV], 0.5 * h)
 
     def synchronize(self, stepper, state):
-        c = state.carried
-        if c[H_LAST] == 0.0:
+        carried = state.carried
+        if carried[H_LAST] == 0.0:
             return state
-        problem = ImplicitProblem(u_base=c[V_HALF], c=0.5 * c[H_LAST], x_base=state.x, alpha=0.0, t=state.t)
-        v1 = stepper.solve(problem, guess=c[V_HALF], output=True)
-        return State(state.t, state.x, v1, dict(c))
+        problem = ImplicitProblem(u_base=carried[V_HALF], c=0.5 * carried[H_LAST], x_base=state.x, alpha=0.0, t=state.t)
+        v1 = stepper.solve(problem, guess=carried[V_HALF], output=True)
+        return State(state.t, state.x, v1, dict(carried))
 
 
 @register
