@@ -276,3 +276,42 @@ def test_bad_force_parameters_are_rejected():
         inertia.Springs([[0, 1]], K=1.0, damping_model="viscous")
     with pytest.raises(inertia.SceneError, match="itself"):
         inertia.Springs([[1, 1]], K=1.0)
+
+
+class _QuadraticDrag(inertia.Force):
+    """F = -c |v| v, nonlinear in v; declares nothing about linearity (a user force as written from the docs)."""
+
+    def __init__(self, c):
+        self.c = c
+
+    def add_forces(self, x, v, t, out):
+        out -= self.c * np.linalg.norm(v, axis=1)[:, None] * v
+
+    def jacobian_blocks(self, x, v, t, mode="exact"):
+        n = len(v)
+        speed = np.linalg.norm(v, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(speed[:, None] > 0, v / speed[:, None], 0.0)
+        blocks = -self.c * (speed[:, None, None] * np.eye(v.shape[1]) + speed[:, None, None] * u[:, :, None]
+                            * u[:, None, :])
+        return np.arange(n), np.arange(n), None, blocks
+
+
+def test_a_user_force_is_nonlinear_in_v_unless_it_says_so():
+    """The mixed methods' single linear solve is exact only for forces linear in v: a user's quadratic drag that
+    declares nothing is solved by Newton, so every step satisfies its implicit equation."""
+    assert not _QuadraticDrag(1.0).linear_in_v
+    s = inertia.System(3)
+    s.add_particles([[0.0, 0.0, 0.0]], [[1.0, 0.5, 0.0]], mass=1.0)
+    s.add_force(_QuadraticDrag(5.0))
+    s.finalize()
+    assert not s.linear_in_v
+    stepper = inertia.make_integrator("staggered_implicit_explicit").bind(s)
+    state = stepper.start(s.initial_state())
+    for _ in range(20):
+        new = stepper.step(state, 0.05)
+        k = 0.5 * (state.carried["h_prev"] + 0.05)
+        vh, before = new.carried["v_half"], state.carried["v_half"]
+        np.testing.assert_allclose(vh - before, -k * 5.0 * np.linalg.norm(vh) * vh, atol=1e-9)
+        state = new
+    assert stepper.stats.newton_iterations > 20

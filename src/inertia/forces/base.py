@@ -17,15 +17,17 @@ if TYPE_CHECKING:  # pragma: no cover
 class Force:
     """One physical law acting on particles.
 
-    Subclasses implement :meth:`add_forces` and, where they can, :meth:`energy` and :meth:`jacobians`.
-    ``linear_in_v`` declares F = F0(x, t) + C(x, t) v, which lets the mixed implicit/explicit methods do a
-    single linear solve instead of Newton. A user force is a subclass: no change to the core is needed.
+    Subclasses implement :meth:`add_forces` and, where they can, :meth:`energy` and :meth:`jacobian_blocks`
+    (which the implicit and mixed methods need). ``linear_in_v = True`` declares F = F0(x, t) + C(x, t) v,
+    which lets the mixed implicit/explicit methods do a single linear solve instead of Newton; it is False
+    unless a force says so, since a wrong True silently gives another method. A user force is a subclass:
+    no change to the core is needed.
     """
 
     #: type name used in scene files (``[[forces]] type = ...``)
     type_name: str = "force"
-    #: F = F0(x, t) + C(x, t) v?
-    linear_in_v: bool = True
+    #: F = F0(x, t) + C(x, t) v (declared by each force; the safe default is Newton)
+    linear_in_v: bool = False
 
     @classmethod
     def from_scene(cls, spec: dict, system: "System", base_dir: Path | None = None) -> "Force":

@@ -16,6 +16,7 @@ class Drag(Force):
     by the particle's mass, so D is a rate in 1/s (F = -D m v, as in the benchmark scenes)."""
 
     type_name = "drag"
+    linear_in_v = True
 
     def __init__(self, D, wind=None, cross_section=1.0, group=None, mass_proportional=False):
         self.D = number(D, "D")

@@ -21,6 +21,7 @@ class Gravity(Force):
     """F = m g on every particle of ``group`` (all by default); g = (0, -9.81, 0) in 3-D, (0, -9.81) in 2-D."""
 
     type_name = "gravity"
+    linear_in_v = True
 
     def __init__(self, g=None, group=None):
         self._g = g
@@ -59,6 +60,7 @@ class PointGravity(Force):
     |x - x0|^2 -> |x - x0|^2 + eps^2). ``GM`` is G M0."""
 
     type_name = "point_gravity"
+    linear_in_v = True
 
     def __init__(self, center, GM, softening=0.0, group=None):
         self._center = center
@@ -103,6 +105,7 @@ class MutualGravity(Force):
     F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5 (direct summation)."""
 
     type_name = "mutual_gravity"
+    linear_in_v = True
 
     def __init__(self, G=1.0, softening=0.0, group=None):
         self.G = number(G, "G", positive=True)

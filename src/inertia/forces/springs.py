@@ -96,6 +96,8 @@ def _ref_indices(system, ref) -> list[int]:
 class _SpringLaw(Force):
     """Shared parameters of pair springs and anchors."""
 
+    linear_in_v = True  # the damping laws are linear in the velocities
+
     def _set_law(self, count, K, rest_length, damping, damping_model):
         if damping_model not in DAMPING_MODELS:
             raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",
