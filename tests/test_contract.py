@@ -80,7 +80,6 @@ def test_implicit_solves_count_their_residual_evaluations():
     assert s.newton_iterations >= 1 and s.force_evaluations >= 3 + s.newton_iterations
 
 
-@register
 class _KickDriftKick(Integrator):
     """A user's leapfrog, written against the contract alone: it carries its half-step velocity and the
     acceleration, declares both, and knows nothing of colliders."""
@@ -110,8 +109,16 @@ class _KickDriftKick(Integrator):
                      {**state.carried, ACCELERATION: stepper.acceleration(state.x, state.carried[V_HALF], state.t)})
 
 
+@pytest.fixture
+def kick_drift_kick():
+    """The user's method registered by name for one test (the registry is global)."""
+    register(_KickDriftKick)
+    yield _KickDriftKick.name
+    INTEGRATORS.pop(_KickDriftKick.name)
+
+
 @pytest.mark.parametrize("dt", [0.1, 0.0137, 1e-3])
-def test_a_user_integrator_bounces_to_eps_to_the_2k_with_colliders(dt):
+def test_a_user_integrator_bounces_to_eps_to_the_2k_with_colliders(dt, kick_drift_kick):
     """The contact stage reaches the user's method only through the contract: its bounce heights are the
     closed form eps^(2k) h0 and its times of impact those of the exact bounce sequence."""
     eps = 0.5
@@ -119,7 +126,7 @@ def test_a_user_integrator_bounces_to_eps_to_the_2k_with_colliders(dt):
     s.add_particles([[0.0, 1.0, 0.0]], mass=2.0)
     s.add_force(inertia.Gravity())
     s.add_collider(Plane([0, 0, 0], [0, 1, 0], restitution=eps))
-    sim = Simulation(s, "test_kick_drift_kick", dt, 3.0, 30)
+    sim = Simulation(s, kick_drift_kick, dt, 3.0, 30)
     rec = MemoryRecorder(sim.system, {}, {})
     sim.run(rec, progress=False)
     c = rec.trajectory().contacts
@@ -172,3 +179,19 @@ def test_a_newton_warm_start_is_left_as_it_is_after_an_impact(name):
     """What only starts Newton (the last mean acceleration) is not a function of the state: kept."""
     _, s1, s2 = _impact(name)
     np.testing.assert_array_equal(s2.carried[ACCELERATION], s1.carried[ACCELERATION])
+
+
+def test_a_run_ends_at_its_duration_not_at_the_last_frame_time():
+    """duration 6.3259 s at 30 fps: frames at k/30 up to 6.3 s, then one at 6.3259 s, where the run ends."""
+    s = inertia.System(2)
+    s.add_particles([[1.0, 0.0]], [[0.0, 1.0]], mass=1.0)
+    s.add_force(inertia.PointGravity([0.0, 0.0], GM=1.0))
+    sim = Simulation(s, "rk4", 1e-3, 6.3259, 30)
+    rec = MemoryRecorder(sim.system, {}, {})
+    end = sim.run(rec, progress=False).state
+    t = np.array(rec.t)
+    assert end.t == t[-1] == 6.3259
+    np.testing.assert_array_equal(t[:-1], np.arange(190) / 30)
+    # the circular orbit of period 2 pi: the last frame is where the exact orbit is at t = 6.3259
+    np.testing.assert_allclose(end.x[0], [math.cos(6.3259), math.sin(6.3259)], atol=1e-9)
+    assert inertia.simulation.frame_count(6.3259, 30) == 191 and inertia.simulation.frame_count(6.3, 30) == 190

@@ -33,9 +33,19 @@ MAX_HALVINGS = 4
 GROW_AFTER = 4
 
 
+def frame_times(duration: float, fps: float) -> list[float]:
+    """The recorded times: k / fps for k = 0 .. floor(duration fps), and ``duration`` itself when it is not
+    one of them (the run ends where it was asked to)."""
+    whole = int(math.floor(duration * fps + 1e-9))
+    times = [k / fps for k in range(whole + 1)]
+    if duration - times[-1] > 1e-9 * max(1.0, duration):
+        times.append(duration)
+    return times
+
+
 def frame_count(duration: float, fps: float) -> int:
-    """Frames at t = k / fps for k = 0 .. floor(duration fps), the first at t = 0."""
-    return int(math.floor(duration * fps + 1e-9)) + 1
+    """How many frames a run of ``duration`` at ``fps`` records (:func:`frame_times`)."""
+    return len(frame_times(duration, fps))
 
 
 @dataclass
@@ -128,7 +138,8 @@ class StabilityWarning(UserWarning):
 
 class Simulation:
     """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
-    ``fps``. A step is shortened where needed to land exactly on a frame time.
+    t = k / fps and at t = duration (:func:`frame_times`). A step is shortened where needed to land exactly on
+    a frame time.
 
     A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
     step, down to dt/16 (``halved_steps``); the step then doubles back towards dt after every GROW_AFTER
@@ -176,7 +187,8 @@ class Simulation:
         system, stepper, stage = self.system, self.stepper, self.contact_stage
         if progress is None:
             progress = sys.stderr.isatty()
-        frames = frame_count(self.duration, self.fps)
+        times = frame_times(self.duration, self.fps)
+        frames = len(times)
         state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
         ke, pe = system.energy(state)
         monitor = DivergenceMonitor(system, state, ke + pe)
@@ -190,8 +202,7 @@ class Simulation:
             from tqdm import tqdm
             bar = tqdm(total=frames - 1, unit="frame", desc=self.integrator.name, file=sys.stderr, leave=False)
         try:
-            for k in range(1, frames):
-                target = k / self.fps
+            for target in times[1:]:
                 impacts: list[Events] = []  # collision and interference events since the last frame
                 touching = None  # the contact events of the frame's last step
                 message = None
