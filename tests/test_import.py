@@ -1,0 +1,24 @@
+"""Importing inertia, and running a scene with its outputs, change nothing outside inertia: no environment
+variable, no matplotlib backend."""
+import subprocess
+import sys
+import textwrap
+
+
+def test_import_and_a_run_with_outputs_leave_the_environment_and_the_backend_alone(tmp_path):
+    code = textwrap.dedent(f"""
+        import os, matplotlib
+        matplotlib.use("pdf")
+        before = dict(os.environ)
+        import inertia
+        assert dict(os.environ) == before, set(os.environ.items()) ^ set(before.items())
+        inertia.run("rope", out={str(tmp_path)!r}, duration=0.1)
+        assert matplotlib.get_backend() == "pdf", matplotlib.get_backend()
+        changed = set(os.environ) - set(before)
+        # PARDISO's MKL settings are made when PARDISO is first used, and only then
+        assert changed <= {{"MKL_CBWR", "PYPARDISO_MKL_RT"}}, changed
+        print("ok")
+    """)
+    env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
