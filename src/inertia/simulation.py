@@ -203,23 +203,8 @@ class Simulation:
             bar = tqdm(total=frames - 1, unit="frame", desc=self.integrator.name, file=sys.stderr, leave=False)
         try:
             for target in times[1:]:
-                impacts: list[Events] = []  # collision and interference events since the last frame
-                touching = None  # the contact events of the frame's last step
-                message = None
-                while state.t < target and message is None:
-                    before = state
-                    h, last = control.next_step(target - state.t)
-                    state, h, last, message = self._try_step(before, h, last, control)
-                    if message is not None:
-                        break
-                    if stage:
-                        state, events = stage.apply(stepper, before, state, h)
-                        impacts.append(events.without(CONTACT))
-                        touching = events.only(CONTACT)
-                    if last:
-                        state = replace(state, t=target)
-                    steps += 1
-                    message = monitor.after_step(state)
+                state, taken, events, message = self._advance(state, target, control)
+                steps += taken
                 if message is None:
                     state = stepper.synchronize(state)
                     if stage and self.integrator.frame_velocity_estimated:
@@ -234,7 +219,7 @@ class Simulation:
                         step=steps, t=state.t, integrator=self.integrator.name,
                         result=self._result(state, steps, control))
                 if stage:
-                    recorder.append_events(Events.concat(impacts + ([touching] if touching else []), system.dim))
+                    recorder.append_events(events)
                 recorder.append(state, ke, pe)
                 if bar is not None:
                     bar.update(1)
@@ -242,6 +227,32 @@ class Simulation:
             if bar is not None:
                 bar.close()
         return self._result(state, steps, control)
+
+    def _advance(self, state: State, target: float, control: StepControl):
+        """Steps from ``state`` to the frame time ``target``, each followed by the contact stage: (the state
+        there, the steps taken, the frame's events (the collisions and interference since the last frame and
+        the contacts of its last step), None), or with the reason instead of None where it failed."""
+        stage = self.contact_stage
+        impacts: list[Events] = []
+        touching = None
+        steps = 0
+        message = None
+        while state.t < target and message is None:
+            before = state
+            h, last = control.next_step(target - state.t)
+            state, h, last, message = self._try_step(before, h, last, control)
+            if message is not None:
+                break
+            if stage:
+                state, events = stage.apply(self.stepper, before, state, h)
+                impacts.append(events.without(CONTACT))
+                touching = events.only(CONTACT)
+            if last:
+                state = replace(state, t=target)
+            steps += 1
+            message = DivergenceMonitor.after_step(state)
+        events = Events.concat(impacts + ([touching] if touching else []), self.system.dim) if stage else None
+        return state, steps, events, message
 
     def _try_step(self, before: State, h: float, last: bool, control: StepControl):
         """One step from ``before``, retried in halves while the implicit solve fails: (the new state, the step
