@@ -167,3 +167,17 @@ def test_user_integrator_is_measured_by_the_same_lab():
         assert analysis.stability_limit_Dh("test_heun") == pytest.approx(2.0, rel=1e-3)
     finally:
         INTEGRATORS.pop("test_heun")
+
+
+# measured order with a force that depends on v (damping): methods that evaluate it at a lagging or leading
+# velocity (v_{n-1/2}, v_{n+1/2}, v_{n+1} at the midpoint position) are first order there
+DAMPED_ORDER = {"forward_euler": 1, "symplectic_euler": 1, "staggered_symplectic_euler": 1, "midpoint": 2, "rk4": 4,
+                "backward_euler": 1, "trapezoidal": 2, "newmark": 2, "central_differencing": 2,
+                "staggered_implicit_explicit": 1, "implicit_compromise": 1}
+
+
+@pytest.mark.parametrize("name", sorted(DAMPED_ORDER))
+def test_convergence_order_with_damping(name):
+    assert set(DAMPED_ORDER) == set(INTEGRATORS)
+    order = analysis.damped_convergence_order(name)
+    assert abs(order - DAMPED_ORDER[name]) < 0.1, order

@@ -187,6 +187,29 @@ def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0, altern
     return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
 
 
+def damped_oscillator_error(spec, n: int, T: float = 2.0, omega: float = 2.0, zeta: float = 0.15) -> float:
+    """Error in x at time T after n steps on x'' = -omega^2 x - 2 zeta omega x' (x(0) = 1, v(0) = 0): a force
+    that depends on v, which methods evaluating it at a lagging velocity take at first order only."""
+    system = System(dim=2)
+    system.add_particles([(1.0, 0.0)], [(0.0, 0.0)], mass=1.0)
+    system.add_force(Anchor([0], K=omega * omega, target=[0.0, 0.0], rest_length=0.0, damping=2 * zeta * omega,
+                            damping_model="simple"))
+    stepper = _stepper(spec, system.finalize())
+    state = stepper.start(system.initial_state())
+    for _ in range(n):
+        state = stepper.step(state, T / n)
+    state = stepper.synchronize(state)
+    wd = omega * math.sqrt(1.0 - zeta * zeta)
+    exact = math.exp(-zeta * omega * T) * (math.cos(wd * T) + zeta * omega / wd * math.sin(wd * T))
+    return abs(float(state.x[0, 0]) - exact)
+
+
+def damped_convergence_order(spec, steps=(100, 200, 400, 800), T: float = 2.0) -> float:
+    """Slope of log error against log h on the damped oscillator (damped_oscillator_error)."""
+    errs = np.array([damped_oscillator_error(spec, n, T) for n in steps])
+    return float(np.polyfit(np.log(T / np.array(steps)), np.log(errs), 1)[0])
+
+
 def drag_factor(spec, Dh: float) -> float:
     """The velocity's one-step factor on a = -D v (the step map's eigenvalue of largest modulus other than
     the position's 1); negative means v flips sign from step to step."""
