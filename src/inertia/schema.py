@@ -38,6 +38,16 @@ FORCE_PARAMS = {
     "mutual_gravity": _obj({"G": POS, "softening": NONNEG, "group": GROUP}),
     "drag": _obj({"D": NONNEG, "wind": {"oneOf": [VEC, KEYFRAMES]}, "cross_section": NUM_OR_LIST,
                   "mass_proportional": {"type": "boolean"}, "group": GROUP}, ["D"]),
+    "aerodynamic": _obj({
+        "normal_drag": {**NONNEG, "description": "C_n, N s/m^3: drag per area per speed along the normal"},
+        "tangent_drag": {**NONNEG, "description": "C_t, N s/m^3: drag per area per speed in the plane (default 0)"},
+        "wind": {"oneOf": [VEC, KEYFRAMES]},
+        "group": {"type": "string", "description": "a grid's group (3-D: its faces) or a chain's (2-D: its "
+                                                  "segments); indices of triangles / segments are local to it"},
+        "triangles": {"type": "array", "minItems": 1, "description": "3-D: explicit triangles [a, b, c]",
+                      "items": {**INDEX_LIST, "minItems": 3, "maxItems": 3}},
+        "segments": {"type": "array", "minItems": 1, "description": "2-D: explicit segments [a, b]",
+                     "items": {**INDEX_LIST, "minItems": 2, "maxItems": 2}}}, ["normal_drag"]),
     "springs": _obj({"pairs": {"type": "array", "items": PAIR, "minItems": 1}, "K": NUM_OR_LIST,
                      "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
                      "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["pairs", "K"]),

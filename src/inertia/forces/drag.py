@@ -10,6 +10,23 @@ from . import _kernels
 from .base import Force
 
 
+def scene_wind(spec: dict, dim: int):
+    """The ``wind`` of a scene table: None, a vector, or keyframe rows ``[[t, wx, wy(, wz)], ...]``."""
+    wind = spec.get("wind")
+    if wind is not None and wind and isinstance(wind[0], list):
+        with under_key("wind"):
+            wind = Keyframes.from_rows(wind, dim)
+    return wind
+
+
+def bind_wind(wind, dim: int) -> Keyframes:
+    """The wind as a path (None: still air), checked against the scene's dimension."""
+    path = constant_or_keyframes(np.zeros(dim) if wind is None else wind, dim)
+    if path.dim != dim:
+        raise SceneError(f"wind must have {dim} components", key="wind")
+    return path
+
+
 class Drag(Force):
     """F_i = -D c_i (v_i - w(t)) with D in N s/m, c_i a dimensionless cross-section factor per particle
     (paper and leaves catch more air), w a constant or keyframed wind. ``mass_proportional`` multiplies c_i
@@ -27,20 +44,14 @@ class Drag(Force):
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
-        wind = spec.get("wind")
-        if wind is not None and wind and isinstance(wind[0], list):
-            with under_key("wind"):
-                wind = Keyframes.from_rows(wind, system.dim)
-        return cls(spec["D"], wind, spec.get("cross_section", 1.0), spec.get("group"),
+        return cls(spec["D"], scene_wind(spec, system.dim), spec.get("cross_section", 1.0), spec.get("group"),
                    spec.get("mass_proportional", False))
 
     def bind(self, system):
         super().bind(system)
         dim = system.dim
         self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
-        self.wind: Keyframes = constant_or_keyframes(np.zeros(dim) if self._wind is None else self._wind, dim)
-        if self.wind.dim != dim:
-            raise SceneError(f"wind must have {dim} components", key="wind")
+        self.wind = bind_wind(self._wind, dim)
         c = per_item(self._cross, len(self.idx), "cross_section", what="particle")
         if self.mass_proportional:
             c = c * system.mass[self.idx]
