@@ -6,8 +6,8 @@
 """
 from ._version import __version__
 from .errors import DivergenceError, InertiaError, SceneError
-from .forces import Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Springs, critical_damping
-from .integrators import INTEGRATORS, Integrator, make_integrator, register
+from .forces import AeroDrag, Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Springs, critical_damping
+from .integrators import INTEGRATORS, Integrator, Stepper, make_integrator, register
 from .system import State, System
 from .bodies import add_chain, add_cloud, add_grid
 from .keyframes import Keyframes
@@ -18,5 +18,5 @@ from .api import run, simulate
 
 __all__ = ["run", "simulate", "load_scene", "builtin_scenes", "Scene", "System", "State", "Simulation",
            "Trajectory", "read_trajectory", "Force", "Gravity", "PointGravity", "MutualGravity", "Drag",
-           "Springs", "Anchor", "critical_damping", "Keyframes", "Integrator", "INTEGRATORS", "make_integrator",
+           "AeroDrag", "Springs", "Anchor", "critical_damping", "Keyframes", "Integrator", "Stepper", "INTEGRATORS", "make_integrator",
            "register", "add_grid", "add_chain", "add_cloud", "InertiaError", "SceneError", "DivergenceError"]
