@@ -243,6 +243,15 @@ class Stepper:
 
 INTEGRATORS: dict[str, type[Integrator]] = {}
 
+#: other names of registered methods, each the same method step for step (docs/cli.md): alias -> public name
+ALIASES: dict[str, str] = {
+    "leapfrog": "staggered_symplectic_euler",  # kick-drift-kick, as the seed writes it
+    "velocity_verlet": "staggered_symplectic_euler",  # the same kicks and drifts, v reported at whole steps
+    "euler_cromer": "symplectic_euler",  # v first, then x with the new v
+    "explicit_euler": "forward_euler",
+    "implicit_euler": "backward_euler",
+}
+
 
 def register(cls: type[Integrator]) -> type[Integrator]:
     """Class decorator: make ``cls`` available under ``cls.name`` in the API, scene files and CLI."""
@@ -250,8 +259,19 @@ def register(cls: type[Integrator]) -> type[Integrator]:
     return cls
 
 
+def _unknown(name) -> SceneError:
+    """The error for a name that is neither registered nor an alias, with the closest names."""
+    import difflib
+    close = difflib.get_close_matches(name, [*INTEGRATORS, *ALIASES], n=3) if isinstance(name, str) else []
+    hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+    aliases = ", ".join(f"{a} ({c})" for a, c in ALIASES.items())
+    return SceneError(f"unknown integrator {name!r}{hint}; known integrators: {', '.join(sorted(INTEGRATORS))}; "
+                      f"aliases: {aliases}", key="run.integrator")
+
+
 def make_integrator(spec) -> Integrator:
-    """An Integrator from a name, a table ``{name = ..., **parameters}``, or an Integrator instance."""
+    """An Integrator from a name (or an alias of one, :data:`ALIASES`), a table ``{name = ..., **parameters}``,
+    or an Integrator instance."""
     if isinstance(spec, Integrator):
         return spec
     if isinstance(spec, dict):
@@ -261,8 +281,7 @@ def make_integrator(spec) -> Integrator:
             raise SceneError("an integrator table needs a name", key="run.integrator.name")
     else:
         name, params = spec, {}
-    cls = INTEGRATORS.get(name)
+    cls = INTEGRATORS.get(ALIASES.get(name, name)) if isinstance(name, str) else None
     if cls is None:
-        raise SceneError(f"unknown integrator {name!r}; known integrators: {', '.join(sorted(INTEGRATORS))}",
-                         key="run.integrator")
+        raise _unknown(name)
     return cls(**params)
