@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import csv
 import re
+import secrets
 import shutil
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
@@ -47,9 +47,16 @@ def _cells(scenery: Scenery, n: int):
 
 
 def _folder(target: Path):
-    """A temporary folder next to target; renamed onto it by _publish."""
+    """A temporary folder next to target, renamed onto it by _publish. Made by mkdir, not mkdtemp (0700), so
+    that the export gets the mode of any folder the user makes (0777 less the umask)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    while True:
+        tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}"
+        try:
+            tmp.mkdir()
+            return tmp
+        except FileExistsError:
+            continue
 
 
 def _publish(tmp: Path, target: Path):
