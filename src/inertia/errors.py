@@ -12,14 +12,29 @@ class SceneError(InertiaError, ValueError):
     """A malformed scene or bad parameter: says what, where (file, key path, line) and how to fix it."""
 
     def __init__(self, message: str, *, key: str | None = None, file: str | None = None,
-                 line: int | None = None):
+                 line: int | None = None, errors: tuple["SceneError", ...] = ()):
         self.message = message
         self.key = key
         self.file = file
         self.line = line
+        #: the mistakes of a report of several (each a SceneError with its own key and line); () for one
+        self.errors = tuple(errors)
         super().__init__(self._format())
 
+    @classmethod
+    def several(cls, errors: list["SceneError"]) -> "SceneError":
+        """One error reporting every mistake of ``errors``, in the given order: the first's key, file and line,
+        and a message of one ``FILE:LINE: KEY: message`` line each (the error itself when there is one)."""
+        if len(errors) == 1:
+            return errors[0]
+        first = errors[0]
+        listing = "\n".join("  " + str(e) for e in errors)
+        return cls(f"{len(errors)} mistakes in the scene:\n{listing}", key=first.key, file=first.file,
+                   line=first.line, errors=tuple(errors))
+
     def _format(self) -> str:
+        if self.errors:
+            return self.message  # each listed mistake names its own place
         where = []
         if self.file:
             where.append(str(self.file) + (f":{self.line}" if self.line else ""))
@@ -29,6 +44,8 @@ class SceneError(InertiaError, ValueError):
 
     def located(self, file: str | None) -> "SceneError":
         """The same error, naming the scene file it came from."""
+        if self.errors:
+            return SceneError.several([e.located(file) for e in self.errors])
         return SceneError(self.message, key=self.key, file=file, line=self.line)
 
 

@@ -18,6 +18,7 @@ import jsonschema
 
 from . import bodies
 from .colliders import build_collider
+from ._toml_lines import key_lines, locate
 from .errors import SceneError, under_key
 from .forces import FORCE_TYPES, Force
 from .integrators import make_integrator
@@ -51,87 +52,63 @@ def _key(path) -> str:
     return out
 
 
-def _locate(text: str, key: str) -> int | None:
-    """Best-effort line of a key path in TOML text: follows [[table]] occurrences and key = lines."""
-    lines = text.splitlines()
-    start, end = 0, len(lines)
-    parts = re.findall(r"([A-Za-z_][\w]*)(?:\[(\d+)\])?", key)
-    header = ""
-    found = None
-    for name, index in parts:
-        name_re = re.escape(name)
-        if index:
-            table = (header + "." if header else "") + name
-            pat = re.compile(r"^\s*\[\[\s*" + re.escape(table) + r"\s*\]\]")
-            hits = [k for k in range(start, end) if pat.match(lines[k])]
-            if int(index) < len(hits):
-                start = hits[int(index)] + 1
-                nxt = [k for k in range(start, len(lines)) if re.match(r"^\s*\[", lines[k])]
-                end = nxt[0] if nxt else len(lines)
-                found = start
-                header = table
-                continue
-            return found
-        pat_tab = re.compile(r"^\s*\[\s*" + re.escape((header + "." if header else "") + name) + r"\s*\]")
-        tab = [k for k in range(start, len(lines)) if pat_tab.match(lines[k])]
-        if tab:
-            start = tab[0] + 1
-            nxt = [k for k in range(start, len(lines)) if re.match(r"^\s*\[", lines[k])]
-            end = nxt[0] if nxt else len(lines)
-            found = start
-            header = (header + "." if header else "") + name
-            continue
-        pat_key = re.compile(r"^\s*" + name_re + r"\s*=")
-        hits = [k for k in range(start, end) if pat_key.match(lines[k])]
-        if hits:
-            return hits[0] + 1
-        return found
-    return found
-
-
 def _nonfinite(obj, path=()):
+    """The key paths of every NaN or infinity in ``obj``, in order."""
     if isinstance(obj, float) and not math.isfinite(obj):
-        return path
-    if isinstance(obj, dict):
-        items = obj.items()
-    elif isinstance(obj, list):
-        items = enumerate(obj)
-    else:
-        return None
-    for k, v in items:
-        bad = _nonfinite(v, path + (k,))
-        if bad is not None:
-            return bad
-    return None
+        yield path
+    elif isinstance(obj, (dict, list)):
+        for k, v in obj.items() if isinstance(obj, dict) else enumerate(obj):
+            yield from _nonfinite(v, path + (k,))
 
 
-def _schema_error(data: dict) -> SceneError | None:
+def _order(obj, path=(), out=None) -> dict[tuple, int]:
+    """The position of every key path of ``obj`` in a depth-first walk (the order the file writes them)."""
+    out = {} if out is None else out
+    out[path] = len(out)
+    if isinstance(obj, (dict, list)):
+        for k, v in obj.items() if isinstance(obj, dict) else enumerate(obj):
+            _order(v, path + (k,), out)
+    return out
+
+
+def _schema_errors(data: dict) -> list[tuple[tuple, SceneError]]:
+    """Every mistake the schema finds, one per key path: (path, SceneError). Where one mistake gives several
+    schema errors at the same key, the deepest, not a oneOf, is kept."""
     validator = jsonschema.Draft202012Validator(SCENE_SCHEMA)
-    errors = list(validator.iter_errors(data))
-    if not errors:
-        return None
-    err = min(errors, key=lambda e: (-len(e.absolute_path), e.validator == "oneOf"))
-    path = list(err.absolute_path)
+    best: dict[tuple, tuple] = {}
+    for err in validator.iter_errors(data):
+        for path, error in _scene_errors(err):
+            rank = (-len(err.absolute_path), err.validator == "oneOf")
+            if path not in best or rank < best[path][0]:
+                best[path] = (rank, error)
+    return [(path, error) for path, (_, error) in best.items()]
+
+
+def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
+    """The mistakes of one jsonschema error, each as (key path, SceneError): one per unknown key."""
+    path = tuple(err.absolute_path)
     if err.validator == "additionalProperties":
         known = sorted(err.schema.get("properties", {}))
-        extra = sorted(set(err.instance) - set(known))
-        return SceneError(f"unknown key; known keys here: {', '.join(known)}", key=_key(path + [extra[0]]))
+        return [(path + (extra,), SceneError(f"unknown key; known keys here: {', '.join(known)}",
+                                             key=_key(path + (extra,))))
+                for extra in sorted(set(err.instance) - set(known))]
     if err.validator == "required":
-        missing = re.findall(r"'([^']+)' is a required property", err.message)
-        return SceneError("required key is missing", key=_key(path + missing[:1]))
+        key = path + tuple(re.findall(r"'([^']+)' is a required property", err.message)[:1])
+        return [(key, SceneError("required key is missing", key=_key(key)))]
     if err.validator == "enum":
-        return SceneError(f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
-                          f"{json.dumps(err.instance)}", key=_key(path))
-    if err.validator in ("exclusiveMinimum", "minimum", "maximum"):
+        message = (f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
+                   f"{json.dumps(err.instance)}")
+    elif err.validator in ("exclusiveMinimum", "minimum", "maximum"):
         op = {"exclusiveMinimum": ">", "minimum": ">=", "maximum": "<="}[err.validator]
-        return SceneError(f"must be {op} {err.validator_value}, got {err.instance!r}", key=_key(path))
-    if err.validator == "type":
-        return SceneError(f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}",
-                          key=_key(path))
-    if err.validator == "oneOf":
-        return SceneError(f"got {json.dumps(err.instance)[:60]}; expected "
-                          + " or ".join(_expected(b) for b in err.validator_value), key=_key(path))
-    return SceneError(err.message, key=_key(path))
+        message = f"must be {op} {err.validator_value}, got {err.instance!r}"
+    elif err.validator == "type":
+        message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
+    elif err.validator == "oneOf":
+        message = (f"got {json.dumps(err.instance)[:60]}; expected "
+                   + " or ".join(_expected(b) for b in err.validator_value))
+    else:
+        message = err.message
+    return [(path, SceneError(message, key=_key(path)))]
 
 
 def _expected(schema: dict) -> str:
@@ -213,12 +190,20 @@ def resolve(data: dict, name: str | None = None) -> dict:
     """Validate a scene dict and fill in defaults (``run`` settings, ``dim``, ``name``)."""
     if not isinstance(data, dict):
         raise SceneError("a scene must be a table (dict)")
-    bad = _nonfinite(data)
-    if bad is not None:
-        raise SceneError("must be a finite number (found NaN or infinity)", key=_key(bad))
-    err = _schema_error(data)
-    if err is not None:
-        raise err
+    nonfinite = list(_nonfinite(data))
+    errors = [(path, SceneError("must be a finite number (found NaN or infinity)", key=_key(path)))
+              for path in nonfinite]
+    # a non-finite number also fails its schema check (nan >= 0 is false): report it once, as non-finite
+    errors += [(path, err) for path, err in _schema_errors(data)
+               if not any(bad[:len(path)] == path for bad in nonfinite)]
+    if errors:
+        order = _order(data)
+
+        def position(path):  # of the key, or of its table where the key is missing
+            return next(order[path[:k]] for k in range(len(path), -1, -1) if path[:k] in order)
+
+        errors.sort(key=lambda e: position(e[0]))
+        raise SceneError.several([err for _, err in errors])
     out = copy.deepcopy(data)
     out.setdefault("dim", 3)
     out.setdefault("name", name or "scene")
@@ -227,6 +212,20 @@ def resolve(data: dict, name: str | None = None) -> dict:
     if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
         raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
     return out
+
+
+def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
+    """``exc`` naming the scene file and the line of its key (of each of its mistakes, sorted by line)."""
+    lines = key_lines(text) if text else {}
+
+    def one(err):
+        line = locate(lines, err.key) if err.key else None
+        return SceneError(err.message, key=err.key, file=file, line=line)
+
+    if not exc.errors:
+        return one(exc)
+    errors = [one(err) for err in exc.errors]
+    return SceneError.several(sorted(errors, key=lambda e: math.inf if e.line is None else e.line))
 
 
 def load_scene(source, overrides: dict | None = None) -> Scene:
@@ -261,6 +260,5 @@ def load_scene(source, overrides: dict | None = None) -> Scene:
         resolved = resolve(data, name)
         system = build_system(resolved, base_dir)
     except SceneError as exc:
-        line = _locate(text, exc.key) if (text and exc.key) else None
-        raise SceneError(exc.message, key=exc.key, file=file, line=line) from None
+        raise _located(exc, file, text) from None
     return Scene(resolved["name"], resolved, system, resolved["run"], file)
