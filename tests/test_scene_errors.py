@@ -1,4 +1,8 @@
-"""Scene errors point at the line of their key and come all at once (issue 19)."""
+"""Scene errors point at the line of their key and come all at once; damping_ratio; group names in the Python
+constructors (issue 19)."""
+import math
+
+import numpy as np
 import pytest
 
 import inertia
@@ -157,3 +161,165 @@ def test_one_mistake_is_one_plain_error(tmp_path):
     err = error_of(tmp_path, HEAD.replace("dt = 0.001", "dt = 0.0"))
     assert err.errors == ()
     assert str(err) == f"{tmp_path / 'scene.toml'}:3: run.dt: got 0.0; expected a number > 0 or \"auto\""
+
+
+# ---- damping_ratio ------------------------------------------------------------------------------------------
+M, K, L, Y0 = 0.3, 50.0, 0.5, 0.1  # two equal masses on one spring, stretched by Y0
+
+
+def two_masses(model: str, ratio: float) -> dict:
+    return {"dim": 3, "particles": [{"name": "p", "x": [[0.0, 0.0, 0.0], [L + Y0, 0.0, 0.0]], "mass": M}],
+            "forces": [{"type": "springs", "pairs": [["p", 0, "p", 1]], "K": K, "rest_length": L,
+                        "damping_ratio": ratio, "damping_model": model}]}
+
+
+def stretch(system, t_end=0.4, dt=1e-4):
+    """Times and the stretch y = gap - L of the two-mass spring, by RK4."""
+    integ = inertia.make_integrator("rk4").bind(system)
+    state = integ.start(system.initial_state())
+    ts, ys = [0.0], [Y0]
+    for k in range(int(round(t_end / dt))):
+        state = integ.step(state, dt)
+        ts.append((k + 1) * dt)
+        ys.append(state.x[1, 0] - state.x[0, 0] - L)
+    return np.array(ts), np.array(ys)
+
+
+@pytest.mark.parametrize("model", ["along", "simple"])
+def test_damping_ratio_one_is_the_critically_damped_oscillator(model):
+    """mu y'' = -k y - c y' with c = 2 sqrt(k mu): y = y0 (1 + w t) exp(-w t), no overshoot."""
+    scene = inertia.load_scene(two_masses(model, 1.0))
+    spring = scene.system.forces[0]
+    assert spring.D[0] == inertia.critical_damping(K, L, M, M, damping_model=model)
+    mu, k = M / 2, K / L
+    c = spring.D[0] / L if model == "along" else spring.D[0]
+    assert c == pytest.approx(2 * math.sqrt(k * mu), rel=1e-14)
+    t, y = stretch(scene.system)
+    w = math.sqrt(k / mu)
+    np.testing.assert_allclose(y, Y0 * (1 + w * t) * np.exp(-w * t), atol=1e-9)
+    assert y.min() > 0
+
+
+@pytest.mark.parametrize("model", ["along", "simple"])
+def test_damping_ratio_a_tenth_overshoots_as_the_underdamped_oscillator(model):
+    zeta = 0.1
+    scene = inertia.load_scene(two_masses(model, zeta))
+    assert scene.system.forces[0].D[0] == zeta * inertia.critical_damping(K, L, M, M, damping_model=model)
+    t, y = stretch(scene.system)
+    mu, k = M / 2, K / L
+    w = math.sqrt(k / mu)
+    wd = w * math.sqrt(1 - zeta ** 2)
+    exact = Y0 * np.exp(-zeta * w * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
+    np.testing.assert_allclose(y, exact, atol=1e-9)
+    assert y.min() == pytest.approx(-Y0 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2)), rel=1e-3)
+
+
+def test_damping_ratio_in_every_table_converts_per_spring():
+    scene = inertia.load_scene({
+        "dim": 3,
+        "particles": [{"name": "p", "x": [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]], "mass": [0.5, 2.0]}],
+        "grid": [{"name": "cloth", "origin": [0.0, 2.0, 0.0], "size": [1.0, 2.0], "resolution": [3, 4],
+                  "mass": 1.2, "stiffness": {"structural": 100.0, "bending": 10.0}, "damping_ratio": 0.5,
+                  "pinned": [[0, 0]]}],
+        "chain": [{"name": "rope", "start": [0.0, 5.0, 0.0], "end": [1.0, 5.0, 0.0], "count": 4, "mass": 0.4,
+                   "stiffness": 30.0, "damping_ratio": 1.0, "damping_model": "simple"}],
+        "forces": [{"type": "anchor", "particles": ["p", ["rope", 3]], "K": [3.0, 4.0, 5.0],
+                    "target": [0.0, 0.0, 0.0], "rest_length": [0.0, 0.5, 0.0], "damping_ratio": [1.0, 0.2, 2.0]}],
+    })
+    system = scene.system
+    mass = np.where(system.pinned, np.inf, system.mass)
+    ratios = {"grid[0]": 0.5, "chain[0]": 1.0, "forces[0]": np.array([1.0, 0.2, 2.0])}
+    for index, f in enumerate(system.forces):
+        ratio = np.broadcast_to(ratios[system.provenance[index]], f.count)
+        if isinstance(f, inertia.Anchor):  # the particle's mass alone: the target does not move
+            m1, m2 = mass[f.particles], np.full(f.count, np.inf)
+        else:
+            a, b = mass[f.pairs[:, 0]], mass[f.pairs[:, 1]]
+            m1, m2 = np.minimum(a, b), np.maximum(a, b)
+        expect = [r * inertia.critical_damping(k, l, p, q, damping_model=f.damping_model) if np.isfinite(p)
+                  else 0.0 for r, k, l, p, q in zip(ratio, f.K, f.L, m1, m2)]
+        np.testing.assert_array_equal(f.D, expect)
+    # the springs at the grid's pinned corner take the free end's mass alone
+    grid = system.forces[0]
+    at_pin = system.pinned[grid.pairs].any(axis=1)
+    assert at_pin.sum() == 4 and np.all(grid.D[at_pin] > 0)
+    assert system.forces[2].D[0] == inertia.critical_damping(3.0, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("table", ["grid", "chain", "springs", "anchor"])
+def test_damping_and_damping_ratio_together_is_an_error(table, tmp_path):
+    body = {"grid": '[[grid]]\nname = "c"\norigin = [0.0, 2.0, 0.0]\nsize = 1.0\nresolution = 3\n'
+                    'stiffness = { structural = 10.0 }\n',
+            "chain": '[[chain]]\nname = "c"\nstart = [0.0, 2.0, 0.0]\nend = [1.0, 2.0, 0.0]\ncount = 3\n',
+            "springs": '[[forces]]\ntype = "springs"\npairs = [["ball", 0, "ball", 1]]\nK = 1.0\n',
+            "anchor": '[[forces]]\ntype = "anchor"\nparticles = ["ball"]\nK = 1.0\ntarget = [0.0, 0.0, 0.0]\n'}
+    text = HEAD + body[table] + "damping = 0.1\ndamping_ratio = 0.5\n"
+    err = error_of(tmp_path, text)
+    prefix = {"grid": "grid[0]", "chain": "chain[0]"}.get(table, "forces[0]")
+    assert err.key == f"{prefix}.damping_ratio" and err.message == "give damping or damping_ratio, not both"
+    assert err.line == line_of(text, "damping_ratio")
+
+
+def test_critical_damping_takes_arrays_and_both_models():
+    Ks, Ls = np.array([50.0, 8.0]), np.array([0.5, 0.0])
+    along = inertia.critical_damping(Ks, Ls, 0.3, np.array([0.3, np.inf]))
+    assert along.tolist() == [inertia.critical_damping(50.0, 0.5, 0.3, 0.3), inertia.critical_damping(8.0, 0.0, 0.3)]
+    simple = inertia.critical_damping(Ks, Ls, 0.3, np.array([0.3, np.inf]), damping_model="simple")
+    np.testing.assert_allclose(simple, along / np.array([0.5, 1.0]), rtol=1e-15)
+    with pytest.raises(inertia.SceneError):
+        inertia.critical_damping(0.0, 1.0, 1.0)
+
+
+# ---- group names in the Python constructors -----------------------------------------------------------------
+def groups_system():
+    s = inertia.System(3)
+    s.add_particles([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], name="p")
+    s.add_particles([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]], name="q", mass=2.0)
+    return s
+
+
+def test_anchor_and_springs_take_group_names_like_scenes():
+    s = groups_system()
+    whole = s.add_force(inertia.Anchor("q", K=[1.0, 2.0, 3.0], target=[0.0, 0.0, 0.0]))
+    refs = s.add_force(inertia.Anchor(["p", ("q", 2)], K=1.0, target=[0.0, 0.0, 0.0], damping_ratio=1.0))
+    springs = s.add_force(inertia.Springs([["p", 1, "q", 0], ("q", 1, "q", 2)], K=4.0))
+    s.finalize()
+    assert whole.particles.tolist() == [2, 3, 4] and whole.K.tolist() == [1.0, 2.0, 3.0]
+    assert refs.particles.tolist() == [0, 1, 4]
+    assert refs.D.tolist() == [inertia.critical_damping(1.0, 0.0, m) for m in (1.0, 1.0, 2.0)]
+    assert springs.pairs.tolist() == [[1, 2], [3, 4]]
+    # the same forces by index give the same accelerations
+    t = groups_system()
+    t.add_force(inertia.Anchor([2, 3, 4], K=[1.0, 2.0, 3.0], target=[0.0, 0.0, 0.0]))
+    t.add_force(inertia.Anchor([0, 1, 4], K=1.0, target=[0.0, 0.0, 0.0], damping=refs.D))
+    t.add_force(inertia.Springs([[1, 2], [3, 4]], K=4.0))
+    t.finalize()
+    v = np.ones_like(s.x0)
+    np.testing.assert_array_equal(s.acceleration(s.x0 * 1.1, v, 0.0), t.acceleration(t.x0 * 1.1, v, 0.0))
+
+
+@pytest.mark.parametrize("make,key,words", [
+    (lambda: inertia.Anchor("nope", K=1.0, target=[0.0, 0.0, 0.0]), "particles[0]", ["'nope'", "['p', 'q']"]),
+    (lambda: inertia.Anchor(["p", ["q", 7]], K=1.0, target=[0.0, 0.0, 0.0]), "particles[1]", ["index 7"]),
+    (lambda: inertia.Anchor("q", K=[1.0, 2.0], target=[0.0, 0.0, 0.0]), "K", ["one per spring (3)"]),
+    (lambda: inertia.Springs([["p", 0, "r", 1]], K=1.0), "pairs[0]", ["'r'", "['p', 'q']"]),
+    (lambda: inertia.Springs([["p", 0, "p", 0]], K=1.0), "pairs", ["itself"]),
+])
+def test_a_bad_group_name_in_python_is_a_scene_error_naming_the_argument(make, key, words):
+    s = groups_system()
+    s.add_force(make())
+    with pytest.raises(inertia.SceneError) as exc:
+        s.finalize()
+    assert exc.value.key == key and all(w in exc.value.message for w in words)
+
+
+@pytest.mark.parametrize("make,key", [
+    (lambda: inertia.Anchor(["p", 0], K=1.0, target=[0.0, 0.0, 0.0]), "particles"),
+    (lambda: inertia.Anchor([("p",)], K=1.0, target=[0.0, 0.0, 0.0]), "particles[0]"),
+    (lambda: inertia.Springs([["p", 0, "q"]], K=1.0), "pairs[0]"),
+    (lambda: inertia.Springs([[0, 1]], K=1.0, damping=0.2, damping_ratio=1.0), "damping_ratio"),
+])
+def test_malformed_references_fail_at_construction(make, key):
+    with pytest.raises(inertia.SceneError) as exc:
+        make()
+    assert exc.value.key == key

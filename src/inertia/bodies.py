@@ -38,7 +38,8 @@ def grid_quads(nu: int, nv: int) -> np.ndarray:
     return np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], axis=-1).reshape(-1, 4)
 
 
-def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping_model) -> Springs | None:
+def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping_model,
+                     damping_ratio) -> Springs | None:
     pairs, K = [], []
     for name in SPRING_KINDS:
         value = number(stiffness.get(name, 0.0), f"stiffness.{name}")
@@ -47,14 +48,17 @@ def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping
             K.append(np.full(len(sets[name]), value))
     if not pairs:
         return None
-    return system.add_force(Springs(np.concatenate(pairs), np.concatenate(K), "initial", damping, damping_model))
+    return system.add_force(Springs(np.concatenate(pairs), np.concatenate(K), "initial", damping, damping_model,
+                                    damping_ratio))
 
 
 def add_grid(system: System, name: str, origin, size, resolution, plane: str = "xz", mass: float = 1.0,
-             stiffness=None, damping: float = 0.0, damping_model: str = "along", pinned=()) -> np.ndarray:
+             stiffness=None, damping: float | None = None, damping_model: str = "along", pinned=(),
+             damping_ratio: float | None = None) -> np.ndarray:
     """A cloth: ``resolution`` = (nu, nv) particles spanning ``size`` = (su, sv) metres in ``plane`` from the
     corner ``origin``; ``mass`` is the total, shared equally; ``stiffness`` = {structural, shear, bending} K
-    per unit strain (0 leaves a kind out); ``pinned`` lists grid coordinates [i, j] or flat indices."""
+    per unit strain (0 leaves a kind out); ``pinned`` lists grid coordinates [i, j] or flat indices;
+    ``damping`` D (default 0) or ``damping_ratio`` of every spring (1: critical for it alone)."""
     dim = system.dim
     if plane not in PLANES or (dim == 2 and plane != "xy"):
         raise SceneError(f"plane must be one of {['xy'] if dim == 2 else list(PLANES)}, got {plane!r}", key="plane")
@@ -81,15 +85,17 @@ def add_grid(system: System, name: str, origin, size, resolution, plane: str = "
                 raise SceneError(f"grid coordinate {[pi, pj]} outside {nu} x {nv}", key="pinned")
             flat.append((pj % nv) * nu + (pi % nu))
     idx = system.add_particles(x, mass=number(mass, "mass", positive=True) / (nu * nv), pinned=flat, name=name)
-    _add_spring_sets(system, idx[0], grid_springs(nu, nv), stiffness or {}, damping, damping_model)
+    _add_spring_sets(system, idx[0], grid_springs(nu, nv), stiffness or {}, damping, damping_model, damping_ratio)
     system.add_faces(idx[0] + grid_quads(nu, nv))
     return idx
 
 
 def add_chain(system: System, name: str, start, end, count: int, mass: float = 1.0, stiffness: float = 100.0,
-              bending: float = 0.0, damping: float = 0.0, damping_model: str = "along", pinned=()) -> np.ndarray:
+              bending: float = 0.0, damping: float | None = None, damping_model: str = "along", pinned=(),
+              damping_ratio: float | None = None) -> np.ndarray:
     """A rope of ``count`` particles from ``start`` to ``end`` (total ``mass``), springs between neighbours
-    (K per unit strain) and optionally between second neighbours (``bending``)."""
+    (K per unit strain) and optionally between second neighbours (``bending``); ``damping`` D (default 0)
+    or ``damping_ratio`` of every spring (1: critical for it alone)."""
     dim = system.dim
     start, end = finite_vector(start, dim, "start"), finite_vector(end, dim, "end")
     if int(count) < 2:
@@ -100,7 +106,8 @@ def add_chain(system: System, name: str, start, end, count: int, mass: float = 1
     idx = system.add_particles(x, mass=number(mass, "mass", positive=True) / count, pinned=pinned, name=name)
     k = np.arange(count)
     sets = {"structural": np.column_stack([k[:-1], k[1:]]), "bending": np.column_stack([k[:-2], k[2:]])}
-    _add_spring_sets(system, idx[0], sets, {"structural": stiffness, "bending": bending}, damping, damping_model)
+    _add_spring_sets(system, idx[0], sets, {"structural": stiffness, "bending": bending}, damping, damping_model,
+                     damping_ratio)
     return idx
 
 

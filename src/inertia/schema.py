@@ -24,6 +24,8 @@ PAIR = {"type": "array", "description": "[group_a, index_a, group_b, index_b]",
 NUM_OR_LIST = {"oneOf": [NONNEG, {"type": "array", "items": NONNEG, "minItems": 1}]}
 DAMPING_MODEL = {"enum": list(DAMPING_MODELS),
                  "description": "along: -D ((v - v0) . u)/L u; simple: -D (v - v0)"}
+DAMPING_RATIO = {"description": "instead of damping: 1 = critical for each spring alone (its K, L and end "
+                                "masses), in either damping model"}
 INDEX_LIST = {"type": "array", "items": {"type": "integer", "minimum": 0}}
 
 
@@ -40,11 +42,13 @@ FORCE_PARAMS = {
                   "mass_proportional": {"type": "boolean"}, "group": GROUP}, ["D"]),
     "springs": _obj({"pairs": {"type": "array", "items": PAIR, "minItems": 1}, "K": NUM_OR_LIST,
                      "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
-                     "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["pairs", "K"]),
+                     "damping": NUM_OR_LIST, "damping_ratio": {**NUM_OR_LIST, **DAMPING_RATIO},
+                     "damping_model": DAMPING_MODEL}, ["pairs", "K"]),
     "anchor": _obj({"particles": {"type": "array", "items": REF, "minItems": 1}, "K": NUM_OR_LIST,
                     "target": {"oneOf": [VEC, VECS]}, "keyframes": KEYFRAMES,
                     "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
-                    "damping": NUM_OR_LIST, "damping_model": DAMPING_MODEL}, ["particles", "K"]),
+                    "damping": NUM_OR_LIST, "damping_ratio": {**NUM_OR_LIST, **DAMPING_RATIO},
+                    "damping_model": DAMPING_MODEL}, ["particles", "K"]),
     "repulsion": _obj({"collider": {"type": "integer", "minimum": 0,
                                     "description": "index into [[colliders]] (its normal and distance)"},
                        "law": {"enum": list(LAWS),
@@ -131,7 +135,7 @@ SCENE_SCHEMA = {
                                       "minItems": 2, "maxItems": 2}]},
             "plane": {"enum": ["xz", "xy", "yz"]}, "mass": POS,
             "stiffness": _obj({"structural": NONNEG, "shear": NONNEG, "bending": NONNEG}),
-            "damping": NONNEG, "damping_model": DAMPING_MODEL,
+            "damping": NONNEG, "damping_ratio": {**NONNEG, **DAMPING_RATIO}, "damping_model": DAMPING_MODEL,
             "pinned": {"type": "array", "items": {"oneOf": [{"type": "integer", "minimum": 0},
                                                              {"type": "array", "items": {"type": "integer"},
                                                               "minItems": 2, "maxItems": 2}]}},
@@ -139,7 +143,8 @@ SCENE_SCHEMA = {
         "chain": {"type": "array", "items": _obj({
             "name": {"type": "string"}, "start": VEC, "end": VEC, "count": {"type": "integer", "minimum": 2},
             "mass": POS, "stiffness": NONNEG, "bending": NONNEG, "damping": NONNEG,
-            "damping_model": DAMPING_MODEL, "pinned": INDEX_LIST}, ["name", "start", "end", "count"])},
+            "damping_ratio": {**NONNEG, **DAMPING_RATIO}, "damping_model": DAMPING_MODEL,
+            "pinned": INDEX_LIST}, ["name", "start", "end", "count"])},
         "cloud": {"type": "array", "items": _obj({
             "name": {"type": "string"}, "count": {"type": "integer", "minimum": 1},
             "box": _obj({"min": VEC, "max": VEC}, ["min", "max"]),

@@ -69,17 +69,26 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
 SCATTER_MODES = {"exact": 0, "symmetric": 1, "definite": 2, "velocity": 3}
 
 
-def critical_damping(K: float, L: float, m1: float, m2: float = math.inf) -> float:
-    """Along-spring damping D giving damping ratio 1 for one spring between masses m1, m2 (m2 = inf: to a
-    fixed point). With reduced mass mu and linear stiffness k = K/L (K for L = 0), D/L = 2 sqrt(k mu).
+def critical_damping(K, L, m1, m2=math.inf, damping_model: str = "along"):
+    """The damping D that gives damping ratio 1 to one spring between masses m1 and m2 (m2 = inf: to a fixed
+    point or a target), for its stretching: with reduced mass mu and linear stiffness k = K/L (K for L = 0),
+    the critical coefficient is c = 2 sqrt(k mu) N s/m. Along-spring damping (c = D/L, L taken as 1 for
+    L = 0) takes D = c L; simple damping (c = D, which also damps the sideways motion) takes D = c.
 
-    Multiply by a factor (0.1, say) for a good typical damping force, as the seed suggests."""
-    if K <= 0 or m1 <= 0 or m2 <= 0 or L < 0:
+    Numbers give a float; arrays (one value per spring) give an array. Multiply by a factor (0.1, say) for a
+    good typical damping force, as the seed suggests; scenes say ``damping_ratio``."""
+    if damping_model not in DAMPING_MODELS:
+        raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",
+                         key="damping_model")
+    K, L, m1, m2 = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (K, L, m1, m2)))
+    if np.any(~(K > 0)) or np.any(~(m1 > 0)) or np.any(~(m2 > 0)) or np.any(~(L >= 0)):
         raise SceneError("critical_damping needs K > 0, masses > 0 and L >= 0")
-    mu = m1 if math.isinf(m2) else m1 * m2 / (m1 + m2)
-    Ld = L if L > 0 else 1.0
-    k = K / Ld
-    return 2.0 * math.sqrt(k * mu) * Ld
+    with np.errstate(invalid="ignore"):
+        mu = np.where(np.isinf(m2), m1, m1 * m2 / (m1 + m2))
+    Ld = np.where(L > 0, L, 1.0)
+    c = 2.0 * np.sqrt(K / Ld * mu)
+    D = c * Ld if damping_model == "along" else c
+    return float(D) if D.ndim == 0 else D
 
 
 def _ref_indices(system, ref) -> list[int]:
@@ -93,24 +102,68 @@ def _ref_indices(system, ref) -> list[int]:
     return [int(idx[i])]
 
 
+def _is_ref(item) -> bool:
+    """A group reference: a group name or [group, index] (as opposed to a global particle index)."""
+    return isinstance(item, str) or (isinstance(item, (list, tuple)) and len(item) > 0 and isinstance(item[0], str))
+
+
+def _named_particles(particles) -> list | None:
+    """The group references of an Anchor's ``particles`` as a list, or None when it gives indices."""
+    items = [particles] if isinstance(particles, str) else particles
+    if not isinstance(items, (list, tuple)) or not any(_is_ref(item) for item in items):
+        return None
+    if not all(_is_ref(item) for item in items):
+        raise SceneError("give group references (\"rope\", [\"rope\", 0]) or particle indices, not both; "
+                         "one [group, index] goes in a list: [[\"rope\", 0]]", key="particles")
+    for k, item in enumerate(items):
+        if not isinstance(item, str) and (len(item) != 2 or not isinstance(item[1], (int, np.integer))):
+            raise SceneError(f"a reference is a group name or [group, index], got {item!r}",
+                             key=f"particles[{k}]")
+    return list(items)
+
+
+def _named_pairs(pairs) -> list | None:
+    """The rows [group_a, index_a, group_b, index_b] of a Springs' ``pairs``, or None when it gives indices."""
+    if not isinstance(pairs, (list, tuple)) or not any(
+            isinstance(row, (list, tuple)) and len(row) > 0 and isinstance(row[0], str) for row in pairs):
+        return None
+    for k, row in enumerate(pairs):
+        if not (isinstance(row, (list, tuple)) and len(row) == 4 and isinstance(row[0], str)
+                and isinstance(row[2], str) and all(isinstance(row[c], (int, np.integer)) for c in (1, 3))):
+            raise SceneError(f"a named spring is [group_a, index_a, group_b, index_b], got {row!r}",
+                             key=f"pairs[{k}]")
+    return [list(row) for row in pairs]
+
+
+def _end_masses(system) -> np.ndarray:
+    """Each particle's mass, infinite where pinned (for critical damping)."""
+    return np.where(system.pinned, np.inf, system.mass)
+
+
 class _SpringLaw(Force):
     """Shared parameters of pair springs and anchors."""
 
     linear_in_v = True  # the damping laws are linear in the velocities
 
-    def _set_law(self, count, K, rest_length, damping, damping_model):
+    def _set_law(self, count, K, rest_length, damping, damping_model, damping_ratio):
+        """Check and keep the law's parameters; ``damping_ratio`` (instead of ``damping``) becomes D at bind."""
         if damping_model not in DAMPING_MODELS:
             raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",
                              key="damping_model")
+        if damping is not None and damping_ratio is not None:
+            raise SceneError("give damping or damping_ratio, not both", key="damping_ratio")
         self.K = per_item(K, count, "K", what="spring")
-        self.D = per_item(damping, count, "damping", what="spring")
+        self.D = per_item(0.0 if damping is None else damping, count, "damping", what="spring")
+        self.damping_ratio = (None if damping_ratio is None
+                              else per_item(damping_ratio, count, "damping_ratio", what="spring"))
         self.simple = damping_model == "simple"
         self.damping_model = damping_model
         self._rest = rest_length
         self.count = count
 
-    def _resolve_rest(self, d0: np.ndarray) -> None:
-        """Rest lengths from ``rest_length`` (a number, one per spring, or "initial": |d0|)."""
+    def _resolve_rest(self, d0: np.ndarray, masses: list[np.ndarray]) -> None:
+        """Rest lengths from ``rest_length`` (a number, one per spring, or "initial": |d0|); D from the damping
+        ratios, with each spring's end ``masses`` (one array per end; inf: pinned)."""
         if isinstance(self._rest, str):
             if self._rest != "initial":
                 raise SceneError(f"rest_length must be a number or \"initial\", got {self._rest!r}",
@@ -124,6 +177,8 @@ class _SpringLaw(Force):
         else:
             self.L = per_item(self._rest, self.count, "rest_length", what="spring")
             inv = np.where(self.L > 0, 1.0 / np.where(self.L > 0, self.L, 1.0), 0.0)
+        if self.damping_ratio is not None:
+            self.D = self.damping_ratio * self._critical(masses)
         pos = self.L > 0
         # the per-spring constants of _kernels.spring_coefficients:
         self._Kl = np.ascontiguousarray(np.where(pos, self.K, 0.0))  # K where L > 0, else 0
@@ -133,6 +188,17 @@ class _SpringLaw(Force):
         self._dL = np.ascontiguousarray(dL)  # D/L; D where L = 0 or the damping is simple
         # the same four side by side, one row per spring, as the pair kernel reads them
         self._constants = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
+
+    def _critical(self, masses: list[np.ndarray]) -> np.ndarray:
+        """critical_damping of each spring alone: its K and L between its two end masses (an anchor: the
+        particle's mass and the target's, infinite); 0 where it cannot move (K = 0, every end pinned)."""
+        ends = [*masses, np.full(self.count, np.inf)][:2]
+        m1, m2 = np.minimum(*ends), np.maximum(*ends)
+        moves = (self.K > 0) & np.isfinite(m1)
+        out = np.zeros(self.count)
+        if np.any(moves):
+            out[moves] = critical_damping(self.K[moves], self.L[moves], m1[moves], m2[moves], self.damping_model)
+        return out
 
     def linear_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Per spring, the linear stiffness k = K/L (K for L = 0), N/m, and the damping coefficient, N s/m:
@@ -169,32 +235,43 @@ class Springs(_SpringLaw):
         _kernels.spring_jacobian_scatter(data, pos, x, v, self._jac_pairs, self.K, self.L, self.D, self.simple,
                                          SCATTER_MODES[mode], cx, cv)
 
-    def __init__(self, pairs, K, rest_length="initial", damping=0.0, damping_model="along"):
-        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-        if np.any(pairs[:, 0] == pairs[:, 1]):
+    def __init__(self, pairs, K, rest_length="initial", damping=None, damping_model="along", damping_ratio=None):
+        """``pairs``: (m, 2) global particle indices, or rows [group_a, index_a, group_b, index_b] as in scene
+        files (resolved against the system's groups at bind). ``damping`` D (default 0) or ``damping_ratio``
+        (1 = critical: :func:`critical_damping` of each spring with its K, L and end masses)."""
+        self._named = _named_pairs(pairs)
+        if self._named is not None:
+            self.pairs = np.zeros((len(self._named), 2), dtype=np.int64)
+        else:
+            self.pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            self._check_pairs()
+        self._set_law(len(self.pairs), K, rest_length, damping, damping_model, damping_ratio)
+
+    def _check_pairs(self):
+        if np.any(self.pairs[:, 0] == self.pairs[:, 1]):
             raise SceneError("a spring joins a particle to itself", key="pairs")
-        self.pairs = pairs
-        self._set_law(len(pairs), K, rest_length, damping, damping_model)
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
         """``pairs`` rows are [group_a, index_a, group_b, index_b]."""
-        pairs = []
-        for k, (ga, ia, gb, ib) in enumerate(spec["pairs"]):
-            with under_key(f"pairs[{k}]"):
-                pairs.append(_ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib]))
-        return cls(pairs, spec["K"], spec.get("rest_length", "initial"), spec.get("damping", 0.0),
-                   spec.get("damping_model", "along"))
+        return cls(spec["pairs"], spec["K"], spec.get("rest_length", "initial"), spec.get("damping"),
+                   spec.get("damping_model", "along"), spec.get("damping_ratio"))
 
     def _endpoints(self):
         return self.pairs[:, 0], self.pairs[:, 1]
 
     def bind(self, system):
         super().bind(system)
+        if self._named is not None:
+            for k, (ga, ia, gb, ib) in enumerate(self._named):
+                with under_key(f"pairs[{k}]"):
+                    self.pairs[k] = _ref_indices(system, [ga, ia]) + _ref_indices(system, [gb, ib])
+            self._check_pairs()
         if self.pairs.size and (self.pairs.min() < 0 or self.pairs.max() >= system.n):
             raise SceneError(f"spring endpoint out of range for {system.n} particles", key="pairs")
         i, j = self.pairs[:, 0], self.pairs[:, 1]
-        self._resolve_rest(system.x0[i] - system.x0[j])
+        mass = _end_masses(system)
+        self._resolve_rest(system.x0[i] - system.x0[j], [mass[i], mass[j]])
         # CSR adjacency for the gather: for each particle, its springs in spring order, s where it is the
         # first particle (force +f[s]) and -1 - s where it is the second (-f[s]).
         # The kernel sees the springs sorted by first particle (a particle's springs then sit together in
@@ -254,27 +331,33 @@ class Anchor(_SpringLaw):
     type_name = "anchor"
 
     def __init__(self, particles, K, target=None, keyframes: Keyframes | None = None, rest_length=0.0,
-                 damping=0.0, damping_model="along"):
-        self.particles = np.asarray(particles, dtype=np.int64).ravel()
+                 damping=None, damping_model="along", damping_ratio=None):
+        """``particles``: global indices, or group references as in scene files: a group name (all of its
+        particles), [group, index] or a list of these, resolved against the system's groups at bind (K and
+        the other per-particle values are checked then). ``damping`` D (default 0) or ``damping_ratio``
+        (1 = critical: :func:`critical_damping` with each particle's mass)."""
         if (target is None) == (keyframes is None):
             raise SceneError("an anchor needs exactly one of target or keyframes", key="target")
         self._target = target
         self.path = keyframes
-        self._set_law(len(self.particles), K, rest_length, damping, damping_model)
+        self._law = (K, rest_length, damping, damping_model, damping_ratio)
+        self._named = _named_particles(particles)
+        if self._named is None:
+            self.particles = np.asarray(particles, dtype=np.int64).ravel()
+            self._set_law(len(self.particles), *self._law)
+        else:
+            self.particles = np.zeros(0, dtype=np.int64)
+            self.count = None
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
         """``particles`` lists group names or [group, index] references; ``keyframes`` rows [t, x, y(, z)]."""
-        particles = []
-        for k, ref in enumerate(spec["particles"]):
-            with under_key(f"particles[{k}]"):
-                particles += _ref_indices(system, ref)
         path = None
         if "keyframes" in spec:
             with under_key("keyframes"):
                 path = Keyframes.from_rows(spec["keyframes"], system.dim)
-        return cls(particles, spec["K"], spec.get("target"), path, spec.get("rest_length", 0.0),
-                   spec.get("damping", 0.0), spec.get("damping_model", "along"))
+        return cls(spec["particles"], spec["K"], spec.get("target"), path, spec.get("rest_length", 0.0),
+                   spec.get("damping"), spec.get("damping_model", "along"), spec.get("damping_ratio"))
 
     def _endpoints(self):
         return (self.particles,)
@@ -282,6 +365,13 @@ class Anchor(_SpringLaw):
     def bind(self, system):
         super().bind(system)
         dim = system.dim
+        if self._named is not None:
+            particles = []
+            for k, ref in enumerate(self._named):
+                with under_key(f"particles[{k}]"):
+                    particles += _ref_indices(system, ref)
+            self.particles = np.asarray(particles, dtype=np.int64)
+            self._set_law(len(self.particles), *self._law)
         if self.particles.size and (self.particles.min() < 0 or self.particles.max() >= system.n):
             raise SceneError(f"anchor particle out of range for {system.n} particles", key="particles")
         if self.path is None:
@@ -293,7 +383,7 @@ class Anchor(_SpringLaw):
             self._fixed = np.ascontiguousarray(tgt, dtype=float)
         elif self.path.dim != dim:
             raise SceneError(f"keyframes must have {dim} coordinates", key="keyframes")
-        self._resolve_rest(system.x0[self.particles] - self.target(0.0)[0])
+        self._resolve_rest(system.x0[self.particles] - self.target(0.0)[0], [_end_masses(system)[self.particles]])
 
     def target(self, t: float):
         """(positions, velocities) of the targets at time t, each (count, dim)."""
