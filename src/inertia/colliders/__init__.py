@@ -7,7 +7,8 @@ outside, gradient = outward unit normal) and moved by a rigid :class:`Motion` (:
 impact by conservative advancement, which never steps past a surface); :mod:`.shapes` the analytic shapes
 ``Plane`` (a line in 2-D), ``Sphere`` (a circle in 2-D), ``Box`` (oriented) and ``Capsule``, with an exact time
 of impact for planes and (zero-thickness, non-spinning) boxes moving at constant velocity; :mod:`.mesh` the
-closed triangle ``Mesh`` (3-D, OBJ / PLY / STL through trimesh); :mod:`._kernels` the compiled loops. Each shape
+closed triangle ``Mesh`` (3-D, OBJ / PLY / STL through trimesh; a file with inconsistent winding is repaired
+with a :class:`MeshWarning`, or refused); :mod:`._kernels` the compiled loops. Each shape
 gives phi, its gradient and its Hessian (the derivative of the normal, for the repulsion forces' Jacobians),
 and its tessellation for drawing.
 
@@ -20,12 +21,12 @@ from pathlib import Path
 
 from ..errors import SceneError
 from .base import DETECTIONS, HIT_TOLERANCE, MAX_ADVANCE, Collider
-from .mesh import NOT_IN_2D, Mesh
+from .mesh import NOT_IN_2D, Mesh, MeshWarning
 from .motion import Motion
 from .shapes import Box, Capsule, Plane, Sphere
 
 __all__ = ["COLLIDER_ALIASES", "COLLIDER_TYPES", "DETECTIONS", "HIT_TOLERANCE", "MAX_ADVANCE", "Box", "Capsule",
-           "Collider", "Mesh", "Motion", "Plane", "Sphere", "build_collider"]
+           "Collider", "Mesh", "MeshWarning", "Motion", "Plane", "Sphere", "build_collider"]
 
 COLLIDER_TYPES = {cls.type_name: cls for cls in (Plane, Sphere, Box, Capsule, Mesh)}
 #: the 2-D names of the same shapes
