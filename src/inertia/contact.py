@@ -25,10 +25,14 @@ constant acceleration, staggered ones included). Per particle, in this order:
    and as the safety net for every collider: a particle that ends inside is pushed out along the normal and
    gets the same response.
 
-The stage returns the corrected end state and the events (:class:`Events`) of the step.
+The stage returns the corrected end state and the events (:class:`Events`) of the step. What it does that the
+result may not show is a :class:`ContactWarning`, once per run per kind and collider: particles that start
+inside a collider (:meth:`ContactStage.check_start`, which the run calls first) and particles whose impacts
+in one step outnumber ``MAX_PASSES``.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,6 +46,21 @@ from .system import State, System
 MAX_PASSES = 8
 #: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
 SKIN = 1e-9
+#: particle indices a warning names before it says how many there are in all
+NAMED = 5
+
+
+class ContactWarning(UserWarning):
+    """Particles the contact stage moved in a way the result may not show: they started inside a collider, or
+    had more impacts in one step than it follows (MAX_PASSES)."""
+
+
+def particles_named(particles: np.ndarray) -> str:
+    """'particle 3', or 'particles 3, 7, 12' or 'particles 3, 7, 12, 15, 20, ... (35 in all)'."""
+    shown = ", ".join(str(int(i)) for i in particles[:NAMED])
+    if len(particles) == 1:
+        return f"particle {shown}"
+    return f"particles {shown}" + (f", ... ({len(particles)} in all)" if len(particles) > NAMED else "")
 
 
 def respond(w, n, vs, eps, mu):
@@ -109,6 +128,27 @@ class ContactStage:
                        "unresolved_impacts": 0}
         self.mass = self.system.mass
         self.free = np.nonzero(self.system.free)[0]
+        self.warned: set[tuple[str, int]] = set()  # (kind, collider) pairs warned about in this run
+
+    def check_start(self, state: State) -> list[str]:
+        """At the start of a run: a ContactWarning for the free particles inside a collider (or within its
+        thickness of the surface), which the first step moves onto the surface; the warnings of the run start
+        afresh. Returns the messages."""
+        self.warned = set()
+        out = []
+        idx = self.free
+        for ci, col in enumerate(self.colliders):
+            if idx.size == 0:
+                break
+            phi, _ = col.distance(state.x[idx], state.t)
+            depth = col.thickness - phi
+            inside = np.nonzero(depth > col.tolerance)[0]
+            if inside.size:
+                surface = "its surface" + (f" offset by its thickness {col.thickness:g}" if col.thickness else "")
+                out.append(self._warn("start", ci, idx[inside], "inside {collider} at the start (up to "
+                                      f"{depth[inside].max():.3g} m within {surface}); the first step moves "
+                                      "{them} onto that surface"))
+        return [m for m in out if m is not None]
 
     def __bool__(self) -> bool:
         return bool(self.colliders)
@@ -237,6 +277,20 @@ class ContactStage:
         changed[g] = True
         contact[g] = ci
 
+    def _warn(self, kind: str, ci: int, particles: np.ndarray, what: str) -> str | None:
+        """A ContactWarning "<particles>: <what>", what naming collider ci at ``{collider}`` and the particles
+        at ``{them}``, unless one of this kind was given for that collider in this run. Returns the message,
+        or None."""
+        if (kind, ci) in self.warned:
+            return None
+        self.warned.add((kind, ci))
+        col = self.colliders[ci]
+        collider = f"collider {self.index[ci]} ({col.type_name}" + (f" {col.name!r})" if col.name else ")")
+        them = "it" if len(particles) == 1 else "them"
+        message = f"{particles_named(particles)}: " + what.format(collider=collider, them=them)
+        warnings.warn(message, ContactWarning, stacklevel=3)
+        return message
+
     def _events(self, particles, ci, time, n, dv, kind) -> Events:
         return Events(particles.astype(np.int64), np.full(len(particles), self.index[ci], np.int64),
                       np.asarray(time, float), n.copy(), self.mass[particles, None] * dv,
@@ -256,6 +310,8 @@ class ContactStage:
             acc[held] = (ve[held] - delta[held] - u[held]) / h  # keeps the path through the contact-corrected end
             w[held] = (xe[held] - p0[held]) / h - 0.5 * h * acc[held]
         r = np.full(k, h)
+        last = np.full(k, -1)  # the collider of each particle's latest impact or cut search
+        cut = np.zeros(k, dtype=np.int64)  # each particle's searches cut short (grazing) in this step
         active = np.arange(k)
         for _ in range(MAX_PASSES):
             if active.size == 0:
@@ -279,11 +335,13 @@ class ContactStage:
             X = p[q] + w[q] * tau[:, None] + 0.5 * acc[q] * (tau * tau)[:, None]
             W = w[q] + acc[q] * tau[:, None]
             self.counts["split_paths"] += int(np.sum(split))
+            cut[q] += split
             nxt = []
             for ci in np.unique(who):
                 m = who == ci
                 col = self.colliders[ci]
                 qq, Xm, Wm, tm = q[m], X[m], W[m], t + s[q[m]] + tau[m]
+                last[qq] = ci
                 real = ~split[m]
                 Wn = Wm.copy()
                 keep = np.ones(m.sum(), dtype=bool)  # still in flight after this impact
@@ -319,3 +377,14 @@ class ContactStage:
             active = np.concatenate(nxt) if nxt else np.zeros(0, np.int64)
         else:
             self.counts["unresolved_impacts"] += int(active.size)
+            for ci in np.unique(last[active]):
+                g = active[last[active] == ci]
+                grazing = int(np.sum(cut[g]))
+                self._warn("unresolved", int(ci), idx[g],
+                           f"still in flight after {MAX_PASSES} impacts or grazing searches in the step ending at "
+                           f"t = {t + h:.6g} s ({MAX_PASSES * len(g) - grazing} impacts, {grazing} searches for "
+                           "the time of impact cut short along a surface; the last at {collider}). The rest of "
+                           "that step was left to the interference test, which pushes out a particle that ends "
+                           "inside but does not follow its path. Fine now and then (a particle grazing a surface, "
+                           "a ball's last tiny bounces); where it is frequent, a smaller dt follows more of the "
+                           "path. summary.json's contact.unresolved_impacts counts them over the run")

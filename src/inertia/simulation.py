@@ -178,6 +178,7 @@ class Simulation:
             progress = sys.stderr.isatty()
         frames = frame_count(self.duration, self.fps)
         state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
+        stage.check_start(state)
         ke, pe = system.energy(state)
         monitor = DivergenceMonitor(system, state, ke + pe)
         if stage:
