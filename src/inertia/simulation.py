@@ -190,6 +190,7 @@ class Simulation:
         times = frame_times(self.duration, self.fps)
         frames = len(times)
         state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
+        stage.check_start(state)
         ke, pe = system.energy(state)
         monitor = DivergenceMonitor(system, state, ke + pe)
         if stage:
