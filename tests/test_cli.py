@@ -299,3 +299,16 @@ def test_exported_folder_gets_the_users_mode(fmt, trajectory, tmp_path):
 def test_cli_source_lines_fit_120_columns():
     source = Path(inertia.cli.__file__).read_text().splitlines()
     assert [k + 1 for k, line in enumerate(source) if len(line) > 120] == []
+
+
+def test_check_warns_of_a_particle_that_starts_inside_a_collider(tmp_path, capsys):
+    path = _scene(tmp_path, """
+dim = 2
+run = { dt = 0.001, duration = 0.02, fps = 100 }
+particles = [{ name = "ball", x = [[0.0, -0.5]] }]
+forces = [{ type = "gravity" }]
+colliders = [{ type = "ground" }]
+""")
+    assert _cli("check", path) == 0
+    err = capsys.readouterr().err
+    assert "particle 0: inside collider 0 (plane) at the start" in err

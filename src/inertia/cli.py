@@ -308,15 +308,17 @@ def cmd_schema(args) -> int:
 
 
 def cmd_check(args) -> int:
+    from .contact import ContactStage
     from .scene import load_scene
     scene = load_scene(args.scene)
+    ContactStage(scene.system).check_start(scene.system.initial_state())  # warns of particles inside colliders
     d = scene.system.describe()
     print(f"{scene.name}: ok ({d['particles']} particles, {len(d['forces'])} forces, dim {d['dim']})")
     return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from ._version import __version__
     p = _Parser(prog="inertia", description="Particle-based physics animation.")
     p.add_argument("--version", action="version", version=f"inertia {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
