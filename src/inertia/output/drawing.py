@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..colliders import build_collider
+from ..colliders import Plane, build_collider
 from ..errors import InertiaError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -61,6 +61,8 @@ class Scenery:
     lo: np.ndarray = field(init=False)
     hi: np.ndarray = field(init=False)
     span: float = field(init=False)
+    _box: tuple | None = field(init=False, default=None, repr=False)
+    _shapes: list | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self):
         t = self.traj
@@ -83,31 +85,123 @@ class Scenery:
         self.span = float(np.max(self.hi - self.lo)) or 1.0
 
     def bounds(self, pad: float = 0.05):
-        """Axis bounds holding every frame's particles (and the bounded colliders), padded."""
-        lo, hi = self.lo.copy(), self.hi.copy()
-        for col in self.colliders:
-            R = col.bounding_radius()
-            if math.isfinite(R) and R < 10 * self.span:
-                lo = np.minimum(lo, col.center - R)
-                hi = np.maximum(hi, col.center + R)
-        size = np.maximum(hi - lo, 1e-3)
+        """Axis bounds holding every frame's particles, the bounded colliders and the nearby planes under
+        them, no side shorter than MIN_ASPECT of the longest (a planar run is not drawn as a sheet), padded."""
+        if self._box is None:
+            lo, hi = self.lo.copy(), self.hi.copy()
+            for col in self.colliders:
+                R = col.bounding_radius()
+                if math.isfinite(R) and R < 10 * self.span:  # the shape as drawn, else its bounding ball
+                    shape = col.tessellate(self.lo, self.hi)
+                    pts = (shape[0] if self.traj.dim == 3 else shape) if shape is not None else \
+                        np.array([col.center - R, col.center + R])
+                    lo = np.minimum(lo, pts.min(axis=0))
+                    hi = np.maximum(hi, pts.max(axis=0))
+            for col in self.colliders:
+                if isinstance(col, Plane):
+                    lo, hi = reach_plane(lo, hi, col.point, col.normal, 2.0 * self.span)
+            self._box = fill_aspect(lo, hi, MIN_ASPECT)
+        lo, hi = self._box
+        size = hi - lo
         return lo - pad * size, hi + pad * size
 
+    def flat(self) -> np.ndarray:
+        """The axes (a mask) along which every particle stays within FLAT of the largest extent of the run."""
+        extent = self.hi - self.lo
+        return extent <= FLAT * max(float(extent.max()), 1e-300)
+
+    def view(self) -> tuple[float, float]:
+        """The 3-D camera (elevation, azimuth in degrees, matplotlib's, on z_up axes): nearly square to the
+        plane of a planar run (one flat axis), else oblique."""
+        flat = self.flat()
+        if flat.sum() != 1:
+            return 22.0, -60.0
+        return {0: (15.0, -20.0), 1: (65.0, -60.0), 2: (15.0, -75.0)}[int(np.argmax(flat))]
+
     def collider_surfaces(self, t: float):
-        """3-D: a list of (vertices (V, 3), triangles (T, 3)); 2-D: a list of closed or open polylines."""
-        lo, hi = self.bounds(0.02)
+        """3-D: a list of (vertices (V, 3), triangles (T, 3)), cut to :meth:`bounds` (3-D axes draw past their
+        limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t."""
+        lo, hi = self.bounds()
+        if self._shapes is None:  # the shapes at rest, made once
+            self._shapes = [col.tessellate(lo, hi) for col in self.colliders]
         out = []
-        for col in self.colliders:
-            shape = _rest_shape(col, lo, hi)
+        for col, shape in zip(self.colliders, self._shapes):
             if shape is None:
                 continue
             if self.traj.dim == 3:
                 verts, faces = shape
-                out.append((col.motion.to_world(verts, t), faces))
-            else:
+                verts, faces = clip_triangles(col.motion.to_world(verts, t), faces, lo, hi)
+                if len(faces):
+                    out.append((verts, faces))
+            else:  # 2-D axes clip what they draw
                 out.append(col.motion.to_world(shape, t))
         return out
 
 
-def _rest_shape(col, lo, hi):
-    return col.tessellate(lo, hi)
+#: the shortest side of the drawn bounds, as a fraction of the longest
+MIN_ASPECT = 0.25
+#: an axis along which every particle stays within this fraction of the largest extent is flat
+FLAT = 0.02
+
+
+def fill_aspect(lo: np.ndarray, hi: np.ndarray, ratio: float, least: float = 1e-3):
+    """Widen every side of the box lo..hi shorter than ``ratio`` times the longest (and than ``least``) to
+    that, about its centre."""
+    size = hi - lo
+    want = np.maximum(size, max(ratio * float(size.max()), least))
+    c = 0.5 * (lo + hi)
+    return c - 0.5 * want, c + 0.5 * want
+
+
+def reach_plane(lo, hi, point, normal, reach: float):
+    """Extend the box lo..hi to touch an axis-aligned plane beside it (the ground under a run) when the gap is
+    at most ``reach``; any other plane leaves it as it is."""
+    axis = int(np.argmax(np.abs(normal)))
+    if abs(normal[axis]) < 1.0 - 1e-9:
+        return lo, hi
+    lo, hi = lo.copy(), hi.copy()
+    p = float(point[axis])
+    if p < lo[axis] and lo[axis] - p <= reach:
+        lo[axis] = p
+    elif p > hi[axis] and p - hi[axis] <= reach:
+        hi[axis] = p
+    return lo, hi
+
+
+def clip_polygon(poly: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The part of the planar polygon ``poly`` (k, dim) inside the box lo..hi (Sutherland-Hodgman: the box is
+    convex), its vertices in order; empty (0, dim) when none of it is."""
+    pts = np.asarray(poly, dtype=float)
+    for axis in range(pts.shape[1]):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            if not len(pts):
+                return pts
+            d = sign * (pts[:, axis] - bound)  # >= 0 inside
+            kept = []
+            for i in range(len(pts)):
+                j = (i + 1) % len(pts)
+                if d[i] >= 0:
+                    kept.append(pts[i])
+                if (d[i] >= 0) != (d[j] >= 0):
+                    kept.append(pts[i] + d[i] / (d[i] - d[j]) * (pts[j] - pts[i]))
+            pts = np.array(kept).reshape(-1, pts.shape[1])
+    return pts
+
+
+def clip_triangles(verts: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """The triangles (faces into verts) cut to the box lo..hi: those inside kept, those across it clipped and
+    fanned into triangles, those outside dropped."""
+    inside = np.all((verts >= lo) & (verts <= hi), axis=1)
+    whole = np.all(inside[faces], axis=1)
+    if whole.all():
+        return verts, faces
+    V, F = [verts], [faces[whole]]
+    n = len(verts)
+    for face in faces[~whole]:
+        poly = clip_polygon(verts[face], lo, hi)
+        if len(poly) < 3:
+            continue
+        V.append(poly)
+        F.append(np.array([[n, n + i, n + i + 1] for i in range(1, len(poly) - 1)]))
+        n += len(poly)
+    return np.concatenate(V), np.concatenate(F).astype(np.int64).reshape(-1, 3)

@@ -18,6 +18,8 @@ from .drawing import Scenery, agg_figure, marker_sizes, z_up
 if TYPE_CHECKING:  # pragma: no cover
     from ..trajectory import Trajectory
 
+#: the colours of particle paths, none of them the particles' blue or the cloth's red
+TRAIL_COLOURS = ("#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
 #: the rectangle of a 3-D frame's axes on a figure of its own (the axes draw inside their own margin)
 FULL_3D = (-0.05, -0.05, 1.1, 1.05)
 
@@ -35,6 +37,7 @@ class FrameDrawer:
         self.title = title or traj.scene.get("name", "")
         n = traj.x.shape[1]
         self.sizes = marker_sizes(traj.mass) * (60.0 if n < 50 else 12.0 if n < 400 else 3.0)
+        self.ticks = 6  # 3-D: about this many ticks along the longest side of the box
 
     def axes(self, fig, *subplot):
         """New axes on ``fig`` for a frame: add_subplot's arguments, or none for the whole figure."""
@@ -43,10 +46,12 @@ class FrameDrawer:
             return fig.add_subplot(*subplot, **kw)
         return fig.add_axes(FULL_3D, **kw) if self.traj.dim == 3 else fig.add_subplot(111)
 
-    def draw_into(self, ax, k: int) -> None:
-        """Draw frame k onto ``ax`` (made by :meth:`axes`)."""
+    def draw_into(self, ax, k: int, trails=()) -> None:
+        """Draw frame k onto ``ax`` (made by :meth:`axes`), with the paths of the particles ``trails`` (indices):
+        solid up to frame k, faint after it."""
         traj, scenery = self.traj, self.scenery
         x = traj.x[k]
+        paths = [(traj.x[:, i], TRAIL_COLOURS[j % len(TRAIL_COLOURS)]) for j, i in enumerate(trails)]
         if traj.dim == 3:
             from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
             P = z_up(x)
@@ -60,21 +65,17 @@ class FrameDrawer:
             if len(scenery.segments):
                 ax.add_collection3d(Line3DCollection(P[scenery.segments], colors="#2c3e50", linewidths=0.6,
                                                      zorder=3))
+            for path, colour in paths:
+                Q = z_up(path)
+                ax.plot(Q[:k + 1, 0], Q[:k + 1, 1], Q[:k + 1, 2], color=colour, lw=1.2, alpha=0.9, zorder=3.5)
+                ax.plot(Q[k:, 0], Q[k:, 1], Q[k:, 2], color=colour, lw=0.8, alpha=0.3, zorder=3.5)
             rest = np.ones(len(x), dtype=bool)
             if len(scenery.quads):
                 rest[scenery.quads.ravel()] = False
             if np.any(rest) or not len(scenery.quads):
                 ax.scatter(P[rest, 0], P[rest, 1], P[rest, 2], s=self.sizes[rest], c="#1f77b4", depthshade=False,
                            zorder=4)
-            lo, hi = z_up(self.lo), z_up(self.hi)
-            ax.set_xlim(lo[0], hi[0])
-            ax.set_ylim(lo[1], hi[1])
-            ax.set_zlim(lo[2], hi[2])
-            ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
-            ax.view_init(elev=22, azim=-60)
-            ax.set_xlabel("x")
-            ax.set_ylabel("z")
-            ax.set_zlabel("y")
+            self._frame_3d(ax)
         else:
             from matplotlib.collections import LineCollection
             for line in scenery.collider_surfaces(float(traj.t[k])):
@@ -82,10 +83,37 @@ class FrameDrawer:
                     ax.plot(line[:, 0], line[:, 1], color="#59636b", lw=2)
             if len(scenery.segments):
                 ax.add_collection(LineCollection(x[scenery.segments], colors="#2c3e50", linewidths=0.8))
+            for path, colour in paths:
+                ax.plot(path[:k + 1, 0], path[:k + 1, 1], color=colour, lw=1.2, alpha=0.9, zorder=2.5)
+                ax.plot(path[k:, 0], path[k:, 1], color=colour, lw=0.8, alpha=0.3, zorder=2.5)
             ax.scatter(x[:, 0], x[:, 1], s=self.sizes, c="#1f77b4", zorder=3)
             ax.set_xlim(self.lo[0], self.hi[0])
             ax.set_ylim(self.lo[1], self.hi[1])
             ax.set_aspect("equal")
+
+    def _frame_3d(self, ax) -> None:
+        """The fixed 3-D box and camera: equal scale on every axis, ticks by each side's length; the flat axis
+        of a planar run loses its ticks and the panel says which plane the motion is in."""
+        from matplotlib.ticker import MaxNLocator
+        scenery = self.scenery
+        lo, hi = z_up(self.lo), z_up(self.hi)
+        size = np.maximum(hi - lo, 1e-3)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(size)
+        ax.view_init(*scenery.view())
+        for axis, name, side in zip((ax.xaxis, ax.yaxis, ax.zaxis), "xzy", size / size.max()):
+            axis.set_major_locator(MaxNLocator(nbins=max(3, round(self.ticks * float(side)))))
+            axis.set_label_text(name)
+        for scene_axis in np.flatnonzero(scenery.flat()):
+            at = 0.5 * (scenery.lo[scene_axis] + scenery.hi[scene_axis])
+            at = 0.0 if abs(at) < 1e-9 * scenery.span else float(f"{at:.4g}")
+            axis = (ax.xaxis, ax.zaxis, ax.yaxis)[scene_axis]
+            axis.set_ticks([])
+            axis.set_label_text("")
+            ax.text2D(0.02, 0.98, f"motion in the plane {'xyz'[scene_axis]} = {at:g}", transform=ax.transAxes,
+                      va="top", fontsize=8, color="#59636b")
 
     def draw(self, k: int) -> np.ndarray:
         """Frame k as an RGB image (H, W, 3) of ``size``, titled with the scene's name and the time."""
