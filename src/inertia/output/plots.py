@@ -27,9 +27,10 @@ def draw_plot(ax, traj: Trajectory, what: str = "energy", particles=None) -> Non
     if what == "energy":
         if traj.kinetic is None:
             raise InertiaError("this trajectory has no energy records")
-        ax.plot(traj.t, traj.kinetic, label="kinetic")
-        ax.plot(traj.t, traj.potential, label="potential")
-        ax.plot(traj.t, traj.energy, label="total", color="k", lw=1.5)
+        dots = {"marker": "o"} if traj.frames < 3 else {}  # one or two frames: no line to see
+        ax.plot(traj.t, traj.kinetic, label="kinetic", **dots)
+        ax.plot(traj.t, traj.potential, label="potential", **dots)
+        ax.plot(traj.t, traj.energy, label="total", color="k", lw=1.5, **dots)
         ax.set_ylabel("energy (J)")
         ax.legend()
     elif what == "paths":
