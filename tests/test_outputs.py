@@ -245,3 +245,113 @@ def test_trajectory_shows_itself_in_a_notebook_and_animates():
     from matplotlib.animation import FuncAnimation
     assert isinstance(anim, FuncAnimation)
     assert "<img" in anim.to_jshtml(default_mode="once")
+
+
+# ---- what the movie and the preview draw ----------------------------------------------------------------------
+def _planar_run(frames=41):
+    """A particle circling in the plane z = 0 one metre above a ground plane (a planar run in 3-D)."""
+    from inertia.trajectory import Trajectory
+    t = np.linspace(0.0, 2 * np.pi, frames)
+    x = np.zeros((frames, 1, 3))
+    x[:, 0, 0], x[:, 0, 1] = 2.0 * np.cos(t), 2.0 + 0.5 * np.sin(t)  # an ellipse 4 m wide, 1 m high
+    return Trajectory(t=t, x=x, v=np.zeros_like(x), kinetic=np.ones(frames), potential=np.zeros(frames),
+                      mass=np.ones(1), pinned=np.zeros(1, bool), springs=np.zeros((0, 2), np.int64),
+                      colliders=[{"type": "ground"}])
+
+
+def test_a_planar_3d_run_gets_a_box_of_sensible_aspect_and_a_square_on_camera():
+    from inertia.output.drawing import MIN_ASPECT, Scenery
+    scenery = Scenery(_planar_run())
+    lo, hi = scenery.bounds(pad=0.0)
+    size = hi - lo
+    assert size.min() >= MIN_ASPECT * size.max() - 1e-12  # the flat z side is widened, not 1e-3 thin
+    assert np.allclose(size[[0, 2]], [4.0, 1.0])  # x as drawn; z widened to a quarter of it
+    assert lo[1] == 0.0 and hi[1] == 2.5  # y reaches down to the ground 1.5 m below the lowest point
+    assert abs(0.5 * (lo[2] + hi[2])) < 1e-12  # centred on the plane of the motion
+    assert scenery.flat().tolist() == [False, False, True]
+    elev, azim = scenery.view()
+    assert elev < 30 and -90 < azim < -60  # looking along z, onto the plane of the motion, from slightly above
+
+
+def test_the_ground_is_cut_to_the_bounds():
+    from inertia.output.drawing import Scenery
+    scenery = Scenery(_planar_run())
+    lo, hi = scenery.bounds()
+    [(verts, faces)] = scenery.collider_surfaces(0.0)
+    assert np.all(verts[np.unique(faces)] >= lo - 1e-12) and np.all(verts[np.unique(faces)] <= hi + 1e-12)
+    # the part of the plane y = 0 inside the box: the whole floor of the box, nothing more
+    tri = verts[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    assert np.all(np.abs(verts[:, 1]) < 1e-12)
+    assert area == pytest.approx((hi[0] - lo[0]) * (hi[2] - lo[2]), rel=1e-9)
+
+
+def test_clip_polygon_keeps_the_part_inside_the_box():
+    from inertia.output.drawing import clip_polygon, clip_triangles
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    part = clip_polygon(square, np.array([0.0, -5.0]), np.array([5.0, 0.5]))
+    assert sorted(map(tuple, part.round(12).tolist())) == [(0.0, -1.0), (0.0, 0.5), (1.0, -1.0), (1.0, 0.5)]
+    assert len(clip_polygon(square, np.array([2.0, 2.0]), np.array([3.0, 3.0]))) == 0
+    # a triangle inside stays as it is; one across the box becomes the triangles of its inside part
+    verts = np.array([[0.1, 0.1, 0.0], [0.5, 0.1, 0.0], [0.1, 0.5, 0.0], [2.0, 0.1, 0.0]])
+    v, f = clip_triangles(verts, np.array([[0, 1, 2], [0, 3, 2]]), np.zeros(3) - 1, np.ones(3))
+    assert len(f) >= 2 and np.all(v[f.ravel()] <= 1.0 + 1e-12)
+
+
+def test_trails_follow_every_particle_of_a_small_run_and_the_corners_of_a_cloth():
+    from inertia.output.preview import trail_particles
+    few = inertia.run("rope", duration=0.05)  # 30 particles, one pinned
+    assert len(trail_particles(few, few=40)) == 29  # every particle that moves, not the pinned one
+    cloth = inertia.run({"grid": [{"name": "c", "origin": [0, 1, 0], "size": 1.0, "resolution": 10,
+                                   "mass": 0.1}], "forces": [{"type": "gravity"}], "run": {"duration": 0.05}})
+    chosen = sorted(trail_particles(cloth, most=4).tolist())
+    assert chosen == [0, 9, 90, 99]  # the four corners of the 10 x 10 grid
+
+
+def test_the_preview_shows_the_frame_of_most_motion_and_the_end():
+    from inertia.output.preview import key_frames
+    traj = inertia.run("rope", duration=1.0)
+    (k, label), (last, end) = key_frames(traj)
+    assert label == "most motion" and 0 < k < last == traj.frames - 1 and end == "end"
+    assert traj.kinetic[k] >= 0.99 * traj.kinetic.max()
+
+
+def _preview_of(traj, tmp_path):
+    from PIL import Image
+    from inertia.output.preview import write_preview
+    write_preview(traj, tmp_path / "preview.png", title="a run")
+    return Image.open(tmp_path / "preview.png").convert("RGB")
+
+
+def _pixels_near(img, colour, tol=60):
+    return np.abs(img[:, :, :3].astype(int) - colour).sum(axis=2) < tol
+
+
+def test_preview_draws_colliders_and_trails(runs, tmp_path):
+    from inertia.output.movie import TRAIL_COLOURS
+    from inertia.output.preview import SIZE
+    img = np.asarray(_preview_of(inertia.read_trajectory(runs["drape"] / "trajectory.h5"), tmp_path))
+    assert img.shape[:2] == (SIZE[1], SIZE[0])
+    panels = img[:, : int(0.64 * SIZE[0])]  # the two frames, left of the energy plot
+    assert _pixels_near(panels, [217, 83, 79], 80).sum() > 500  # the cloth
+    grey = np.abs(panels.astype(int) - [225, 228, 231]).sum(axis=2) < 25  # translucent collider grey on white
+    assert grey.sum() > 2000
+    rope = np.asarray(_preview_of(inertia.run("rope", duration=1.0), tmp_path))[:, : int(0.64 * SIZE[0])]
+    for colour in TRAIL_COLOURS[:5]:  # five paths spread over the rope, each in its colour (alpha 0.9 on white)
+        drawn = [0.9 * int(colour[i:i + 2], 16) + 0.1 * 255 for i in (1, 3, 5)]
+        assert _pixels_near(rope, drawn, 40).sum() > 30, colour
+
+
+def test_a_diverged_run_says_so_on_its_preview(tmp_path):
+    from PIL import Image
+    from inertia.output.preview import DIVERGED_RED, key_frames
+    out = tmp_path / "div"
+    assert main(["run", "cloth", "--integrator", "forward_euler", "--dt", "0.01", "-o", str(out), "-q",
+                 "--no-movie"]) == 3
+    traj = inertia.read_trajectory(out / "trajectory.h5")
+    assert traj.summary["diverged"]
+    assert key_frames(traj)[-1] == (traj.frames - 1, "last frame before divergence")
+    img = np.asarray(Image.open(out / "preview.png").convert("RGB"))
+    red = [int(DIVERGED_RED[i:i + 2], 16) for i in (1, 3, 5)]
+    assert _pixels_near(img[:60], red, 40).sum() > 200  # the red DIVERGED header
+    assert not _pixels_near(np.asarray(_preview_of(inertia.run("rope", duration=0.1), tmp_path))[:60], red, 40).any()
