@@ -3,7 +3,6 @@ a warning, each has its header comment, its picture and its line in examples/REA
 closes after one period."""
 from __future__ import annotations
 
-import math
 import warnings
 from pathlib import Path
 
@@ -34,8 +33,7 @@ def test_an_example_runs_without_a_warning(path):
     unexpected = [f"{w.category.__name__}: {w.message}" for w in caught
                   if not any(part in str(w.message) for part in expected)]
     assert not unexpected, "\n".join(unexpected)
-    fps = load_scene(str(path)).run["fps"]
-    assert traj.frames == math.floor(SHORT * fps + 1e-9) + 1
+    assert traj.t[-1] == pytest.approx(SHORT, abs=1e-12)  # the run ends where it was asked to
     assert np.all(np.isfinite(traj.x)) and np.all(np.isfinite(traj.energy))
     assert np.abs(traj.x[-1] - traj.x[0]).max() > 0  # something moves
 
