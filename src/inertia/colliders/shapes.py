@@ -211,7 +211,7 @@ class Box(Collider):
         start = phi0 <= self.tolerance
         best = np.full(k, np.inf)
         slack = 1e-12 * max(1.0, self.size)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # discarded roots may overflow
             for axis in range(self.dim):
                 for side in (1.0, -1.0):
                     c0 = q0[:, axis] - side * self.half[axis]
