@@ -61,7 +61,10 @@ def test_an_interrupted_run_leaves_the_earlier_outputs_untouched(tmp_path, monke
     monkeypatch.setattr(H5Recorder, "append", interrupt)
     with pytest.raises(KeyboardInterrupt):
         inertia.simulate(inertia.load_scene(ROPE, {"duration": 0.4}), tmp_path)
-    assert _files(tmp_path) == before
+    after = _files(tmp_path)
+    # the earlier outputs are byte for byte as they were; the interrupted run's frames stay in its .part,
+    # from which inertia.resume continues it
+    assert {k: after[k] for k in before} == before and set(after) - set(before) == {"trajectory.h5.part"}
     monkeypatch.undo()
     # a diverged run does replace them, saying so
     stiff = {**ROPE, "run": {**ROPE["run"], "dt": 0.05, "duration": 5.0}}

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from ._version import __version__
-from .errors import DivergenceError
+from .errors import DivergenceError, InertiaError
 from .output._atomic import atomic_path
 from .scene import Scene, load_scene
 from .simulation import Simulation
@@ -28,8 +28,14 @@ def _write_json(path: Path, data: dict) -> None:
 
 def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool | None = None,
              preview: bool = True):
-    """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there and write summary.json (and
-    preview.png). Returns (Trajectory, summary dict, DivergenceError or None)."""
+    """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there (with a checkpoint at every
+    frame, for :func:`resume`) and write summary.json (and preview.png). Returns (Trajectory, summary dict,
+    DivergenceError or None)."""
+    return _execute(scene, out, progress, preview)
+
+
+def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None):
+    """simulate(), or with ``checkpoint`` its continuation from that checkpoint of the file ``source``."""
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
@@ -37,13 +43,14 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        recorder = H5Recorder(out / "trajectory.h5", scene.system, scene.data, settings)
+        recorder = H5Recorder(out / "trajectory.h5", scene.system, scene.data, settings, resume=checkpoint,
+                              source=source)
     else:
         recorder = MemoryRecorder(scene.system, scene.data, settings)
     failure = None
     start = time.perf_counter()
     try:
-        result = sim.run(recorder, progress=progress)
+        result = sim.run(recorder, progress=progress, resume=checkpoint)
     except DivergenceError as exc:
         failure = exc
         result = exc.result
@@ -61,6 +68,8 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
         "energy_initial": float(traj.energy[0]), "energy_final": float(traj.energy[-1]),
         "platform": platform.platform(),
     }
+    if checkpoint is not None:
+        summary["resumed_at"] = checkpoint.state.t
     traj.summary = summary
     if out is not None:
         _write_json(out / "summary.json", summary)
@@ -68,6 +77,49 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
             from .output.preview import write_preview
             write_preview(traj, out / "preview.png", title=f"{scene.name} ({sim.integrator.name})")
     return traj, summary, failure
+
+
+def resume(path, until: float | None = None, *, progress: bool = False, preview: bool = True) -> Trajectory:
+    """Continue a run from its last checkpoint, bit for bit as if it had not stopped: ``path`` is its output
+    folder (an interrupted or killed run continues from trajectory.h5.part, a finished one from
+    trajectory.h5) or one of those files. ``until``: the time to run to (default the run's duration). Writes
+    the folder's outputs as ``run`` does; raises InertiaError when there is nothing to continue."""
+    import h5py
+
+    from .checkpoint import latest
+    from .trajectory import FORMAT, VERSION
+    path = Path(path)
+    if not path.exists():
+        raise InertiaError(f"{path}: no such folder or file, so no trajectory.h5 to resume")
+    folder = path if path.is_dir() else path.parent
+    candidates = [path] if path.is_file() else [folder / "trajectory.h5.part", folder / "trajectory.h5"]
+    source = next((c for c in candidates if c.is_file()), None)
+    if source is None:
+        raise InertiaError(f"{path}: no trajectory.h5 or trajectory.h5.part to resume")
+    try:
+        with h5py.File(source, "r") as f:
+            if f.attrs.get("format") != FORMAT or f.attrs.get("version") != VERSION:
+                raise InertiaError(f"{source}: not an inertia trajectory of format version {VERSION}")
+            data, settings = json.loads(f.attrs["scene"]), json.loads(f.attrs["settings"])
+            checkpoint = latest(f)
+    except OSError as exc:
+        raise InertiaError(f"{source}: not a readable HDF5 file ({exc})") from None
+    if checkpoint is None:
+        raise InertiaError(f"{source}: it holds no complete checkpoint to resume from")
+    if settings.get("inertia_version") != __version__:
+        raise InertiaError(f"{source} was written by inertia {settings.get('inertia_version')}, this is "
+                           f"{__version__}: a resumed run would not repeat it bit for bit")
+    duration = settings["duration"] if until is None else float(until)
+    if not duration > checkpoint.state.t:
+        raise InertiaError(f"{source}: the run is complete at t = {checkpoint.state.t:g} s; give a later time "
+                           f"to run until (--until)")
+    spec = {"name": settings["integrator"], **settings["integrator_params"]}
+    scene = load_scene(data, {"integrator": spec, "dt": settings["dt"], "duration": duration,
+                              "fps": settings["fps"]})
+    traj, _, failure = _execute(scene, folder, progress, preview, checkpoint, source)
+    if failure is not None:
+        raise failure
+    return traj
 
 
 def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False) -> Trajectory:

@@ -122,6 +122,22 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
+def cmd_resume(args) -> int:
+    from .api import resume
+    from .errors import DivergenceError
+    try:
+        traj = resume(args.output, until=args.until, progress=None if not args.quiet else False,
+                      preview=not args.no_preview)
+    except DivergenceError as exc:
+        print(f"inertia: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if not args.quiet:
+        s = traj.summary
+        print(f"{s['scene']}: resumed at t = {s['resumed_at']:g} s and ran to t = {traj.t[-1]:g} s "
+              f"({s['steps']} steps in all, {s['frames']} frames); wrote {Path(args.output) / 'trajectory.h5'}")
+    return EXIT_OK
+
+
 def _size(text: str):
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -374,6 +390,12 @@ def build_parser() -> argparse.ArgumentParser:
     ad.add_argument("scene")
     ad.set_defaults(func=cmd_advise)
     sub.add_parser("schema", help="print the scene JSON Schema").set_defaults(func=cmd_schema)
+    rs = sub.add_parser("resume", help="continue a run from its last checkpoint, bit for bit")
+    rs.add_argument("output", help="the run's output folder (or its trajectory.h5 / trajectory.h5.part)")
+    rs.add_argument("--until", type=_positive, help="run until this time (default: the run's duration)")
+    rs.add_argument("--no-preview", action="store_true")
+    rs.add_argument("-q", "--quiet", action="store_true")
+    rs.set_defaults(func=cmd_resume)
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
     c.set_defaults(func=cmd_check)

@@ -11,10 +11,11 @@ import math
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from .checkpoint import Checkpoint
 from .contact import ContactStage
 from .errors import DivergenceError, SceneError
 from .events import CONTACT, Events
@@ -181,29 +182,35 @@ class Simulation:
                           f"{self.limits['omega_max']:.4g} rad/s, damping rate {self.limits['damping_rate_max']:.4g}"
                           f" 1/s); expect it to diverge", StabilityWarning, stacklevel=2)
 
-    def run(self, recorder, progress: bool | None = None, state: State | None = None) -> RunResult:
-        """Run from ``state`` (default the system's initial state), recording every frame into ``recorder``.
-        Raises DivergenceError (with the RunResult so far) when the run blows up."""
+    def run(self, recorder, progress: bool | None = None, state: State | None = None,
+            resume: Checkpoint | None = None) -> RunResult:
+        """Run from ``state`` (default the system's initial state), or continue from the checkpoint
+        ``resume`` (bit for bit the run that wrote it), recording every frame after it into ``recorder`` and
+        a checkpoint every ``recorder.checkpoint_every`` frames and at the last. Raises DivergenceError (with
+        the RunResult so far) when the run blows up."""
         system, stepper, stage = self.system, self.stepper, self.contact_stage
         if progress is None:
             progress = sys.stderr.isatty()
         times = frame_times(self.duration, self.fps)
-        frames = len(times)
-        state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
-        stage.check_start(state)
-        ke, pe = system.energy(state)
-        monitor = DivergenceMonitor(system, state, ke + pe)
-        if stage:
-            recorder.append_events(Events.empty(system.dim))
-        recorder.append(state, ke, pe)
-        control = StepControl(self.dt)
-        steps = 0
+        if resume is None:
+            frame, steps, control = 0, 0, StepControl(self.dt)
+            state = stepper.synchronize(stepper.start(system.initial_state() if state is None else state))
+            stage.check_start(state)
+            ke, pe = system.energy(state)
+            monitor = DivergenceMonitor(system, state, ke + pe)
+            if stage:
+                recorder.append_events(Events.empty(system.dim))
+            recorder.append(state, ke, pe)
+        else:
+            frame, steps, control, state, monitor = self._restore(resume)
+        times = [t for t in times if t > state.t]
         bar = None
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=frames - 1, unit="frame", desc=self.integrator.name, file=sys.stderr, leave=False)
+            bar = tqdm(total=len(times), unit="frame", desc=self.integrator.name, file=sys.stderr, leave=False)
+        every = recorder.checkpoint_every
         try:
-            for target in times[1:]:
+            for k, target in enumerate(times, start=frame + 1):
                 state, taken, events, message = self._advance(state, target, control)
                 steps += taken
                 if message is None:
@@ -222,12 +229,32 @@ class Simulation:
                 if stage:
                     recorder.append_events(events)
                 recorder.append(state, ke, pe)
+                if every and (k % every == 0 or target == times[-1]):
+                    recorder.checkpoint(self._checkpoint(k, state, steps, control, monitor))
                 if bar is not None:
                     bar.update(1)
         finally:
             if bar is not None:
                 bar.close()
         return self._result(state, steps, control)
+
+    def _checkpoint(self, frame, state, steps, control, monitor) -> Checkpoint:
+        stage = self.contact_stage
+        return Checkpoint(frame, state.copy(), asdict(control), steps, self.stepper.statistics().as_dict(),
+                          dict(stage.counts) if stage else None, (monitor.e0, monitor.scale), self.stepper.memory())
+
+    def _restore(self, cp: Checkpoint):
+        """(frame, steps, control, state, monitor) of a checkpoint, with the stepper and the contact stage
+        taken back to it."""
+        if abs(cp.control["dt"] - self.dt) > 0.0:
+            raise SceneError(f"the checkpoint was written with dt = {cp.control['dt']!r}, not {self.dt!r}",
+                             key="run.dt")
+        self.stepper.restore(cp.solver, cp.stats)
+        if cp.contact is not None:
+            self.contact_stage.counts.update(cp.contact)
+        monitor = DivergenceMonitor.__new__(DivergenceMonitor)
+        monitor.e0, monitor.scale = cp.monitor
+        return cp.frame, cp.steps, StepControl(**cp.control), cp.state.copy(), monitor
 
     def _advance(self, state: State, target: float, control: StepControl):
         """Steps from ``state`` to the frame time ``target``, each followed by the contact stage: (the state

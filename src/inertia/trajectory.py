@@ -24,6 +24,7 @@ import h5py
 import numpy as np
 
 from .bodies import grid_quads
+from .checkpoint import Checkpoint
 from .errors import InertiaError
 from .events import Events
 from .output._atomic import atomic_path
@@ -156,6 +157,12 @@ class Recorder(Protocol):
     def append_events(self, events: Events) -> None:
         """Record the contact events that belong to the frame appended next."""
 
+    #: a checkpoint every this many frames (and at the last); 0: none
+    checkpoint_every: int
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        """Keep what the run needs to continue from the frame appended last."""
+
     def finish(self) -> None:
         """The run ended (completed or diverged): keep what was recorded."""
 
@@ -168,12 +175,18 @@ class Recorder(Protocol):
 
 class MemoryRecorder:
     """Keeps frames in memory (the Python API's default). ``t``, ``x``, ``v``, ``ke``, ``pe`` and ``events``
-    are the lists of what was appended."""
+    are the lists of what was appended; ``checkpoints`` (frame -> Checkpoint) those asked for with
+    ``checkpoint_every``."""
 
-    def __init__(self, system: System, scene: dict, settings: dict):
+    def __init__(self, system: System, scene: dict, settings: dict, checkpoint_every: int = 0):
         self.system, self.scene, self.settings = system, scene, settings
         self.t, self.x, self.v, self.ke, self.pe = [], [], [], [], []
         self.events: list[Events] = []
+        self.checkpoint_every = checkpoint_every
+        self.checkpoints: dict[int, Checkpoint] = {}
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        self.checkpoints[checkpoint.frame] = checkpoint
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
         self.t.append(state.t)
@@ -208,14 +221,25 @@ class MemoryRecorder:
 
 
 class H5Recorder:
-    """Streams frames to ``path`` through ``path.part``, which :meth:`finish` publishes onto ``path`` and
-    :meth:`discard` removes (an earlier ``path`` stays untouched)."""
+    """Streams frames to ``path`` through ``path.part``, which :meth:`finish` publishes onto ``path``;
+    :meth:`discard` closes it and leaves it beside an earlier ``path``, untouched, for ``inertia resume``.
+    A checkpoint (inertia.checkpoint) is written every ``checkpoint_every`` frames and at the last, in two
+    slots written in turn, so that a run killed while writing one still has the other."""
 
-    def __init__(self, path, system: System, scene: dict, settings: dict):
+    def __init__(self, path, system: System, scene: dict, settings: dict, checkpoint_every: int = 1,
+                 resume: Checkpoint | None = None, source=None):
         self.system = system
         self.path = Path(path)
         self._target = atomic_path(self.path)
         self.part = self._target.part
+        self.checkpoint_every = checkpoint_every
+        self.frames = 0
+        self.contact_rows = 0
+        self.finished = False
+        self._slot = 0
+        if resume is not None:
+            self._reopen(Path(source), resume)
+            return
         n, dim = system.n, system.dim
         f = self.file = h5py.File(self.part, "w")
         try:
@@ -241,9 +265,40 @@ class H5Recorder:
         except BaseException:
             self.discard()
             raise
-        self.frames = 0
-        self.contact_rows = 0
-        self.finished = False
+
+    def _reopen(self, source: Path, cp: Checkpoint) -> None:
+        """Continue ``source`` (a finished trajectory.h5, or the .part of an interrupted run) from the
+        checkpoint ``cp``: its frames up to cp.frame are kept, later ones dropped (the run repeats them)."""
+        if source.resolve() != self.part.resolve():
+            import shutil
+            shutil.copyfile(source, self.part)
+        f = self.file = h5py.File(self.part, "r+")
+        keep = cp.frame + 1
+        self.dt, self.dx, self.dv = f["t"], f["x"], f["v"]
+        self.dke, self.dpe = f["energy/kinetic"], f["energy/potential"]
+        for ds in (self.dt, self.dx, self.dv, self.dke, self.dpe):
+            ds.resize((keep,) + ds.shape[1:])
+        self.frames = keep
+        if "contacts" in f:
+            g = f["contacts"]
+            fs = g["frame_start"]
+            fs.resize((keep + 1,))
+            self.contact_rows = int(fs[-1])
+            for name in ("particle", "collider", "time", "normal", "impulse", "kind"):
+                g[name].resize((self.contact_rows,) + g[name].shape[1:])
+        # the slot not holding cp is written next
+        slot = next((i for i, name in enumerate("ab") if f.get(f"checkpoint/{name}") is not None
+                     and f[f"checkpoint/{name}"].attrs.get("frame") == cp.frame), 1)
+        self._slot = 1 - slot
+        f.flush()
+
+    def checkpoint(self, checkpoint: Checkpoint) -> None:
+        name = f"checkpoint/{'ab'[self._slot]}"
+        if name in self.file:
+            del self.file[name]
+        checkpoint.write(self.file.create_group(name))
+        self.file.flush()
+        self._slot = 1 - self._slot
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
         k = self.frames
@@ -288,7 +343,6 @@ class H5Recorder:
         if self.file:
             self.file.close()
             self.file = None
-            self._target.discard()
 
     def trajectory(self) -> Trajectory:
         """The frames read back from ``path`` (finishing the recording if it is still open)."""

@@ -240,6 +240,16 @@ class Stepper:
         """The counters so far, as a value."""
         return self.stats.copy()
 
+    def memory(self) -> dict:
+        """What the stepper carries from one step to the next besides the State (its solver's warm starts)."""
+        return {} if self.solver is None else self.solver.memory()
+
+    def restore(self, memory: dict, stats: dict) -> None:
+        """Take up a checkpoint's :meth:`memory` and counters."""
+        if self.solver is not None:
+            self.solver.restore(memory)
+        self.stats.__dict__.update({k: int(v) for k, v in stats.items()})
+
 
 INTEGRATORS: dict[str, type[Integrator]] = {}
 

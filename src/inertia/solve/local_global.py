@@ -78,6 +78,16 @@ class LocalGlobal:
         self._bounds[(c, alpha)] = chol
         return chol
 
+    def memory(self) -> dict:
+        """The step lengths whose bounds are factorised, oldest first: which one a nearby length reuses
+        depends on them."""
+        keys = list(self._bounds)
+        return {"bound_c": np.array([c for c, _ in keys]), "bound_alpha": np.array([a for _, a in keys])}
+
+    def restore(self, memory: dict) -> None:
+        for c, alpha in zip(memory.get("bound_c", ()), memory.get("bound_alpha", ())):
+            self.bound_solver(float(c), float(alpha))
+
     def solve(self, p: ImplicitProblem, guess, output: bool = False) -> np.ndarray:
         """With local_global_history = 0 each iteration is the plain step u <- u - A^-1 R(u); with m > 0 the
         direction is L-BFGS's over the last m steps with A^-1 as its initial inverse Hessian, the same cost

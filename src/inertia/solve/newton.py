@@ -35,6 +35,15 @@ class Newton:
         self.affine_linear = JacobiCG(settings, stats, assembler) if settings.linear_solver == "auto" else linear
         self.last_residuals: list[float] = []  # |R| per iteration of the last solve, kept after a failure too
 
+    def memory(self) -> dict:
+        """What Newton carries between solves: whether the affine solves switched to the main strategy."""
+        return {"affine_factorises": self.affine_linear is self.linear, **self.linear.memory()}
+
+    def restore(self, memory: dict) -> None:
+        if memory.get("affine_factorises"):
+            self.affine_linear = self.linear
+        self.linear.restore(memory)
+
     def affine(self, p: ImplicitProblem) -> bool:
         """R is affine in u (the mixed methods' solves): one linear solve is the exact answer."""
         return p.alpha == 0.0 and self.linear_in_v

@@ -38,6 +38,23 @@ class ImplicitSolver:
         self.local_global = LocalGlobal(self.residual, settings, self.stats) \
             if settings.nonlinear_solver == "local_global" else None
 
+    def memory(self) -> dict:
+        """What the solver carries from one step to the next (its warm starts), for a checkpoint: flat, of
+        scalars and arrays. Caches that are functions of the system alone (the Jacobian's pattern, PARDISO's
+        symbolic analysis) are rebuilt instead."""
+        out = self.newton.memory()
+        if self.local_global is not None:
+            out.update(self.local_global.memory())
+        return out
+
+    def restore(self, memory: dict) -> None:
+        """Take up :meth:`memory`'s warm starts again (counted in no statistic)."""
+        counts = self.stats.copy()
+        self.newton.restore(memory)
+        if self.local_global is not None:
+            self.local_global.restore(memory)
+        self.stats.__dict__.update(counts.__dict__)
+
     def solve(self, problem: ImplicitProblem, guess: np.ndarray | None = None, output: bool = False) -> np.ndarray:
         """The u with R(u) = 0, iterating from ``guess`` (default u_b). ``output``: a solve made only to report
         a state, counted as output_linear_solves."""

@@ -30,6 +30,13 @@ class LinearSolver:
     def context(self):
         return contextlib.nullcontext()
 
+    def memory(self) -> dict:
+        """What this strategy carries from one solve to the next (scalars and arrays), for a checkpoint."""
+        return {}
+
+    def restore(self, memory: dict) -> None:
+        """Take up :meth:`memory`'s state again."""
+
 
 def _cg_failed(name: str, iterations: int) -> SolverError:
     return SolverError(f"conjugate gradients ({name}) did not converge in {iterations} iterations; try "
@@ -45,6 +52,7 @@ class Factored(LinearSolver):
         super().__init__(settings, stats, assembler)
         self.name, self.mode = name, mode
         self.factor = None  # the solve function of the last factorisation
+        self.factored = None  # the CSR matrix it factorised (a warm start: kept in checkpoints)
         self.pardiso = None  # the PardisoFactor, made at the first factorisation
         limit = settings.reuse_max_iterations
         self.reuse_limit = (0 if name == "pardiso" else 8) if limit is None else limit
@@ -68,13 +76,48 @@ class Factored(LinearSolver):
             if info == 0:
                 return u
         self.stats.factorizations += 1
+        self._factorise(A)
+        return self.factor(b)
+
+    def _factorise(self, A: sp.csr_matrix) -> None:
         if self.name == "pardiso":
             if self.pardiso is None:
                 self.pardiso = PardisoFactor(self.mode)
             self.factor = self.pardiso.factor(A)
         else:
             self.factor = superlu_factor(A)
-        return self.factor(b)
+        self.factored = A if self.reuse_limit > 0 else None
+
+    def memory(self) -> dict:
+        out = {}
+        if self.pardiso is not None:
+            out["pardiso_mtype"] = self.pardiso.mtype
+            if self.pardiso.analysed is not None:  # the matrix PARDISO's analysis read: analysed again on restore
+                out.update(_csr("analysed", self.pardiso.analysed))
+        if self.factored is not None:  # the factorisation GMRES reuses: refactorised on restore
+            out.update(_csr("factored", self.factored))
+        return out
+
+    def restore(self, memory: dict) -> None:
+        if "pardiso_mtype" in memory:
+            self.pardiso = PardisoFactor(self.mode)
+            if self.pardiso.mtype != memory["pardiso_mtype"]:
+                self.pardiso.mtype = int(memory["pardiso_mtype"])
+                self.pardiso._new_solver()
+            if "analysed_data" in memory:
+                self.pardiso.analyse(_from_csr("analysed", memory))
+        if "factored_data" in memory:
+            self._factorise(_from_csr("factored", memory))
+
+
+def _csr(name: str, A: sp.csr_matrix) -> dict:
+    return {f"{name}_data": A.data.copy(), f"{name}_indices": A.indices.copy(), f"{name}_indptr": A.indptr.copy(),
+            f"{name}_n": A.shape[0]}
+
+
+def _from_csr(name: str, memory: dict) -> sp.csr_matrix:
+    n = int(memory[f"{name}_n"])
+    return sp.csr_matrix((memory[f"{name}_data"], memory[f"{name}_indices"], memory[f"{name}_indptr"]), shape=(n, n))
 
 
 def superlu_factor(A: sp.csr_matrix):

@@ -59,6 +59,7 @@ class PardisoFactor:
         self.mtype = self.TYPES[mode]
         self._new_solver()
         self.A = None
+        self.analysed = None
         self.analyses = 0
 
     def _new_solver(self):
@@ -75,12 +76,7 @@ class PardisoFactor:
         b = np.zeros(A.shape[0])
         if self.pattern is None or not (np.array_equal(self.pattern[0], A.indptr)
                                         and np.array_equal(self.pattern[1], A.indices)):
-            self.solver._check_A(A)  # sets the CSR flag; no empty rows
-            self.solver.set_phase(11)
-            self.solver._call_pardiso(A, b)
-            self.solver.iparm[7] = 0  # no iterative refinement in the solves: Newton needs no 1e-11 residual
-            self.pattern = (A.indptr.copy(), A.indices.copy())
-            self.analyses += 1
+            self.analyse(A)
         self.solver.set_phase(22)
         try:
             self.solver._call_pardiso(A, b)
@@ -93,6 +89,17 @@ class PardisoFactor:
             return self.factor(A)
         self.A = A
         return self.solve
+
+    def analyse(self, A: sp.csr_matrix) -> None:
+        """The symbolic analysis of A's pattern (phase 11). Its matchings and scalings read A's values, so
+        later factorisations depend on the matrix analysed: it is kept (``analysed``) for checkpoints."""
+        self.solver._check_A(A)  # sets the CSR flag; no empty rows
+        self.solver.set_phase(11)
+        self.solver._call_pardiso(A, np.zeros(A.shape[0]))
+        self.solver.iparm[7] = 0  # no iterative refinement in the solves: Newton needs no 1e-11 residual
+        self.pattern = (A.indptr.copy(), A.indices.copy())
+        self.analysed = A.copy()
+        self.analyses += 1
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         self.solver.set_phase(33)

@@ -1,0 +1,78 @@
+"""What a run needs to continue exactly from a recorded frame, as a value, and its HDF5 form.
+
+A :class:`Checkpoint` holds the whole evolving state of the loop at a frame: the State (t, x, v and what the
+method carries), the step controller, the step and counter totals, the contact stage's counts, the divergence
+monitor's reference energy and what the implicit solver carries from step to step (its warm starts). A run
+continued from it repeats the uninterrupted run bit for bit."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from .system import State
+
+#: the layout of a checkpoint group; a file with another is refused
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class Checkpoint:
+    """The loop's state at recorded frame ``frame`` (module docstring)."""
+
+    frame: int
+    state: State
+    control: dict
+    steps: int
+    stats: dict
+    contact: dict | None
+    monitor: tuple[float, float]
+    solver: dict
+
+    def write(self, group) -> None:
+        """Into an empty HDF5 group; the attribute ``complete`` is set last."""
+        group.attrs["version"] = CHECKPOINT_VERSION
+        group.attrs["frame"] = self.frame
+        group.attrs["t"] = self.state.t
+        scalars, arrays = _split(self.solver)
+        carried_scalars, carried_arrays = _split(self.state.carried)
+        group.attrs["meta"] = json.dumps({"control": self.control, "steps": self.steps, "stats": self.stats,
+                                          "contact": self.contact, "monitor": list(self.monitor),
+                                          "solver": scalars, "carried": carried_scalars})
+        group.create_dataset("x", data=self.state.x)
+        group.create_dataset("v", data=self.state.v)
+        for prefix, items in (("carried", carried_arrays), ("solver", arrays)):
+            for key, value in items.items():
+                group.create_dataset(f"{prefix}/{key}", data=value)
+        group.attrs["complete"] = True
+
+    @classmethod
+    def read(cls, group) -> "Checkpoint":
+        meta = json.loads(group.attrs["meta"])
+        carried = dict(meta["carried"])
+        carried.update({k: group[f"carried/{k}"][()] for k in group.get("carried", {})})
+        solver = dict(meta["solver"])
+        solver.update({k: group[f"solver/{k}"][()] for k in group.get("solver", {})})
+        state = State(float(group.attrs["t"]), group["x"][()], group["v"][()], carried)
+        return cls(int(group.attrs["frame"]), state, meta["control"], meta["steps"], meta["stats"],
+                   meta["contact"], tuple(meta["monitor"]), solver)
+
+
+def _split(items: dict) -> tuple[dict, dict]:
+    """(JSON scalars, arrays) of a flat dict."""
+    scalars = {k: v for k, v in items.items() if not isinstance(v, np.ndarray)}
+    arrays = {k: v for k, v in items.items() if isinstance(v, np.ndarray)}
+    return scalars, arrays
+
+
+def latest(file) -> Checkpoint | None:
+    """The complete checkpoint of the latest frame in an open trajectory file (two slots, written in turn, so
+    that one is always complete), or None."""
+    best = None
+    for slot in ("a", "b"):
+        g = file.get(f"checkpoint/{slot}")
+        if g is not None and g.attrs.get("complete", False) and g.attrs.get("version") == CHECKPOINT_VERSION:
+            if best is None or g.attrs["frame"] > best.attrs["frame"]:
+                best = g
+    return None if best is None else Checkpoint.read(best)

@@ -1,0 +1,174 @@
+"""Exact checkpoint and resume: a run continued from any recorded frame repeats the uninterrupted run bit for
+bit (states, counters, contact events), for every integrator, with colliders (resting contact, static friction,
+a keyframed moving collider) and for every implicit-solver variant; and from the files of an interrupted run."""
+import json
+
+import numpy as np
+import pytest
+
+import inertia
+from inertia.colliders import Box, Plane, Sphere
+from inertia.integrators import INTEGRATORS
+from inertia.simulation import Simulation
+from inertia.trajectory import H5Recorder, MemoryRecorder
+
+SPECS = sorted(INTEGRATORS) + [{"name": "newmark", "beta": 0.3, "gamma": 0.6}]
+
+
+def _contact_scene():
+    """A ball bouncing, a particle sliding to rest with friction, a damped bob on an anchor hitting a sphere,
+    and a box moving on keyframes through their paths."""
+    s = inertia.System(3)
+    s.add_particles([[0.0, 0.6, 0.0]], [[0.8, 0.0, 0.2]], mass=1.0, name="ball")
+    s.add_particles([[0.5, 0.0, 0.3]], [[1.5, 0.0, 0.0]], mass=0.5, name="slider")
+    bob = s.add_particles([[1.0, 0.7, 0.0], [1.2, 0.8, 0.0]], mass=0.3, name="bob")
+    s.add_force(inertia.Gravity())
+    s.add_force(inertia.Anchor(bob, K=30.0, target=[1.0, 1.2, 0.0], damping=0.3))
+    s.add_force(inertia.Drag(0.05))
+    s.add_collider(Plane([0, 0, 0], [0, 1, 0], restitution=0.5, friction=0.4))
+    s.add_collider(Sphere([1.1, 0.3, 0.0], 0.2, restitution=0.8, friction=0.1))
+    s.add_collider(Box([0.3, 0.3, 0.0], [0.05, 0.05, 0.05], restitution=0.3,
+                       keyframes=[[0.0, 0.3, 0.3, 0.0], [0.5, 0.9, 0.2, 0.0], [1.0, 0.3, 0.3, 0.0]]))
+    return s.finalize()
+
+
+def _full(system, spec, dt, duration, solve=None):
+    sim = Simulation(system, spec, dt, duration, 30, solve=solve)
+    rec = MemoryRecorder(system, {}, {}, checkpoint_every=1)
+    return sim.run(rec, progress=False), rec
+
+
+def _resumed(system, spec, dt, duration, checkpoint, solve=None):
+    sim = Simulation(system, spec, dt, duration, 30, solve=solve)
+    rec = MemoryRecorder(system, {}, {})
+    return sim.run(rec, progress=False, resume=checkpoint), rec
+
+
+def _assert_same(full, rec_full, resumed, rec, frame):
+    np.testing.assert_array_equal(np.array(rec.x), np.array(rec_full.x[frame + 1:]))
+    np.testing.assert_array_equal(np.array(rec.v), np.array(rec_full.v[frame + 1:]))
+    assert rec.t == rec_full.t[frame + 1:]
+    assert resumed.statistics() == full.statistics()
+    assert resumed.steps == full.steps
+    for a, b in zip(rec.events, rec_full.events[frame + 1:]):
+        for key, value in a.as_dict().items():
+            np.testing.assert_array_equal(value, b.as_dict()[key])
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=lambda s: s if isinstance(s, str) else "newmark_0.3_0.6")
+def test_resume_repeats_the_run_bit_for_bit_with_colliders(spec):
+    s = _contact_scene()
+    full, rec_full = _full(s, spec, 2e-3, 1.0)
+    assert full.contact["collisions"] > 0 and full.contact["contacts"] > 0
+    for frame in (1, 8, 29):
+        resumed, rec = _resumed(s, spec, 2e-3, 1.0, rec_full.checkpoints[frame])
+        _assert_same(full, rec_full, resumed, rec, frame)
+
+
+@pytest.mark.parametrize("solve", [{}, {"newton_fixed_iterations": 1}, {"nonlinear_solver": "local_global"},
+                                   {"linear_solver": "lu"}, {"linear_solver": "cg"}],
+                         ids=["newton", "one_iteration", "local_global", "lu_gmres_reuse", "cg"])
+def test_resume_carries_the_implicit_solvers_warm_starts(solve):
+    """Backward Euler on the stiff hang cloth falling onto the ground at frame steps, where the warm starts
+    matter: SuperLU's factorisation reused by GMRES, local/global's factorised bounds per step length (frames
+    shorten steps), the step halvings' controller."""
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 0.3, 0], [1, 1], [6, 6], plane="xz", mass=0.5,
+                     stiffness={"structural": 2000, "shear": 2000, "bending": 200}, damping=0.5,
+                     pinned=[[0, 0], [5, 0]])
+    s.add_force(inertia.Gravity())
+    s.add_collider(Plane([0, 0, 0], [0, 1, 0], friction=0.3))
+    s.finalize()
+    full, rec_full = _full(s, "backward_euler", 1 / 70, 0.5, solve)
+    for frame in (2, 9):
+        resumed, rec = _resumed(s, "backward_euler", 1 / 70, 0.5, rec_full.checkpoints[frame], solve)
+        _assert_same(full, rec_full, resumed, rec, frame)
+
+
+def test_halved_steps_resume_where_the_controller_was():
+    """Newton capped at 3 iterations halves the cloth's steps; a resume inside the grow-back keeps the
+    controller's step and count (the same halvings and states as the uninterrupted run)."""
+    from helpers import _cloth
+    s = _cloth(6)
+    solve = {"newton_max_iterations": 3}
+    full, rec_full = _full(s, "backward_euler", 0.05, 0.5, solve)
+    assert full.halved_steps > 0
+    for frame in (1, 4, 10):
+        resumed, rec = _resumed(s, "backward_euler", 0.05, 0.5, rec_full.checkpoints[frame], solve)
+        _assert_same(full, rec_full, resumed, rec, frame)
+
+
+def _interrupt_at(monkeypatch, frame):
+    real = H5Recorder.append
+
+    def append(self, state, kinetic, potential):
+        if self.frames == frame:
+            raise KeyboardInterrupt
+        real(self, state, kinetic, potential)
+
+    monkeypatch.setattr(H5Recorder, "append", append)
+
+
+def test_an_interrupted_run_resumes_from_its_part_file(tmp_path, monkeypatch):
+    """A run stopped at frame 7 leaves trajectory.h5.part beside the previous outputs; inertia.resume
+    continues it to the same files, frames and contact events as the uninterrupted run."""
+    ref = inertia.run("drape", out=tmp_path / "ref", duration=0.5)
+    out = tmp_path / "run"
+    with monkeypatch.context() as m:
+        _interrupt_at(m, 7)
+        with pytest.raises(KeyboardInterrupt):
+            inertia.run("drape", out=out, duration=0.5)
+    assert (out / "trajectory.h5.part").is_file() and not (out / "trajectory.h5").exists()
+    back = inertia.resume(out)
+    assert not (out / "trajectory.h5.part").exists()
+    np.testing.assert_array_equal(back.x, ref.x)
+    np.testing.assert_array_equal(back.v, ref.v)
+    for key, value in ref.contacts.items():
+        np.testing.assert_array_equal(back.contacts[key], value)
+    a = json.loads((out / "summary.json").read_text())
+    b = json.loads((tmp_path / "ref" / "summary.json").read_text())
+    assert a["steps"] == b["steps"] and a["contact"] == b["contact"] and a["resumed_at"] > 0
+
+
+def test_a_finished_run_is_extended_until_a_later_time(tmp_path):
+    """A 0.2 s run continued until 0.4 s is the 0.4 s run (0.2 s is a frame time)."""
+    ref = inertia.run("rope", out=tmp_path / "ref", duration=0.4)
+    inertia.run("rope", out=tmp_path / "run", duration=0.2)
+    back = inertia.resume(tmp_path / "run", until=0.4)
+    np.testing.assert_array_equal(back.x, ref.x)
+    np.testing.assert_array_equal(back.t, ref.t)
+
+
+def test_resume_refuses_what_it_cannot_continue(tmp_path):
+    inertia.run("rope", out=tmp_path, duration=0.1)
+    with pytest.raises(inertia.InertiaError, match="complete at t = 0.1 s"):
+        inertia.resume(tmp_path)
+    with pytest.raises(inertia.InertiaError, match="no trajectory.h5"):
+        inertia.resume(tmp_path / "nothing")
+    import h5py
+    with h5py.File(tmp_path / "trajectory.h5", "r+") as f:
+        settings = json.loads(f.attrs["settings"])
+        f.attrs["settings"] = json.dumps({**settings, "inertia_version": "0.0.1"})
+    with pytest.raises(inertia.InertiaError, match="written by inertia 0.0.1"):
+        inertia.resume(tmp_path, until=0.2)
+
+
+def test_the_checkpoints_take_two_slots_whatever_the_run_length(tmp_path):
+    """Checkpoints alternate between two slots: the file does not grow with them."""
+    import h5py
+    inertia.run("rope", out=tmp_path, duration=0.5)
+    with h5py.File(tmp_path / "trajectory.h5", "r") as f:
+        assert sorted(f["checkpoint"]) == ["a", "b"]
+        frames = sorted(int(f[f"checkpoint/{k}"].attrs["frame"]) for k in "ab")
+    assert frames == [14, 15]
+
+
+def test_inertia_resume_on_the_command_line(tmp_path, capsys):
+    from inertia.cli import main
+    ref = inertia.run("rope", out=tmp_path / "ref", duration=0.3)
+    assert main(["run", "rope", "--duration", "0.1", "-o", str(tmp_path / "run"), "--no-movie", "-q"]) == 0
+    assert main(["resume", str(tmp_path / "run"), "--until", "0.3"]) == 0
+    assert "resumed at t = 0.1 s and ran to t = 0.3 s" in capsys.readouterr().out
+    np.testing.assert_array_equal(inertia.read_trajectory(tmp_path / "run" / "trajectory.h5").x, ref.x)
+    assert main(["resume", str(tmp_path / "run")]) == 2
+    assert "the run is complete at t = 0.3 s" in capsys.readouterr().err
