@@ -1,0 +1,62 @@
+"""Determinism: the same scene gives bit-identical trajectories in fresh processes and for any thread count of
+Numba, OpenMP, MKL and OpenBLAS (1, 2 and 4), with PARDISO or without (docs/promises.md says what is not
+promised)."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+# every built-in scene (short), and the drape cloth with contact by backward Euler through PARDISO ("auto" where
+# it is installed), SuperLU and local/global iterations
+CODE = r"""
+import hashlib, json, warnings
+import inertia
+warnings.simplefilter("ignore")
+runs = {name: {"duration": d} for name, d in
+        {"cloth": 0.3, "drape": 0.3, "kepler": 5.0, "mouse": 0.5, "nbody": 0.2, "rope": 0.3}.items()}
+out = {}
+for name, over in runs.items():
+    traj = inertia.run(name, **over)
+    out[name] = hashlib.sha256(traj.x.tobytes() + traj.v.tobytes()).hexdigest()
+data = inertia.load_scene("drape").data
+data["grid"][0]["resolution"] = [10, 10]
+for label, solve in (("auto", {}), ("lu", {"linear_solver": "lu"}), ("local_global", {"nonlinear_solver": "local_global"})):
+    scene = inertia.load_scene(data, {"integrator": "backward_euler", "dt": 1 / 120, "duration": 0.3})
+    scene.run.update(solve)
+    traj, _, _ = inertia.simulate(scene)
+    out["drape_backward_euler_" + label] = hashlib.sha256(traj.x.tobytes() + traj.v.tobytes()).hexdigest()
+print(json.dumps(out))
+"""
+
+THREADS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def _fingerprints(threads: int | None) -> dict:
+    env = dict(os.environ)
+    for key in THREADS:
+        env.pop(key, None)
+        if threads is not None:
+            env[key] = str(threads)
+    out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict:
+    """The fingerprints of a fresh process with the libraries' default thread counts."""
+    return _fingerprints(None)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 4])
+def test_trajectories_do_not_depend_on_the_thread_count(threads, reference):
+    assert _fingerprints(threads) == reference
+
+
+def test_a_fresh_process_repeats_this_one(reference):
+    here = {}
+    exec(compile(CODE.replace("print(json.dumps(out))", "here.update(out)"), "determinism", "exec"),
+         {"here": here})
+    assert here == reference
