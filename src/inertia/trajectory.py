@@ -128,10 +128,22 @@ class Trajectory:
                     traj.contacts = {k: d[()] for k, d in f["contacts"].items()}
         except (OSError, KeyError) as exc:
             raise InertiaError(f"{path}: unreadable or corrupt trajectory file ({exc})") from None
+        traj._complete_frames()
         summary = path.with_name("summary.json")
-        if summary.is_file():
+        if summary.is_file() and not path.name.endswith(".part"):  # a .part is a run the summary is not of
             traj.summary = json.loads(summary.read_text())
         return traj
+
+    def _complete_frames(self) -> None:
+        """Keep the frames every dataset has: a run killed while appending a frame leaves it partly written."""
+        n = min(len(a) for a in (self.t, self.x, self.v, self.kinetic, self.potential) if a is not None)
+        if "frame_start" in self.contacts:
+            n = min(n, len(self.contacts["frame_start"]) - 1)
+            rows = int(self.contacts["frame_start"][n])
+            self.contacts = {k: (d[:n + 1] if k == "frame_start" else d[:rows]) for k, d in self.contacts.items()}
+        self.t, self.x, self.v = self.t[:n], self.x[:n], self.v[:n]
+        if self.kinetic is not None:
+            self.kinetic, self.potential = self.kinetic[:n], self.potential[:n]
 
 
 def _grid_faces(scene: dict, groups: dict) -> np.ndarray:
