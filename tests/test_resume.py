@@ -172,3 +172,21 @@ def test_inertia_resume_on_the_command_line(tmp_path, capsys):
     np.testing.assert_array_equal(inertia.read_trajectory(tmp_path / "run" / "trajectory.h5").x, ref.x)
     assert main(["resume", str(tmp_path / "run")]) == 2
     assert "the run is complete at t = 0.3 s" in capsys.readouterr().err
+
+
+def test_checkpoints_add_the_same_few_bytes_whatever_the_run_length(tmp_path):
+    """Each slot is rewritten in place, so a checkpoint at every frame costs the file a constant overhead."""
+    scene = inertia.load_scene("rope")
+    overhead = []
+    for duration in (2.0, 4.0):
+        sizes = []
+        for every in (0, 1):
+            path = tmp_path / f"{duration}_{every}" / "trajectory.h5"
+            path.parent.mkdir()
+            sim = Simulation(scene.system, "staggered_symplectic_euler", 2e-4, duration, 30)
+            rec = H5Recorder(path, scene.system, scene.data, {}, checkpoint_every=every)
+            sim.run(rec, progress=False)
+            rec.finish()
+            sizes.append(path.stat().st_size)
+        overhead.append(sizes[1] - sizes[0])
+    assert overhead[0] == overhead[1] < 64_000

@@ -31,25 +31,44 @@ class Checkpoint:
     solver: dict
 
     def write(self, group) -> None:
-        """Into an empty HDF5 group; the attribute ``complete`` is set last."""
+        """Into an HDF5 group, overwriting an earlier checkpoint's datasets in place where their shapes match
+        (the file does not grow from checkpoint to checkpoint); ``complete`` is false while it is written."""
+        group.attrs["complete"] = False
         group.attrs["version"] = CHECKPOINT_VERSION
         group.attrs["frame"] = self.frame
         group.attrs["t"] = self.state.t
         scalars, arrays = _split(self.solver)
         carried_scalars, carried_arrays = _split(self.state.carried)
-        group.attrs["meta"] = json.dumps({"control": self.control, "steps": self.steps, "stats": self.stats,
-                                          "contact": self.contact, "monitor": list(self.monitor),
-                                          "solver": scalars, "carried": carried_scalars})
-        group.create_dataset("x", data=self.state.x)
-        group.create_dataset("v", data=self.state.v)
-        for prefix, items in (("carried", carried_arrays), ("solver", arrays)):
-            for key, value in items.items():
-                group.create_dataset(f"{prefix}/{key}", data=value)
+        meta = json.dumps({"control": self.control, "steps": self.steps, "stats": self.stats,
+                           "contact": self.contact, "monitor": list(self.monitor), "solver": scalars,
+                           "carried": carried_scalars}).encode()
+        # the scalars as bytes in a dataset padded to a power of two, rewritten in place (a rewritten string
+        # attribute would take new file space at every checkpoint)
+        group.attrs["meta_length"] = len(meta)
+        padded = np.zeros(max(4096, 1 << (len(meta) - 1).bit_length()), np.uint8)
+        padded[:len(meta)] = np.frombuffer(meta, np.uint8)
+        wanted = {"meta": padded, "x": self.state.x, "v": self.state.v,
+                  **{f"carried/{k}": a for k, a in carried_arrays.items()},
+                  **{f"solver/{k}": a for k, a in arrays.items()}}
+        for prefix in ("carried", "solver"):
+            for key in list(group.get(prefix, {})):
+                if f"{prefix}/{key}" not in wanted:
+                    del group[f"{prefix}/{key}"]
+        for name, value in wanted.items():
+            value = np.asarray(value)
+            old = group.get(name)
+            if old is not None and old.shape == value.shape and old.dtype == value.dtype:
+                old[...] = value
+            else:
+                if old is not None:
+                    del group[name]
+                group.create_dataset(name, data=value)
+        group.file.flush()
         group.attrs["complete"] = True
 
     @classmethod
     def read(cls, group) -> "Checkpoint":
-        meta = json.loads(group.attrs["meta"])
+        meta = json.loads(group["meta"][:int(group.attrs["meta_length"])].tobytes())
         carried = dict(meta["carried"])
         carried.update({k: group[f"carried/{k}"][()] for k in group.get("carried", {})})
         solver = dict(meta["solver"])

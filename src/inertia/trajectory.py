@@ -305,10 +305,7 @@ class H5Recorder:
         f.flush()
 
     def checkpoint(self, checkpoint: Checkpoint) -> None:
-        name = f"checkpoint/{'ab'[self._slot]}"
-        if name in self.file:
-            del self.file[name]
-        checkpoint.write(self.file.create_group(name))
+        checkpoint.write(self.file.require_group(f"checkpoint/{'ab'[self._slot]}"))
         self.file.flush()
         self._slot = 1 - self._slot
 
