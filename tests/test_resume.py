@@ -190,3 +190,18 @@ def test_checkpoints_add_the_same_few_bytes_whatever_the_run_length(tmp_path):
             sizes.append(path.stat().st_size)
         overhead.append(sizes[1] - sizes[0])
     assert overhead[0] == overhead[1] < 64_000
+
+
+def test_sparser_checkpoints_resume_from_the_last_one_before_the_interruption(tmp_path, monkeypatch):
+    """With a checkpoint every 4 frames, a run stopped at frame 10 continues from frame 8: its frames 9 and 10
+    are recomputed, to the same bits."""
+    scene = inertia.load_scene("drape", {"duration": 0.5})
+    ref, _, _ = inertia.simulate(scene, tmp_path / "ref", preview=False)
+    with monkeypatch.context() as m:
+        _interrupt_at(m, 11)
+        with pytest.raises(KeyboardInterrupt):
+            inertia.simulate(inertia.load_scene("drape", {"duration": 0.5}), tmp_path / "run", preview=False,
+                             checkpoint_every=4)
+    back = inertia.resume(tmp_path / "run", preview=False)
+    assert back.summary["resumed_at"] == pytest.approx(8 / 30)
+    np.testing.assert_array_equal(back.x, ref.x)

@@ -27,14 +27,14 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool | None = None,
-             preview: bool = True):
-    """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there (with a checkpoint at every
-    frame, for :func:`resume`) and write summary.json (and preview.png). Returns (Trajectory, summary dict,
-    DivergenceError or None)."""
-    return _execute(scene, out, progress, preview)
+             preview: bool = True, checkpoint_every: int = 1):
+    """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there (with a checkpoint for
+    :func:`resume` every ``checkpoint_every`` frames and at the last; 0: none) and write summary.json (and
+    preview.png). Returns (Trajectory, summary dict, DivergenceError or None)."""
+    return _execute(scene, out, progress, preview, checkpoint_every=checkpoint_every)
 
 
-def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None):
+def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None, checkpoint_every: int = 1):
     """simulate(), or with ``checkpoint`` its continuation from that checkpoint of the file ``source``."""
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
@@ -43,8 +43,8 @@ def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        recorder = H5Recorder(out / "trajectory.h5", scene.system, scene.data, settings, resume=checkpoint,
-                              source=source)
+        recorder = H5Recorder(out / "trajectory.h5", scene.system, scene.data, settings,
+                              checkpoint_every=checkpoint_every, resume=checkpoint, source=source)
     else:
         recorder = MemoryRecorder(scene.system, scene.data, settings)
     failure = None

@@ -38,6 +38,16 @@ def _positive(text: str) -> float:
     return z
 
 
+def _count(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = -1
+    if k < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return k
+
+
 def _dt(text: str) -> float | str:
     """argparse type for --dt: a positive number or "auto", as ``dt`` in a scene's [run] table."""
     if text.strip().lower() == "auto":
@@ -104,7 +114,7 @@ def cmd_run(args) -> int:
                        {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps})
     out = _output(Path(args.output) if args.output else Path("out") / scene.name, True, bool(args.output))
     traj, summary, failure = simulate(scene, out, progress=None if not args.quiet else False,
-                                      preview=not args.no_preview)
+                                      preview=not args.no_preview, checkpoint_every=args.checkpoint_every)
     if failure is not None:
         print(f"inertia: {failure}", file=sys.stderr)
         print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)
@@ -346,6 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=_dt, help="override [run] dt (s, or auto)")
     r.add_argument("--duration", type=_positive, help="override [run] duration (s)")
     r.add_argument("--fps", type=_positive, help="override [run] fps")
+    r.add_argument("--checkpoint-every", type=_count, default=1, metavar="K",
+                   help="a checkpoint for `inertia resume` every K frames and at the last (0: none; default 1)")
     r.add_argument("--no-preview", action="store_true", help="skip preview.png")
     r.add_argument("--no-movie", action="store_true", help="skip movie.mp4")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
