@@ -15,9 +15,9 @@ from inertia.trajectory import H5Recorder, MemoryRecorder
 SPECS = sorted(INTEGRATORS) + [{"name": "newmark", "beta": 0.3, "gamma": 0.6}]
 
 
-def _contact_scene():
+def _contact_scene(colliders=True):
     """A ball bouncing, a particle sliding to rest with friction, a damped bob on an anchor hitting a sphere,
-    and a box moving on keyframes through their paths."""
+    and a box moving on keyframes through their paths (without colliders: the same particles and forces)."""
     s = inertia.System(3)
     s.add_particles([[0.0, 0.6, 0.0]], [[0.8, 0.0, 0.2]], mass=1.0, name="ball")
     s.add_particles([[0.5, 0.0, 0.3]], [[1.5, 0.0, 0.0]], mass=0.5, name="slider")
@@ -25,6 +25,8 @@ def _contact_scene():
     s.add_force(inertia.Gravity())
     s.add_force(inertia.Anchor(bob, K=30.0, target=[1.0, 1.2, 0.0], damping=0.3))
     s.add_force(inertia.Drag(0.05))
+    if not colliders:
+        return s.finalize()
     s.add_collider(Plane([0, 0, 0], [0, 1, 0], restitution=0.5, friction=0.4))
     s.add_collider(Sphere([1.1, 0.3, 0.0], 0.2, restitution=0.8, friction=0.1))
     s.add_collider(Box([0.3, 0.3, 0.0], [0.05, 0.05, 0.05], restitution=0.3,
@@ -55,11 +57,12 @@ def _assert_same(full, rec_full, resumed, rec, frame):
             np.testing.assert_array_equal(value, b.as_dict()[key])
 
 
+@pytest.mark.parametrize("colliders", [True, False], ids=["colliders", "free"])
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s if isinstance(s, str) else "newmark_0.3_0.6")
-def test_resume_repeats_the_run_bit_for_bit_with_colliders(spec):
-    s = _contact_scene()
+def test_resume_repeats_the_run_bit_for_bit(spec, colliders):
+    s = _contact_scene(colliders)
     full, rec_full = _full(s, spec, 2e-3, 1.0)
-    assert full.contact["collisions"] > 0 and full.contact["contacts"] > 0
+    assert full.contact is None or (full.contact["collisions"] > 0 and full.contact["contacts"] > 0)
     for frame in (1, 8, 29):
         resumed, rec = _resumed(s, spec, 2e-3, 1.0, rec_full.checkpoints[frame])
         _assert_same(full, rec_full, resumed, rec, frame)
