@@ -1,0 +1,97 @@
+"""Sweeps: many runs of one scene over a grid of scene values, integrators and steps, on Dask.
+
+    import inertia
+    df = inertia.sweep("cloth", {"forces[1].K": [200, 400], "integrator": ["rk4", "implicit_euler"]},
+                       out="out/wedge")
+
+Each cell's scene is validated before anything runs; each cell runs in a worker process (an embedded Dask
+LocalCluster by default, or the given Dask Client or concurrent.futures.Executor) and writes
+DIR/runs/CELL/; the table, DIR/sweep.csv, has one row per cell. See docs/sweeps.md."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from .cell import ROW_FILE
+from .grid import SHORT_KEYS, Cell, cells, read_scene
+
+__all__ = ["sweep", "SHORT_KEYS", "Cell", "cells"]
+
+OUTPUTS = ("csv", "contact-sheet", "html")
+
+
+def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, zip: bool = False,
+          keep_trajectories: bool = False, workers: int | None = None, frame_time: float | None = None,
+          outputs=OUTPUTS, progress: bool | None = None):
+    """Run ``scene`` (a TOML path, a built-in scene name or a dict) at every cell of ``axes`` ({key path:
+    values}: ``"forces[1].K"``, ``"run.dt"``, or the short ``"integrator"``, ``"dt"``), every combination, or
+    paired with ``zip=True``. Returns a pandas DataFrame, one row per cell (also DIR/sweep.csv).
+
+    ``client``: a Dask Client or any concurrent.futures.Executor; None starts a LocalCluster of ``workers``
+    processes (default: the physical cores) for the call. Cells already done in ``out`` (same resolved scene)
+    are not run again. Raises SceneError, before anything runs, if any cell's scene is invalid."""
+    import pandas as pd
+
+    from . import report
+    from .engine import execute, local_cluster, physical_cores
+    data, name, base_dir = read_scene(scene)
+    grid = cells(data, name, base_dir, axes, zip)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: dict[int, dict] = {}
+    tasks = []
+    for cell in grid:
+        done = out / "runs" / cell.id / ROW_FILE
+        if done.is_file():
+            rows[cell.index] = {**json.loads(done.read_text()), **cell.values}
+            continue
+        tasks.append({"id": cell.id, "index": cell.index, "values": cell.values, "data": cell.data, "name": name,
+                      "base_dir": None if base_dir is None else str(base_dir), "out": str(out.resolve()),
+                      "keep": keep_trajectories, "frame_time": frame_time})
+    index_of = {task["id"]: task["index"] for task in tasks}
+    bar = _Progress(len(grid), len(rows), progress)
+
+    def on_row(row):
+        rows[index_of[row["cell"]]] = row
+        bar.update(row["status"])
+
+    try:
+        if tasks and client is None:
+            with local_cluster(min(workers or physical_cores(), len(tasks))) as own:
+                execute(own, tasks, on_row)
+        else:
+            execute(client, tasks, on_row)
+    finally:
+        bar.close()
+        df = pd.DataFrame([rows[i] for i in sorted(rows)])
+        if len(df):
+            report.write_table(df, out)
+    finished = [rows[i] for i in sorted(rows)]
+    if "contact-sheet" in outputs:
+        report.contact_sheet(finished, axes, zip, out)
+    if "html" in outputs:
+        report.write_html(df, axes, out)
+    return df
+
+
+class _Progress:
+    """A tqdm bar over cells, its postfix counting ok / diverged / failed (off when stderr is no terminal)."""
+
+    def __init__(self, total: int, skipped: int, enabled: bool | None):
+        self.counts = {"ok": 0, "diverged": 0, "failed": 0}
+        self.bar = None
+        if enabled if enabled is not None else sys.stderr.isatty():
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, initial=skipped, unit="cell", desc="sweep", file=sys.stderr)
+
+    def update(self, status: str) -> None:
+        self.counts[status] = self.counts.get(status, 0) + 1
+        if self.bar is not None:
+            self.bar.set_postfix(self.counts, refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

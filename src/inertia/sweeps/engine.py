@@ -1,0 +1,101 @@
+"""Where the cells run: an embedded Dask LocalCluster (worker processes of one thread each), an existing
+Dask cluster (a Client or a scheduler address), or any concurrent.futures.Executor."""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from concurrent.futures import Executor
+
+from .cell import ONE_THREAD, run_cell
+
+
+def physical_cores() -> int:
+    """The machine's physical cores (psutil's count where it is installed), at least 1."""
+    try:
+        import psutil
+        count = psutil.cpu_count(logical=False)
+    except ImportError:
+        count = None
+    return max(1, count or os.cpu_count() or 1)
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int | None = None):
+    """A Dask Client on a LocalCluster of ``workers`` processes (default: the physical cores), one thread
+    each, Numba/OpenMP/MKL/OpenBLAS set to one thread in the workers' environment before they start. A worker
+    that dies has its cell tried once more, then the cell is marked failed."""
+    import dask
+    from distributed import Client, LocalCluster
+    saved = {k: os.environ.get(k) for k in ONE_THREAD}
+    config = {"distributed.nanny.pre-spawn-environ": {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
+                                                       **ONE_THREAD},
+              "distributed.scheduler.allowed-failures": 1}
+    try:
+        with dask.config.set(config):
+            cluster = LocalCluster(n_workers=workers or physical_cores(), threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=40)
+            client = Client(cluster)
+            try:
+                yield client
+            finally:
+                client.close()
+                cluster.close()
+    finally:
+        # the nannies set the variables in this process before spawning each worker: restore them
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+@contextlib.contextmanager
+def remote_client(address: str):
+    """A Dask Client on the scheduler at ``address`` (tcp://HOST:PORT)."""
+    from distributed import Client
+    from ..errors import InertiaError
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise InertiaError(f"--scheduler: cannot reach a Dask scheduler at {address}: {exc}") from None
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+def is_dask_client(client) -> bool:
+    return type(client).__module__.startswith("distributed") and hasattr(client, "scheduler")
+
+
+def execute(client, tasks: list[dict], on_row) -> None:
+    """Run every task on ``client`` (a Dask Client or an Executor), calling ``on_row(row)`` as each finishes.
+    A task whose worker died (twice, with Dask) gives a failed row. Ctrl-C cancels what has not finished."""
+    if not tasks:
+        return
+    if is_dask_client(client):
+        from distributed import as_completed
+        futures = {client.submit(run_cell, task, key=f"inertia-cell-{task['id']}", pure=False, retries=1):
+                   task for task in tasks}
+        completed = as_completed(futures)
+    elif isinstance(client, Executor):
+        from concurrent.futures import as_completed
+        futures = {client.submit(run_cell, task): task for task in tasks}
+        completed = as_completed(futures)
+    else:
+        raise TypeError(f"client must be a dask Client or a concurrent.futures.Executor, got {type(client)}")
+    try:
+        for future in completed:
+            task = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker died (KilledWorker, BrokenProcessPool) or could not run it
+                row = {"cell": task["id"], **task["values"], "status": "failed",
+                       "message": f"{type(exc).__name__}: {exc}"}
+            on_row(row)
+    except KeyboardInterrupt:
+        for future in futures:
+            future.cancel()
+        print("inertia: interrupted; the cells that finished are kept", file=sys.stderr)
+        raise
