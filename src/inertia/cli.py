@@ -377,6 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
     c.set_defaults(func=cmd_check)
+    from .sweeps.command import add_parser as add_sweep
+    add_sweep(sub)
     return p
 
 

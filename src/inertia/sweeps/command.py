@@ -1,0 +1,108 @@
+"""``inertia sweep``: the axes from --set / --integrator / --dt, or a sweep TOML file ([sweep] with the scene,
+the axes and the outputs), run by :func:`inertia.sweeps.sweep`."""
+from __future__ import annotations
+
+import sys
+import tomllib
+from pathlib import Path
+
+from ..errors import InertiaError, SceneError
+
+
+def _value(text: str):
+    """One axis value, read as TOML (0.3, 1e-3, true, "word"); a bare word that is not TOML is a string."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def parse_set(item: str) -> tuple[str, list]:
+    """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...])."""
+    key, eq, values = item.partition("=")
+    if not (key.strip() and eq and values.strip()):
+        raise SceneError(f"expected KEY=V1,V2,..., got {item!r}", key="--set")
+    return key.strip(), [_value(v) for v in values.split(",")]
+
+
+def sweep_file(path: Path) -> dict | None:
+    """The [sweep] table of a sweep TOML file (its scene path made relative to the file), or None when
+    ``path`` is a scene."""
+    if path.suffix != ".toml" or not path.is_file():
+        return None
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError:
+        return None  # a scene file's syntax error is reported by the scene loader
+    spec = data.get("sweep")
+    if not isinstance(spec, dict):
+        return None
+    known = {"scene", "axes", "zip", "outputs", "output", "keep_trajectories", "frame_time", "workers"}
+    for key in spec:
+        if key not in known:
+            raise SceneError(f"unknown key; known keys here: {', '.join(sorted(known))}", key=f"sweep.{key}",
+                             file=str(path))
+    if "scene" not in spec or not isinstance(spec.get("axes"), dict) or not spec["axes"]:
+        raise SceneError("a sweep file needs scene = \"...\" and a [sweep.axes] table of KEY = [values]",
+                         key="sweep", file=str(path))
+    scene = Path(spec["scene"])
+    if not scene.is_absolute() and (path.parent / scene).is_file():
+        spec["scene"] = str(path.parent / scene)
+    for key, values in spec["axes"].items():
+        if not isinstance(values, list):
+            raise SceneError("an axis is a list of values", key=f"sweep.axes.{key}", file=str(path))
+    return spec
+
+
+def cmd_sweep(args) -> int:
+    from . import OUTPUTS, sweep
+    spec = sweep_file(Path(args.scene)) or {"scene": args.scene, "axes": {}}
+    axes = dict(spec["axes"])
+    for item in args.set or []:
+        key, values = parse_set(item)
+        axes[key] = values
+    if args.integrator:
+        axes["integrator"] = [v.strip() for v in args.integrator.split(",")]
+    if args.dt:
+        axes["dt"] = [_value(v) for v in args.dt.split(",")]
+    if not axes:
+        raise SceneError("give at least one axis: --set KEY=V1,V2, --integrator A,B or --dt D1,D2")
+    output = args.output or spec.get("output")
+    if not output:
+        raise InertiaError("-o DIR: name the sweep's output folder")
+    if Path(output).exists() and not Path(output).is_dir():
+        raise InertiaError(f"-o: {output} is a file, not a folder")
+    if args.scheduler:
+        from .engine import remote_client
+        client_cm = remote_client(args.scheduler)
+    else:
+        from contextlib import nullcontext
+        client_cm = nullcontext()
+    with client_cm as client:
+        df = sweep(spec["scene"], axes, out=output, client=client, zip=args.zip or spec.get("zip", False),
+                   keep_trajectories=args.keep_trajectories or spec.get("keep_trajectories", False),
+                   workers=args.workers or spec.get("workers"), frame_time=args.frame_time or spec.get("frame_time"),
+                   outputs=spec.get("outputs", OUTPUTS), progress=None if not args.quiet else False)
+    counts = df["status"].value_counts().to_dict() if len(df) else {}
+    if not args.quiet:
+        print(f"{len(df)} cells: " + ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "diverged", "failed")))
+        print(f"wrote {Path(output) / 'sweep.csv'} and the cells in {Path(output) / 'runs'}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    """The ``sweep`` subcommand's arguments."""
+    s = sub.add_parser("sweep", help="run a scene over a grid of values, integrators and steps (on Dask)")
+    s.add_argument("scene", help="a scene file, a built-in scene name, or a sweep TOML file ([sweep])")
+    s.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
+                   help="an axis: a scene key path (forces[1].K, grid[0].damping, run.dt) and its values")
+    s.add_argument("--integrator", metavar="A,B,...", help="an axis of integrators")
+    s.add_argument("--dt", metavar="D1,D2,...", help="an axis of steps (s)")
+    s.add_argument("--zip", action="store_true", help="pair the axes' values instead of every combination")
+    s.add_argument("-o", "--output", help="output folder (sweep.csv, contact-sheet.png, sweep.html, runs/)")
+    s.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: the cores)")
+    s.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
+    s.add_argument("--keep-trajectories", action="store_true", help="keep runs/CELL/trajectory.h5")
+    s.add_argument("--frame-time", type=float, help="the contact sheet's time (s; default the last frame)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
+    s.set_defaults(func=cmd_sweep)
