@@ -1,0 +1,196 @@
+"""inertia sweep on a real Dask LocalCluster of two worker processes, on a ProcessPoolExecutor, and on a
+scheduler and two workers started here as `dask scheduler` / `dask worker` processes."""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("distributed")
+pytest.importorskip("pandas")
+
+import inertia  # noqa: E402
+from inertia.cli import main  # noqa: E402
+from inertia.errors import SceneError  # noqa: E402
+from inertia.sweeps import report  # noqa: E402
+from inertia.sweeps.cell import ONE_THREAD  # noqa: E402
+from inertia.sweeps.engine import local_cluster  # noqa: E402
+from inertia.sweeps.grid import set_key  # noqa: E402
+
+SCENE = {"name": "tiny", "dim": 2, "run": {"dt": 1e-3, "duration": 0.1, "fps": 20},
+         "chain": [{"name": "r", "start": [0.0, 1.0], "end": [0.5, 1.0], "count": 6, "mass": 0.1,
+                    "stiffness": 100.0, "pinned": [0]}],
+         "forces": [{"type": "gravity"}],
+         "colliders": [{"type": "plane", "point": [0.0, 0.0], "normal": [0.0, 1.0]}]}
+AXES = {"chain[0].stiffness": [100.0, 400.0], "integrator": ["rk4", "implicit_euler", "symplectic_euler"]}
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with local_cluster(2) as client:
+        yield client
+
+
+def _scene_file(folder: Path) -> Path:
+    import tomllib  # noqa: F401 (the scene is written by hand: TOML has no writer in the standard library)
+    path = folder / "tiny.toml"
+    path.write_text("""name = "tiny"
+dim = 2
+[run]
+dt = 1e-3
+duration = 0.1
+fps = 20
+[[chain]]
+name = "r"
+start = [0.0, 1.0]
+end = [0.5, 1.0]
+count = 6
+mass = 0.1
+stiffness = 100.0
+pinned = [0]
+[[forces]]
+type = "gravity"
+""")
+    return path
+
+
+def test_a_grid_of_six_cells_equals_six_separate_runs_bit_for_bit(cluster, tmp_path):
+    df = inertia.sweep(SCENE, AXES, out=tmp_path, client=cluster, keep_trajectories=True)
+    assert len(df) == 6 and set(df["status"]) == {"ok"}
+    assert sorted(zip(df["chain[0].stiffness"], df["integrator"])) == \
+        sorted((k, i) for k in AXES["chain[0].stiffness"] for i in AXES["integrator"])
+    assert len(set(df["worker_pid"])) == 2  # both worker processes ran cells
+    for row in df.to_dict("records"):
+        data = copy.deepcopy(SCENE)
+        set_key(data, "chain[0].stiffness", row["chain[0].stiffness"])
+        alone = inertia.run(data, integrator=row["integrator"])
+        kept = inertia.read_trajectory(tmp_path / "runs" / row["cell"] / "trajectory.h5")
+        assert np.array_equal(kept.x[-1], alone.x[-1])
+        assert row["steps"] == alone.summary["steps"]
+        assert row["force_evaluations"] == alone.summary["force_evaluations"]
+        assert row["contact_collisions"] == alone.summary["contact"]["collisions"]
+        assert row["energy_final"] == alone.summary["energy_final"]
+        assert row["min_distance_0"] == pytest.approx(float(alone.x[:, :, 1].min()), abs=1e-12)
+        assert np.isfinite(row["max_strain"]) and row["max_strain"] > 0
+    assert (tmp_path / "sweep.csv").read_text().count("\n") == 7
+    assert "plotly" in (tmp_path / "sweep.html").read_text()[:200000].lower()
+    # the contact sheet: the first axis down, the second across, one tile of report.TILE pixels per cell
+    from PIL import Image
+    with Image.open(tmp_path / "contact-sheet.png") as image:
+        assert image.size == (3 * report.TILE[0], 2 * report.TILE[1])
+    assert report.sheet_shape(6, AXES, False) == (2, 3)
+
+
+class _Refuses(Executor):
+    def submit(self, fn, *args, **kwargs):  # pragma: no cover - a rerun of a finished sweep submits nothing
+        raise AssertionError("a finished cell was submitted again")
+
+
+def test_a_process_pool_runs_a_sweep_and_a_rerun_skips_the_finished_cells(tmp_path):
+    axes = {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-3, 2e-3]}
+    with ProcessPoolExecutor(2) as pool:
+        first = inertia.sweep(SCENE, axes, out=tmp_path, client=pool, outputs=("csv",))
+    assert len(first) == 4 and set(first["status"]) == {"ok"}
+    again = inertia.sweep(SCENE, axes, out=tmp_path, client=_Refuses(), outputs=("csv",))
+    assert list(again["cell"]) == list(first["cell"])
+    assert list(again["steps"]) == list(first["steps"])
+    zipped = inertia.sweep(SCENE, axes, out=tmp_path, client=_Refuses(), zip=True, outputs=("csv",))
+    assert len(zipped) == 2  # (rk4, 1e-3) and (symplectic_euler, 2e-3): both done already
+
+
+@pytest.mark.parametrize("item, words", [("chain[3].stiffness=1,2", "chain[3]: no such item"),
+                                         ("chain[0].stiffness=100,-5", "chain[0].stiffness=-5"),
+                                         ("chain[0].stifness=1", "chain[0].stifness: unknown key")])
+def test_a_bad_cell_is_exit_2_before_anything_runs(tmp_path, capsys, item, words):
+    out = tmp_path / "out"
+    code = main(["sweep", str(_scene_file(tmp_path)), "--set", item, "--integrator", "rk4", "-o", str(out)])
+    assert code == 2
+    assert words in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_bad_value_in_the_api_is_a_scene_error(tmp_path):
+    with pytest.raises(SceneError, match="run.dt"):
+        inertia.sweep(SCENE, {"dt": [1e-3, -1.0]}, out=tmp_path, client=_Refuses())
+
+
+def test_a_killed_workers_cell_is_retried_and_a_diverged_cell_is_data(cluster, tmp_path):
+    # a python force (loaded from the scene's folder) that ends its own worker process the first time
+    (tmp_path / "killer.py").write_text(
+        "import os\nfrom pathlib import Path\nimport inertia\n"
+        "class Killer(inertia.Force):\n"
+        "    def __init__(self, marker):\n"
+        "        self.marker = Path(marker)\n"
+        "    def add_forces(self, x, v, t, out):\n"
+        "        if not self.marker.exists():\n"
+        "            self.marker.write_text(str(os.getpid()))\n"
+        "            os._exit(1)\n")
+    scene = _scene_file(tmp_path)
+    marker = tmp_path / "died"
+    scene.write_text(scene.read_text().replace("stiffness = 100.0", "stiffness = 1e4") + f'[[forces]]\ntype = "python"\nclass = "killer:Killer"\n'
+                                          f'params = {{ marker = "{marker}" }}\n')
+    out = tmp_path / "out"
+    df = inertia.sweep(scene, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-4, 0.01]}, out=out,
+                       client=cluster, outputs=("csv", "contact-sheet"))
+    assert marker.exists()  # one worker died ...
+    assert len(df) == 4 and "failed" not in set(df["status"])  # ... and its cell ran again elsewhere
+    assert set(df["status"]) == {"ok", "diverged"}  # dt = 0.01 blows up: data too
+    assert (out / "contact-sheet.png").is_file()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_sweep_runs_on_a_dask_scheduler_and_workers_started_by_hand(tmp_path):
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, **ONE_THREAD,
+           "PYTHONPATH": os.pathsep.join([str(Path(inertia.__file__).parents[1]), os.environ.get("PYTHONPATH", "")])}
+    dask = [sys.executable, "-m", "dask"]
+    procs = [subprocess.Popen(dask + ["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)]
+    try:
+        time.sleep(1.0)
+        procs += [subprocess.Popen(dask + ["worker", address, "--nthreads", "1", "--nworkers", "1",
+                                           "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL, cwd=tmp_path) for _ in range(2)]
+        from distributed import Client
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        out = tmp_path / "out"
+        code = main(["sweep", str(_scene_file(tmp_path)), "--set", "chain[0].stiffness=100,200",
+                     "--integrator", "rk4,symplectic_euler", "-o", str(out), "--scheduler", address, "-q"])
+        assert code == 0
+        rows = (out / "sweep.csv").read_text().splitlines()
+        assert len(rows) == 5 and all(",ok," in r for r in rows[1:])
+        assert len({json.loads((p / "row.json").read_text())["worker_pid"] for p in (out / "runs").iterdir()}) >= 1
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_a_sweep_file_names_the_scene_axes_and_outputs(tmp_path, capsys):
+    _scene_file(tmp_path)
+    (tmp_path / "wedge.toml").write_text('[sweep]\nscene = "tiny.toml"\noutput = "out"\nworkers = 1\n'
+                                         'outputs = ["csv"]\n[sweep.axes]\n"run.dt" = [1e-3, 5e-4]\n')
+    os.chdir(tmp_path)
+    assert main(["sweep", "wedge.toml", "-q"]) == 0
+    assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 3
+    assert not (tmp_path / "out" / "contact-sheet.png").exists()
