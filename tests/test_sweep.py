@@ -40,26 +40,13 @@ def cluster():
         yield client
 
 
-def _scene_file(folder: Path) -> Path:
-    import tomllib  # noqa: F401 (the scene is written by hand: TOML has no writer in the standard library)
+def _scene_file(folder: Path, stiffness: float = 100.0, force: str = "") -> Path:
+    """SCENE without its collider as a TOML file (inline tables), with one more force table ``force``."""
     path = folder / "tiny.toml"
-    path.write_text("""name = "tiny"
-dim = 2
-[run]
-dt = 1e-3
-duration = 0.1
-fps = 20
-[[chain]]
-name = "r"
-start = [0.0, 1.0]
-end = [0.5, 1.0]
-count = 6
-mass = 0.1
-stiffness = 100.0
-pinned = [0]
-[[forces]]
-type = "gravity"
-""")
+    path.write_text('name = "tiny"\ndim = 2\nrun = { dt = 1e-3, duration = 0.1, fps = 20 }\n'
+                    f'chain = [{{ name = "r", start = [0.0, 1.0], end = [0.5, 1.0], count = 6, mass = 0.1, '
+                    f'stiffness = {stiffness}, pinned = [0] }}]\n'
+                    f'forces = [{{ type = "gravity" }}{", " + force if force else ""}]\n')
     return path
 
 
@@ -134,10 +121,9 @@ def test_a_killed_workers_cell_is_retried_and_a_diverged_cell_is_data(cluster, t
         "        if not self.marker.exists():\n"
         "            self.marker.write_text(str(os.getpid()))\n"
         "            os._exit(1)\n")
-    scene = _scene_file(tmp_path)
     marker = tmp_path / "died"
-    scene.write_text(scene.read_text().replace("stiffness = 100.0", "stiffness = 1e4") + f'[[forces]]\ntype = "python"\nclass = "killer:Killer"\n'
-                                          f'params = {{ marker = "{marker}" }}\n')
+    killer = f'{{ type = "python", class = "killer:Killer", params = {{ marker = "{marker}" }} }}'
+    scene = _scene_file(tmp_path, 1e4, killer)
     out = tmp_path / "out"
     df = inertia.sweep(scene, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-4, 0.01]}, out=out,
                        client=cluster, outputs=("csv", "contact-sheet"))
