@@ -18,6 +18,11 @@ ONE_THREAD = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS
 ROW_FILE, FRAME_FILE = "row.json", "frame.npz"
 
 
+def dask_setup(worker) -> None:
+    """Dask's preload hook: a worker that preloads this module imports the simulation as it starts."""
+    from .. import api  # noqa: F401
+
+
 def run_cell(task: dict) -> dict:
     """Run one cell: ``task`` has the cell's ``id``, ``values``, scene ``data``, ``name``, ``base_dir``, the
     sweep's ``out`` folder, ``keep`` (trajectory.h5) and ``frame_time`` (the contact sheet's). Writes

@@ -23,8 +23,9 @@ def physical_cores() -> int:
 @contextlib.contextmanager
 def local_cluster(workers: int | None = None):
     """A Dask Client on a LocalCluster of ``workers`` processes (default: the physical cores), one thread
-    each, Numba/OpenMP/MKL/OpenBLAS set to one thread in the workers' environment before they start. A worker
-    that dies has its cell tried once more, then the cell is marked failed."""
+    each, Numba/OpenMP/MKL/OpenBLAS set to one thread in the workers' environment before they start, inertia
+    imported by each worker as it starts. A worker that dies has its cell tried once more, then the cell is
+    marked failed."""
     import dask
     from distributed import Client, LocalCluster
     saved = {k: os.environ.get(k) for k in ONE_THREAD}
@@ -34,7 +35,8 @@ def local_cluster(workers: int | None = None):
     try:
         with dask.config.set(config):
             cluster = LocalCluster(n_workers=workers or physical_cores(), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=40)
+                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=40,
+                                   preload=["inertia.sweeps.cell"])
             client = Client(cluster)
             try:
                 yield client
