@@ -378,7 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scene")
     c.set_defaults(func=cmd_check)
     from .sweeps.command import add_parser as add_sweep
+    from .sweeps.compare import add_parser as add_compare
     add_sweep(sub)
+    add_compare(sub)
     return p
 
 

@@ -6,6 +6,7 @@ import json
 import os
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +34,11 @@ def run_cell(task: dict) -> dict:
     row = {"cell": task["id"], **task["values"], "status": "failed", "message": ""}
     start = time.perf_counter()
     try:
-        with threadpool_limits(1):
+        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             row.update(_run(task, folder))
+        # the row says what a stability warning foretold; the worker's stderr need not
+        row["warnings"] = "; ".join(dict.fromkeys(str(w.message) for w in caught))
     except Exception as exc:  # a failed cell is data: the message says why
         row["message"] = f"{type(exc).__name__}: {exc}"
         (folder / "error.txt").write_text(traceback.format_exc())

@@ -46,7 +46,8 @@ def key_parts(key: str) -> list[str | int]:
 
 def set_key(data: dict, key: str, value) -> None:
     """Set ``key`` (a key path) in the scene dict ``data``: its tables and list items must exist, its last
-    key may be new (the scene's validation then says whether it is known)."""
+    key may be new (the scene's validation then says whether it is known). ``None`` removes the key (the
+    scene's default then applies)."""
     parts = key_parts(SHORT_KEYS.get(key, key))
     node = data
     for depth, part in enumerate(parts[:-1]):
@@ -71,6 +72,8 @@ def set_key(data: dict, key: str, value) -> None:
         node[last] = value
     elif not isinstance(node, dict):
         raise SceneError("not a table", key=_spell(parts[:-1]))
+    elif value is None:
+        node.pop(last, None)
     else:
         node[last] = value
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,12 @@ def _frame(path: Path):
 def label(row: dict, keys: list[str]) -> str:
     def fmt(v):
         return f"{v:g}" if isinstance(v, float) else str(v)
-    return ", ".join(f"{k.split('.')[-1]}={fmt(row[k])}" for k in keys)
+    return ", ".join(f"{k.split('.')[-1]}={fmt(row[k])}" for k in keys if _given(row.get(k)))
+
+
+def _given(value) -> bool:
+    """An axis value that says something (None, a key left at its default, or NaN are left out of labels)."""
+    return value is not None and not (isinstance(value, float) and math.isnan(value))
 
 
 def contact_sheet(rows: list[dict], axes: dict, zip_axes: bool, out: Path) -> Path:
@@ -71,7 +77,7 @@ def contact_sheet(rows: list[dict], axes: dict, zip_axes: bool, out: Path) -> Pa
     for slot, row in enumerate(rows):
         spot = grid[slot // ncols, slot % ncols]
         path = out / "runs" / str(row["cell"]) / FRAME_FILE
-        text = label(row, keys)
+        text = textwrap.fill(label(row, keys), 44, break_on_hyphens=False)
         if row.get("status") == "failed" or not path.is_file():
             ax = fig.add_subplot(spot)
             ax.set_axis_off()
