@@ -180,3 +180,24 @@ def test_a_sweep_file_names_the_scene_axes_and_outputs(tmp_path, capsys):
     assert main(["sweep", "wedge.toml", "-q"]) == 0
     assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 3
     assert not (tmp_path / "out" / "contact-sheet.png").exists()
+
+
+def test_compare_runs_every_integrator_and_solver_variant_and_prints_the_table(tmp_path, capsys):
+    from inertia.integrators import INTEGRATORS
+    out = tmp_path / "cmp"
+    assert main(["compare", str(_scene_file(tmp_path, 300.0)), "-o", str(out), "--workers", "2", "-q"]) == 0
+    table = capsys.readouterr().out
+    import pandas as pd
+    df = pd.read_csv(out / "compare.csv")
+    assert set(df["run.integrator"]) == set(INTEGRATORS)
+    assert {"backward_euler (newton, 1 iteration)", "backward_euler (local/global)"} <= set(df["variant"])
+    assert set(df["dt"]) > {1e-3}  # the scene's step and the advised ones
+    assert not df.loc[df["run.integrator"] == "forward_euler", "stable"].any()  # undamped springs: never stable
+    assert "damping: energy lost beyond the reference run (rk4" in table
+    assert (out / "contact-sheet.png").is_file()
+
+
+def test_zipped_axes_need_as_many_values_each(tmp_path):
+    with pytest.raises(SceneError, match="--zip pairs the axes"):
+        inertia.sweep(SCENE, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-3]}, out=tmp_path, zip=True,
+                      client=_Refuses())
