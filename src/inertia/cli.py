@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_check)
     from .sweeps.command import add_parser as add_sweep
     from .sweeps.compare import add_parser as add_compare
-    add_sweep(sub)
+    add_sweep(sub, read_value=_option_value)
     add_compare(sub)
     return p
 

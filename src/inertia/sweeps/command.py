@@ -2,27 +2,18 @@
 the axes and the outputs), run by :func:`inertia.sweeps.sweep`."""
 from __future__ import annotations
 
-import sys
 import tomllib
 from pathlib import Path
 
 from ..errors import InertiaError, SceneError
 
 
-def _value(text: str):
-    """One axis value, read as TOML (0.3, 1e-3, true, "word"); a bare word that is not TOML is a string."""
-    try:
-        return tomllib.loads(f"value = {text}")["value"]
-    except tomllib.TOMLDecodeError:
-        return text.strip()
-
-
-def parse_set(item: str) -> tuple[str, list]:
-    """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...])."""
+def parse_set(item: str, read_value) -> tuple[str, list]:
+    """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...]), each value read by ``read_value`` (the command line's)."""
     key, eq, values = item.partition("=")
     if not (key.strip() and eq and values.strip()):
         raise SceneError(f"expected KEY=V1,V2,..., got {item!r}", key="--set")
-    return key.strip(), [_value(v) for v in values.split(",")]
+    return key.strip(), [read_value(v.strip()) for v in values.split(",")]
 
 
 def sweep_file(path: Path) -> dict | None:
@@ -59,12 +50,12 @@ def cmd_sweep(args) -> int:
     spec = sweep_file(Path(args.scene)) or {"scene": args.scene, "axes": {}}
     axes = dict(spec["axes"])
     for item in args.set or []:
-        key, values = parse_set(item)
+        key, values = parse_set(item, args.read_value)
         axes[key] = values
     if args.integrator:
         axes["integrator"] = [v.strip() for v in args.integrator.split(",")]
     if args.dt:
-        axes["dt"] = [_value(v) for v in args.dt.split(",")]
+        axes["dt"] = [args.read_value(v.strip()) for v in args.dt.split(",")]
     if not axes:
         raise SceneError("give at least one axis: --set KEY=V1,V2, --integrator A,B or --dt D1,D2")
     output = args.output or spec.get("output")
@@ -90,8 +81,8 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def add_parser(sub) -> None:
-    """The ``sweep`` subcommand's arguments."""
+def add_parser(sub, read_value) -> None:
+    """The ``sweep`` subcommand's arguments; ``read_value`` reads a value given on the command line."""
     s = sub.add_parser("sweep", help="run a scene over a grid of values, integrators and steps (on Dask)")
     s.add_argument("scene", help="a scene file, a built-in scene name, or a sweep TOML file ([sweep])")
     s.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
@@ -105,4 +96,4 @@ def add_parser(sub) -> None:
     s.add_argument("--keep-trajectories", action="store_true", help="keep runs/CELL/trajectory.h5")
     s.add_argument("--frame-time", type=float, help="the contact sheet's time (s; default the last frame)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
-    s.set_defaults(func=cmd_sweep)
+    s.set_defaults(func=cmd_sweep, read_value=read_value)
