@@ -411,6 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
     c.set_defaults(func=cmd_check)
+    from .sweeps.command import add_parser as add_sweep
+    from .sweeps.compare import add_parser as add_compare
+    add_sweep(sub, read_value=_option_value)
+    add_compare(sub)
     return p
 
 
