@@ -208,3 +208,37 @@ def test_sparser_checkpoints_resume_from_the_last_one_before_the_interruption(tm
     back = inertia.resume(tmp_path / "run", preview=False)
     assert back.summary["resumed_at"] == pytest.approx(8 / 30)
     np.testing.assert_array_equal(back.x, ref.x)
+
+
+def test_a_branch_starts_the_changed_scene_from_a_recorded_frame(tmp_path):
+    """inertia.branch: the rope from its frame at t = 0.4 s with a stiffer chain is the run of that scene from
+    that frame's x and v; the recorded run is untouched."""
+    inertia.run("rope", out=tmp_path / "src", duration=1.0)
+    before = (tmp_path / "src" / "trajectory.h5").read_bytes()
+    b = inertia.branch(tmp_path / "src", 0.4, {"chain[0].stiffness": 900.0}, tmp_path / "b", preview=False)
+    src = inertia.read_trajectory(tmp_path / "src" / "trajectory.h5")
+    k = int(np.argmin(np.abs(src.t - 0.4)))
+    changed = inertia.load_scene("rope", {"duration": 1.0})
+    changed.data["chain"][0]["stiffness"] = 900.0
+    scene = inertia.load_scene(changed.data)
+    sim = Simulation(scene.system, "staggered_symplectic_euler", 2e-4, 1.0, 30)
+    rec = MemoryRecorder(scene.system, {}, {})
+    sim.run(rec, progress=False, state=inertia.State(src.t[k], src.x[k].copy(), src.v[k].copy()))
+    np.testing.assert_array_equal(b.x, np.array(rec.x))
+    assert b.t[0] == src.t[k] and b.t[-1] == 1.0
+    assert not np.array_equal(b.x[-1], src.x[-1])  # the stiffer chain moves otherwise
+    assert (tmp_path / "src" / "trajectory.h5").read_bytes() == before
+
+
+def test_branch_on_the_command_line_and_its_errors(tmp_path, capsys):
+    from inertia.cli import main
+    inertia.run("rope", out=tmp_path / "src", duration=0.5)
+    assert main(["branch", str(tmp_path / "src"), "--at", "0.2", "--set", "chain[0].stiffness=50",
+                 "-o", str(tmp_path / "b"), "--no-preview"]) == 0
+    assert "branched at t = 0.2 s with 1 change(s)" in capsys.readouterr().out
+    assert inertia.read_trajectory(tmp_path / "b" / "trajectory.h5").t[0] == pytest.approx(0.2)
+    assert main(["branch", str(tmp_path / "src"), "--at", "0.21", "-o", str(tmp_path / "c")]) == 2
+    assert "no frame at t = 0.21 s (the nearest is at t = 0.2 s)" in capsys.readouterr().err
+    assert main(["branch", str(tmp_path / "src"), "--at", "0.2", "--set", "forces[9].K=1",
+                 "-o", str(tmp_path / "d")]) == 2
+    assert "forces" in capsys.readouterr().err and not (tmp_path / "d" / "trajectory.h5").exists()

@@ -14,10 +14,10 @@ from .keyframes import Keyframes
 from .simulation import Simulation
 from .trajectory import Trajectory, read_trajectory
 from .scene import Scene, builtin_scenes, load_scene
-from .api import resume, run, simulate
+from .api import branch, resume, run, simulate
 from .sweeps import sweep
 
-__all__ = ["run", "simulate", "resume", "sweep", "load_scene", "builtin_scenes", "Scene", "System", "State",
+__all__ = ["run", "simulate", "resume", "branch", "sweep", "load_scene", "builtin_scenes", "Scene", "System", "State",
            "Simulation", "Trajectory", "read_trajectory", "Force", "Gravity", "PointGravity", "MutualGravity",
            "Drag", "AeroDrag", "Springs", "Anchor", "critical_damping", "Keyframes", "Integrator", "Stepper",
            "INTEGRATORS", "make_integrator", "register", "add_grid", "add_chain", "add_cloud", "InertiaError",

@@ -7,12 +7,15 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ._version import __version__
 from .errors import DivergenceError, InertiaError
 from .output._atomic import atomic_path
 from .scene import Scene, load_scene
 from .simulation import Simulation
 from .solve import SOLVE_KEYS
+from .system import State
 from .trajectory import H5Recorder, MemoryRecorder, Trajectory
 
 
@@ -34,8 +37,10 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     return _execute(scene, out, progress, preview, checkpoint_every=checkpoint_every)
 
 
-def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None, checkpoint_every: int = 1):
-    """simulate(), or with ``checkpoint`` its continuation from that checkpoint of the file ``source``."""
+def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None, checkpoint_every: int = 1,
+             state=None):
+    """simulate() (from ``state`` when given), or with ``checkpoint`` its continuation from that checkpoint of
+    the file ``source``."""
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
@@ -50,7 +55,7 @@ def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None,
     failure = None
     start = time.perf_counter()
     try:
-        result = sim.run(recorder, progress=progress, resume=checkpoint)
+        result = sim.run(recorder, progress=progress, state=state, resume=checkpoint)
     except DivergenceError as exc:
         failure = exc
         result = exc.result
@@ -79,6 +84,48 @@ def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None,
     return traj, summary, failure
 
 
+def _source(path: Path) -> Path:
+    """The trajectory file a folder holds (an unfinished run's .part first), or the file itself."""
+    if not path.exists():
+        raise InertiaError(f"{path}: no such folder or file, so no trajectory.h5 to resume")
+    candidates = [path] if path.is_file() else [path / "trajectory.h5.part", path / "trajectory.h5"]
+    source = next((c for c in candidates if c.is_file()), None)
+    if source is None:
+        raise InertiaError(f"{path}: no trajectory.h5 or trajectory.h5.part to resume")
+    return source
+
+
+def branch(path, at: float, changes: dict, out, until: float | None = None, *, progress: bool = False,
+           preview: bool = True) -> Trajectory:
+    """A variation of a recorded run, written into the folder ``out``: the run's scene (``path``: its folder
+    or trajectory file) with ``changes`` (scene key path -> value, spelt as ``inertia sweep --set`` spells
+    them), started from the recorded frame at time ``at`` (its x and v; the method starts afresh there) and
+    run until ``until`` (default the run's duration)."""
+    import copy
+
+    from .sweeps.grid import set_key
+    source = _source(Path(path))
+    traj = Trajectory.read(source)
+    frame = int(np.argmin(np.abs(traj.t - at)))
+    if abs(traj.t[frame] - at) > 1e-9 * max(1.0, abs(at)):
+        raise InertiaError(f"{source}: no frame at t = {at:g} s (the nearest is at t = {traj.t[frame]:g} s)")
+    data = copy.deepcopy(traj.scene)
+    settings = traj.settings
+    data.setdefault("run", {}).update({"integrator": {"name": settings["integrator"], **settings["integrator_params"]},
+                                       "dt": settings["dt"], "fps": settings["fps"]})
+    for key, value in changes.items():
+        set_key(data, key, value)
+    duration = settings["duration"] if until is None else float(until)
+    if not duration > traj.t[frame]:
+        raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
+    scene = load_scene(data, {"duration": duration})
+    start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
+    result, _, failure = _execute(scene, Path(out), progress, preview, state=start)
+    if failure is not None:
+        raise failure
+    return result
+
+
 def resume(path, until: float | None = None, *, progress: bool = False, preview: bool = True) -> Trajectory:
     """Continue a run from its last checkpoint, bit for bit as if it had not stopped: ``path`` is its output
     folder (an interrupted or killed run continues from trajectory.h5.part, a finished one from
@@ -89,13 +136,8 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
     from .checkpoint import latest
     from .trajectory import FORMAT, VERSION
     path = Path(path)
-    if not path.exists():
-        raise InertiaError(f"{path}: no such folder or file, so no trajectory.h5 to resume")
-    folder = path if path.is_dir() else path.parent
-    candidates = [path] if path.is_file() else [folder / "trajectory.h5.part", folder / "trajectory.h5"]
-    source = next((c for c in candidates if c.is_file()), None)
-    if source is None:
-        raise InertiaError(f"{path}: no trajectory.h5 or trajectory.h5.part to resume")
+    source = _source(path)
+    folder = source.parent
     try:
         with h5py.File(source, "r") as f:
             if f.attrs.get("format") != FORMAT or f.attrs.get("version") != VERSION:

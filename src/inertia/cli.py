@@ -148,6 +148,29 @@ def cmd_resume(args) -> int:
     return EXIT_OK
 
 
+def cmd_branch(args) -> int:
+    from .api import branch
+    from .errors import DivergenceError
+    from .sweeps.command import parse_set
+    changes = {}
+    for item in args.set:
+        key, values = parse_set(item, _option_value)
+        if len(values) != 1:
+            raise SceneError(f"a branch takes one value per key, got {len(values)}", key=f"--set {key}")
+        changes[key] = values[0]
+    out = _output(Path(args.output), True, True)
+    try:
+        traj = branch(args.trajectory, args.at, changes, out, until=args.until,
+                      progress=None if not args.quiet else False, preview=not args.no_preview)
+    except DivergenceError as exc:
+        print(f"inertia: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if not args.quiet:
+        print(f"branched at t = {traj.t[0]:g} s with {len(changes)} change(s), ran to t = {traj.t[-1]:g} s; "
+              f"wrote {out / 'trajectory.h5'}")
+    return EXIT_OK
+
+
 def _size(text: str):
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -408,6 +431,16 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--no-preview", action="store_true")
     rs.add_argument("-q", "--quiet", action="store_true")
     rs.set_defaults(func=cmd_resume)
+    br = sub.add_parser("branch", help="a variation of a run from one of its frames, with changed scene keys")
+    br.add_argument("trajectory", help="the run's output folder or trajectory.h5")
+    br.add_argument("--at", type=float, required=True, help="the time of the frame to start from (s)")
+    br.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene key path and its new value, e.g. forces[1].K=500 (repeatable)")
+    br.add_argument("-o", "--output", required=True, help="the branch's output folder")
+    br.add_argument("--until", type=_positive, help="run until this time (default: the run's duration)")
+    br.add_argument("--no-preview", action="store_true")
+    br.add_argument("-q", "--quiet", action="store_true")
+    br.set_defaults(func=cmd_branch)
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
     c.set_defaults(func=cmd_check)
