@@ -240,7 +240,7 @@ type = "python"
 class = "myforces:Lift"
 params = { a = 3.0 }
 """)
-    traj = inertia.run(scene)
+    traj = inertia.run(scene, allow_python=True)
     assert traj.x[-1, 0, 1] == pytest.approx(1.5, rel=1e-12)
 
 

@@ -70,10 +70,13 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
     return traj, summary, failure
 
 
-def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False) -> Trajectory:
+def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False,
+        allow_python: bool = False) -> Trajectory:
     """Run a scene (a TOML path, a built-in scene name, or a dict with the TOML keys) and return its
-    Trajectory (``t``, ``x``, ``v`` arrays). Raises SceneError on bad input, DivergenceError if it blew up."""
-    loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps})
+    Trajectory (``t``, ``x``, ``v`` arrays). Raises SceneError on bad input, DivergenceError if it blew up.
+    ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module (see load_scene)."""
+    loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps},
+                        allow_python=allow_python)
     traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None)
     if failure is not None:
         raise failure

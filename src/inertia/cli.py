@@ -101,7 +101,8 @@ def cmd_run(args) -> int:
     from .scene import DEFAULT_SCENE, load_scene
     integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
     scene = load_scene(args.scene or DEFAULT_SCENE,
-                       {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps})
+                       {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps},
+                       allow_python=args.allow_python)
     out = _output(Path(args.output) if args.output else Path("out") / scene.name, True, bool(args.output))
     traj, summary, failure = simulate(scene, out, progress=None if not args.quiet else False,
                                       preview=not args.no_preview)
@@ -273,7 +274,7 @@ def cmd_analyze(args) -> int:
 def cmd_advise(args) -> int:
     from .scene import load_scene
     from .stability import advise
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, allow_python=args.allow_python)
     rows = advise(scene.system, fps=scene.run["fps"], safety=scene.run.get("safety", 0.5))
     print(_advise_header(scene.name, rows[0]))
     head = (f"{'integrator':<30}{'family':<10}{'dt spring':>11}{'dt damping':>11}{'dt stable':>11}"
@@ -310,11 +311,17 @@ def cmd_schema(args) -> int:
 def cmd_check(args) -> int:
     from .contact import ContactStage
     from .scene import load_scene
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, allow_python=args.allow_python)
     ContactStage(scene.system).check_start(scene.system.initial_state())  # warns of particles inside colliders
     d = scene.system.describe()
     print(f"{scene.name}: ok ({d['particles']} particles, {len(d['forces'])} forces, dim {d['dim']})")
     return EXIT_OK
+
+
+def _allow_python(parser: argparse.ArgumentParser) -> None:
+    """The consent a scene's ``type = "python"`` forces need to import their module (they run code)."""
+    parser.add_argument("--allow-python", action="store_true",
+                        help='let the scene\'s type = "python" forces import and run their module')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -333,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-preview", action="store_true", help="skip preview.png")
     r.add_argument("--no-movie", action="store_true", help="skip movie.mp4")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
+    _allow_python(r)
     r.set_defaults(func=cmd_run)
     sc = sub.add_parser("scenes", help="list the built-in scenes")
     sc.add_argument("--show", metavar="NAME", help="print a built-in scene's TOML")
@@ -372,10 +380,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(func=cmd_analyze)
     ad = sub.add_parser("advise", help="the largest stable step of every integrator on a scene")
     ad.add_argument("scene")
+    _allow_python(ad)
     ad.set_defaults(func=cmd_advise)
     sub.add_parser("schema", help="print the scene JSON Schema").set_defaults(func=cmd_schema)
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
+    _allow_python(c)
     c.set_defaults(func=cmd_check)
     return p
 

@@ -146,6 +146,18 @@ def _python_force(spec: dict, base_dir: Path | None) -> Force:
         raise SceneError(f"bad params for {spec['class']}: {exc}", key="params") from None
 
 
+PYTHON_CONSENT = ("a python force imports and runs code ({cls}); load the scene with --allow-python (CLI) or "
+                  "allow_python=True (API) if you trust it")
+
+
+def _refuse_python(data: dict) -> None:
+    """SceneError at every ``type = "python"`` force of ``data``: nothing is imported without consent."""
+    errors = [SceneError(PYTHON_CONSENT.format(cls=spec.get("class")), key=f"forces[{i}].type")
+              for i, spec in enumerate(data.get("forces", [])) if spec.get("type") == "python"]
+    if errors:
+        raise SceneError.several(errors)
+
+
 def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
     """A force from its ``[[forces]]`` table: a class of FORCE_TYPES, or a user's ``type = "python"`` class."""
     kind = spec["type"]
@@ -158,7 +170,11 @@ def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
     return cls.from_scene(params, system, base_dir)
 
 
-def build_system(data: dict, base_dir: Path | None = None) -> System:
+def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool = False) -> System:
+    """The System of a resolved scene dict. ``type = "python"`` forces import their module only with
+    ``allow_python``; without it they are a SceneError before anything is built."""
+    if not allow_python:
+        _refuse_python(data)
     system = System(data.get("dim", 3))
     for i, spec in enumerate(data.get("particles", [])):
         with under_key(f"particles[{i}]"):
@@ -228,10 +244,11 @@ def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
     return SceneError.several(sorted(errors, key=lambda e: math.inf if e.line is None else e.line))
 
 
-def load_scene(source, overrides: dict | None = None) -> Scene:
+def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
     """A Scene from a TOML path, a built-in scene name, or a dict with the same keys as the TOML file.
 
-    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation."""
+    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation. A scene's
+    ``type = "python"`` forces import and run code: they load only with ``allow_python=True``."""
     file = None
     text = None
     base_dir = None
@@ -258,7 +275,7 @@ def load_scene(source, overrides: dict | None = None) -> Scene:
         data["run"] = {**data.get("run", {}), **{k: v for k, v in overrides.items() if v is not None}}
     try:
         resolved = resolve(data, name)
-        system = build_system(resolved, base_dir)
+        system = build_system(resolved, base_dir, allow_python=allow_python)
     except SceneError as exc:
         raise _located(exc, file, text) from None
     return Scene(resolved["name"], resolved, system, resolved["run"], file)
