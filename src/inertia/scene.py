@@ -8,6 +8,7 @@ import copy
 import importlib
 import json
 import math
+import os
 import re
 import sys
 import tomllib
@@ -28,6 +29,12 @@ from .system import System
 SCENES_DIR = Path(__file__).parent / "scenes"
 DEFAULT_SCENE = "cloth"
 RUN_DEFAULTS = {"integrator": "staggered_symplectic_euler", "dt": 1e-3, "duration": 2.0, "fps": 60.0}
+INT64_MAX = 2**63 - 1
+MAX_STEPS = 1e9
+#: the peak memory of a run per particle (state, forces, springs and, for implicit and mixed integrators, the
+#: sparse Jacobian and its factorisation), rounded up from cloth grids; docs/scene-format.md states the rule
+BYTES_PER_PARTICLE = {"explicit": 8 * 1024, "implicit": 32 * 1024, "mixed": 32 * 1024}
+MEMORY_FRACTION = 0.8  # a scene may take at most this share of the machine's physical memory
 
 
 @dataclass
@@ -61,6 +68,15 @@ def _nonfinite(obj, path=()):
             yield from _nonfinite(v, path + (k,))
 
 
+def _huge_ints(obj, path=()):
+    """The key paths of every integer of ``obj`` beyond 64 bits, in order."""
+    if isinstance(obj, int) and not isinstance(obj, bool) and abs(obj) > INT64_MAX:
+        yield path
+    elif isinstance(obj, (dict, list)):
+        for k, v in obj.items() if isinstance(obj, dict) else enumerate(obj):
+            yield from _huge_ints(v, path + (k,))
+
+
 def _order(obj, path=(), out=None) -> dict[tuple, int]:
     """The position of every key path of ``obj`` in a depth-first walk (the order the file writes them)."""
     out = {} if out is None else out
@@ -71,10 +87,17 @@ def _order(obj, path=(), out=None) -> dict[tuple, int]:
     return out
 
 
+# "integer" means a TOML integer: 2.0 is a float, and true is not 1
+_Validator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
+        "integer", lambda _, z: isinstance(z, int) and not isinstance(z, bool)))
+
+
 def _schema_errors(data: dict) -> list[tuple[tuple, SceneError]]:
     """Every mistake the schema finds, one per key path: (path, SceneError). Where one mistake gives several
     schema errors at the same key, the deepest, not a oneOf, is kept."""
-    validator = jsonschema.Draft202012Validator(SCENE_SCHEMA)
+    validator = _Validator(SCENE_SCHEMA)
     best: dict[tuple, tuple] = {}
     for err in validator.iter_errors(data):
         for path, error in _scene_errors(err):
@@ -103,6 +126,8 @@ def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
         message = f"must be {op} {err.validator_value}, got {err.instance!r}"
     elif err.validator == "type":
         message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
+    elif err.validator == "pattern":
+        message = f"got {json.dumps(err.instance)[:60]}; " + err.schema.get("description", f"must match {err.validator_value}")
     elif err.validator == "oneOf":
         message = (f"got {json.dumps(err.instance)[:60]}; expected "
                    + " or ".join(_expected(b) for b in err.validator_value))
@@ -207,11 +232,14 @@ def resolve(data: dict, name: str | None = None) -> dict:
     if not isinstance(data, dict):
         raise SceneError("a scene must be a table (dict)")
     nonfinite = list(_nonfinite(data))
+    huge = list(_huge_ints(data))
     errors = [(path, SceneError("must be a finite number (found NaN or infinity)", key=_key(path)))
               for path in nonfinite]
+    errors += [(path, SceneError(f"integer beyond 64 bits ({_short(data, path)})", key=_key(path)))
+               for path in huge]
     # a non-finite number also fails its schema check (nan >= 0 is false): report it once, as non-finite
     errors += [(path, err) for path, err in _schema_errors(data)
-               if not any(bad[:len(path)] == path for bad in nonfinite)]
+               if not any(bad[:len(path)] == path for bad in nonfinite + huge)]
     if errors:
         order = _order(data)
 
@@ -224,10 +252,69 @@ def resolve(data: dict, name: str | None = None) -> dict:
     out.setdefault("dim", 3)
     out.setdefault("name", name or "scene")
     out["run"] = {**RUN_DEFAULTS, **out.get("run", {})}
-    make_integrator(out["run"]["integrator"])  # unknown names and parameters fail here, with the list
+    # unknown names and parameters fail here, with the list
+    family = make_integrator(out["run"]["integrator"]).family
     if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
         raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
+    _check_sizes(out, family)
     return out
+
+
+def _short(data, path) -> str:
+    """The value at ``path`` of ``data``, shortened for a message."""
+    for part in path:
+        data = data[part]
+    text = str(data)
+    return text if len(text) <= 24 else f"{text[:10]}...{text[-6:]}, {len(text)} digits"
+
+
+def physical_memory() -> int | None:
+    """The machine's physical memory in bytes (None where the platform does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _particle_counts(data: dict):
+    """(key, particle count) of every body of a validated scene dict, before any array is made."""
+    for i, spec in enumerate(data.get("particles", [])):
+        yield f"particles[{i}]", len(spec["x"])
+    for i, spec in enumerate(data.get("grid", [])):
+        res = spec["resolution"]
+        yield f"grid[{i}].resolution", res * res if isinstance(res, int) else res[0] * res[1]
+    for table in ("chain", "cloud"):
+        for i, spec in enumerate(data.get(table, [])):
+            yield f"{table}[{i}].count", spec["count"]
+
+
+def _check_sizes(data: dict, family: str) -> None:
+    """SceneError for a scene whose estimated memory exceeds the machine's or whose step count is absurd,
+    before any memory is taken."""
+    counts = list(_particle_counts(data))
+    n = sum(count for _, count in counts)
+    per = BYTES_PER_PARTICLE.get(family, max(BYTES_PER_PARTICLE.values()))
+    memory = physical_memory()
+    if memory is not None and n * per > MEMORY_FRACTION * memory:
+        key = max(counts, key=lambda kc: kc[1])[0]
+        raise SceneError(f"{n:,} particles need about {_bytes(n * per)} ({_bytes(per)} per particle with "
+                         f"{family} integrators), more than {MEMORY_FRACTION:.0%} of this machine's "
+                         f"{_bytes(memory)}", key=key)
+    run = data["run"]
+    if run["dt"] != "auto":
+        steps = max(run["duration"] / run["dt"], run["duration"] * run["fps"])
+        if not steps <= MAX_STEPS:
+            key = "run.dt" if run["duration"] / run["dt"] >= run["duration"] * run["fps"] else "run.fps"
+            raise SceneError(f"duration {run['duration']:g} s takes about {steps:.3g} steps, more than "
+                             f"{MAX_STEPS:.0e}: a larger dt, a lower fps or a shorter duration", key=key)
+
+
+def _bytes(z: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if z < 1024 or unit == "PiB":
+            return f"{z:.3g} {unit}"
+        z /= 1024
+    return f"{z:.3g} PiB"  # pragma: no cover
 
 
 def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
@@ -242,6 +329,18 @@ def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
         return one(exc)
     errors = [one(err) for err in exc.errors]
     return SceneError.several(sorted(errors, key=lambda e: math.inf if e.line is None else e.line))
+
+
+def _read_text(path: Path) -> str:
+    """A scene file's text, or a SceneError naming the file and the first byte that is not UTF-8."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = exc.object.count(b"\n", 0, exc.start) + 1
+        raise SceneError(f"not UTF-8 text: byte {exc.object[exc.start]:#04x} at position {exc.start} "
+                         f"cannot be decoded ({exc.reason})", file=str(path), line=line) from None
+    except OSError as exc:
+        raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
 
 
 def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
@@ -264,7 +363,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
                 raise SceneError(f"no such scene file or built-in scene {str(source)!r}; built-in scenes: "
                                  f"{', '.join(builtins)}")
         file, base_dir, name = str(path), path.parent, path.stem
-        text = path.read_text()
+        text = _read_text(path)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

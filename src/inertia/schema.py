@@ -13,6 +13,9 @@ VEC = {"type": "array", "items": NUM, "minItems": 2, "maxItems": 3, "description
 VECS = {"type": "array", "items": VEC, "minItems": 1}
 KEYFRAMES = {"type": "array", "minItems": 1, "description": "rows [t, x, y(, z)], times increasing",
              "items": {"type": "array", "items": NUM, "minItems": 3, "maxItems": 4}}
+NAME = {"type": "string", "pattern": r"^(?!\.\.?$)[^/\x00-\x1f\x7f]+$",
+        "description": "a name: not empty, no '/' or control characters, not '.' or '..' (it names an HDF5 "
+                       "dataset and the default output folder)"}
 GROUP = {"type": "string", "description": "name of a particle group (default: every particle)"}
 REF = {"description": "[group, index], or a group name for all of its particles",
        "oneOf": [{"type": "string"},
@@ -122,7 +125,7 @@ SCENE_SCHEMA = {
     "additionalProperties": False,
     "properties": {
         "dim": {"enum": [2, 3], "description": "dimension (default 3)"},
-        "name": {"type": "string"},
+        "name": NAME,
         "description": {"type": "string"},
         "run": _obj({
             "integrator": {"oneOf": [{"type": "string"},
@@ -134,11 +137,11 @@ SCENE_SCHEMA = {
                        "description": "fraction of the stability limit that dt = \"auto\" takes (default 0.5)"},
         }),
         "particles": {"type": "array", "items": _obj({
-            "name": {"type": "string"}, "x": VECS, "v": VECS,
+            "name": NAME, "x": VECS, "v": VECS,
             "mass": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 1}]},
             "pinned": INDEX_LIST}, ["name", "x"])},
         "grid": {"type": "array", "items": _obj({
-            "name": {"type": "string"}, "origin": VEC,
+            "name": NAME, "origin": VEC,
             "size": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 2, "maxItems": 2}]},
             "resolution": {"oneOf": [{"type": "integer", "minimum": 2},
                                      {"type": "array", "items": {"type": "integer", "minimum": 2},
@@ -151,12 +154,12 @@ SCENE_SCHEMA = {
                                                               "minItems": 2, "maxItems": 2}]}},
         }, ["name", "origin", "size", "resolution"])},
         "chain": {"type": "array", "items": _obj({
-            "name": {"type": "string"}, "start": VEC, "end": VEC, "count": {"type": "integer", "minimum": 2},
+            "name": NAME, "start": VEC, "end": VEC, "count": {"type": "integer", "minimum": 2},
             "mass": POS, "stiffness": NONNEG, "bending": NONNEG, "damping": NONNEG,
             "damping_ratio": {**NONNEG, **DAMPING_RATIO}, "damping_model": DAMPING_MODEL,
             "pinned": INDEX_LIST}, ["name", "start", "end", "count"])},
         "cloud": {"type": "array", "items": _obj({
-            "name": {"type": "string"}, "count": {"type": "integer", "minimum": 1},
+            "name": NAME, "count": {"type": "integer", "minimum": 1},
             "box": _obj({"min": VEC, "max": VEC}, ["min", "max"]),
             "ball": _obj({"center": VEC, "radius": POS}, ["center", "radius"]),
             "mass": POS, "seed": {"type": "integer"}, "velocity": VEC}, ["name", "count"])},

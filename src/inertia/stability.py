@@ -33,7 +33,7 @@ def stiffness_rates(system: System) -> tuple[float, float]:
 def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, float]:
     """(omega_max, damping_rate_max) at a state: the largest eigenvalues of M^-1 K and M^-1 C, with
     K = -dF/dx and C = -dF/dv on the free particles (Lanczos on the symmetric M^-1/2 K M^-1/2); the cheap
-    per-particle estimate where Lanczos fails."""
+    per-particle estimate where Lanczos fails or the Jacobian is not finite."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
@@ -48,13 +48,16 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
     if asm.nf == 0:
         return 0.0, 0.0
     M = sp.diags(np.repeat(system.mass[asm.free], system.dim))
-    J_v = asm.jacobian(x, v, t, 1.0, 0.0, "symmetric").tocsr()  # M - dF/dv
-    J_xv = asm.jacobian(x, v, t, 1.0, 1.0, "symmetric").tocsr()  # M - dF/dv - dF/dx
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a non-finite Jacobian is caught below
+        J_v = asm.jacobian(x, v, t, 1.0, 0.0, "symmetric").tocsr()  # M - dF/dv
+        J_xv = asm.jacobian(x, v, t, 1.0, 1.0, "symmetric").tocsr()  # M - dF/dv - dF/dx
     scale = sp.diags(np.repeat(1.0 / np.sqrt(system.mass[asm.free]), system.dim))
     rates = []
     for A in (J_xv - J_v, J_v - M):  # K, C
         A = (scale @ A @ scale).tocsr()
         A = 0.5 * (A + A.T)
+        if not np.all(np.isfinite(A.data)):  # a singular force (a particle at a point mass's centre)
+            return stiffness_rates(system)
         if A.nnz == 0 or abs(A).max() == 0.0:
             rates.append(0.0)
             continue
@@ -66,7 +69,7 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
                 v0 = np.random.default_rng(0).standard_normal(A.shape[0])
                 lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-6, maxiter=20000, v0=v0,
                                        return_eigenvectors=False)[0])
-        except spla.ArpackNoConvergence:
+        except (spla.ArpackNoConvergence, np.linalg.LinAlgError):
             return stiffness_rates(system)
         rates.append(max(lam, 0.0))
     return math.sqrt(rates[0]), rates[1]

@@ -10,6 +10,9 @@ from numba import njit, prange
 
 from .._parallel import variant
 
+#: the smallest normal float64: a zero-length spring's direction d/l is used only where l^2 >= TINY
+#: (below, 1/l^2 overflows)
+TINY = float(np.finfo(np.float64).tiny)
 #: fast-math without the no-NaN / no-infinity assumptions, so a blow-up still shows as NaN
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
@@ -25,8 +28,15 @@ def spring_coefficients(l2, dvd, Kl, invL, Kz, dL, simple):
 
     with per-spring constants set once: Kl = K, invL = 1/L, Kz = 0 for L > 0; Kl = invL = 0, Kz = K for
     L = 0; dL = D/L (D if L = 0 or simple). One square root, one division; a spring at its rest length gives
-    exactly zero force when invL was computed by :func:`inverse_length` from the same positions.
+    exactly zero force when invL was computed by :func:`inverse_length` from the same positions. A
+    zero-length spring takes no square root, except for along damping where l^2 >= TINY (below it, as at
+    l = 0, the direction is undefined and that damping term is left out).
     """
+    if invL == 0.0:  # zero rest length: -K d needs no direction, and along damping only a representable one
+        if simple:
+            return -Kz, -dL
+        if dL == 0.0 or not l2 >= TINY:
+            return -Kz, 0.0
     inv_l = 1.0 / math.sqrt(l2) if l2 > 0.0 else 0.0
     if simple:
         return Kl * (inv_l - invL) - Kz, -dL
@@ -204,6 +214,9 @@ def spring_jacobian_scatter(data, pos, x, v, pairs, K, L, D, simple, mode, cx, c
             u[a] = x[i, a] - x[j, a]
             l2 += u[a] * u[a]
         l = np.sqrt(l2)
+        # a zero-length spring needs its direction only for along damping, and only where l^2 >= TINY
+        if L[s] == 0.0 and (simple or D[s] == 0.0 or not l2 >= TINY):
+            l = 0.0
         if l > 0:
             for a in range(dim):
                 u[a] /= l

@@ -55,7 +55,8 @@ def spring_jacobian_blocks(d, dv, K, L, D, simple: bool, mode: str = "exact"):
         if simple:
             jv = -D[:, None, None] * np.broadcast_to(eye, (m, dim, dim))
         else:
-            c = np.where(l > 0, D / Ls, 0.0)
+            # a zero-length spring's direction counts only where l^2 is a normal number (as in _kernels)
+            c = np.where((l > 0) & (pos | (l * l >= _kernels.TINY)), D / Ls, 0.0)
             if mode == "exact":
                 proj = eye - uu
                 pdv = np.einsum("mab,mb->ma", proj, dv)
