@@ -216,3 +216,174 @@ def test_a_zero_length_spring_whose_extension_underflows(damping, integrator):
     assert traj.summary["steps"] >= 100 and np.all(np.isfinite(traj.x)) and np.all(np.isfinite(traj.v))
     if integrator == "backward_euler":
         assert np.all(np.abs(traj.x[-1]) < 1e-150)
+
+
+# ---- property-based: generated and mutated scenes end in success or a SceneError / exit 2, never another
+# exception. Values come from small sets that reach every check (huge, empty, non-finite, wrong types, path
+# and control characters) while keeping every case cheap: a count either is small or fails the memory rule.
+import contextlib  # noqa: E402
+import io  # noqa: E402
+import os  # noqa: E402
+import tempfile  # noqa: E402
+import tomllib  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from inertia.scene import builtin_scenes  # noqa: E402
+
+# a fixed, bounded run in the suite; INERTIA_EXPLORE=N runs N random examples instead, to hunt for new cases
+_EXPLORE = int(os.environ.get("INERTIA_EXPLORE", "0"))
+PROPERTY = settings(max_examples=_EXPLORE or 150, deadline=None, derandomize=not _EXPLORE, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+TEMPLATES = [tomllib.loads(p.read_text()) for p in builtin_scenes().values()] + [
+    {"dim": 2, "particles": [{"name": "a", "x": [[0, 0], [1, 0]], "v": [[0, 1], [0, 0]], "mass": [1, 2],
+                              "pinned": [1]}],
+     "chain": [{"name": "c", "start": [0, 1], "end": [1, 1], "count": 4, "pinned": [0]}],
+     "forces": [{"type": "springs", "pairs": [["a", 0, "c", 3]], "K": 10, "damping_ratio": 0.5},
+                {"type": "anchor", "particles": [["a", 0], "c"], "K": 5, "target": [0, 0]},
+                {"type": "point_gravity", "center": [0, -1], "GM": 1, "softening": 0.1},
+                {"type": "repulsion", "collider": 0, "K": 100}],
+     "colliders": [{"type": "line", "point": [0, -2], "normal": [0, 1]},
+                   {"type": "circle", "center": [3, 0], "radius": 0.5}]},
+    {"dim": 3, "run": {"integrator": {"name": "newmark", "beta": 0.3}, "dt": "auto"},
+     "cloud": [{"name": "s", "count": 5, "seed": 3, "box": {"min": [0, 0, 0], "max": [1, 1, 1]}}],
+     "grid": [{"name": "g", "origin": [0, 2, 0], "size": [1, 1], "resolution": [3, 2], "pinned": [0, [2, 1]]}],
+     "forces": [{"type": "aerodynamic", "normal_drag": 1, "group": "g", "wind": [[0, 1, 0, 0], [1, 2, 0, 0]]},
+                {"type": "mutual_gravity", "G": 1e-3, "group": "s"}],
+     "colliders": [{"type": "box", "center": [0, -1, 0], "half_extents": [1, 1, 1], "rotation": [0, 0.1, 0]},
+                   {"type": "capsule", "a": [2, 0, 0], "b": [2, 1, 0], "radius": 0.2, "velocity": [0, 1, 0]}]},
+]
+NUMBERS = st.sampled_from([0, 1, 2, 3, -1, 7, 0.5, -0.0, 1e-300, 1e300, -2.5, 2**31, 2**63 - 1, 2**63, 2**70,
+                           -2**70, float("nan"), float("inf"), float("-inf")])
+TEXTS = st.one_of(st.sampled_from(["", "a", "cloth", "g", "s", "c", "a/b", "..", ".", "\x00", "tab\t", "é☃",
+                                   "../../etc/passwd", "C:\\\\x", "newmark", "auto", "initial", "python",
+                                   "mesh", "x" * 300]),
+                  st.text(max_size=12))
+LEAVES = st.one_of(NUMBERS, TEXTS, st.booleans(), st.none())
+VALUES = st.recursive(LEAVES, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.dictionaries(TEXTS, inner, max_size=3),
+    st.builds(lambda z, k: [z] * k, inner, st.sampled_from([0, 1, 2, 3, 500]))), max_leaves=12)
+
+
+def _paths(obj, path=()):
+    yield path
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _paths(v, path + (k,))
+    elif isinstance(obj, list):
+        for k, v in enumerate(obj):
+            yield from _paths(v, path + (k,))
+
+
+@st.composite
+def mutated_scenes(draw):
+    import copy
+    data = copy.deepcopy(draw(st.sampled_from(TEMPLATES)))
+    for _ in range(draw(st.integers(1, 4))):
+        paths = list(_paths(data))
+        path = draw(st.sampled_from(paths))
+        parent = data
+        for part in path[:-1]:
+            parent = parent[part]
+        action = draw(st.sampled_from(["replace", "delete", "add", "number"]))
+        if not path:
+            if action == "add":
+                data[draw(TEXTS)] = draw(VALUES)
+            continue
+        key = path[-1]
+        if action == "delete":
+            del parent[key]
+        elif action == "add" and isinstance(parent[key], dict):
+            parent[key][draw(TEXTS)] = draw(VALUES)
+        elif action == "add" and isinstance(parent[key], list):
+            parent[key].append(draw(VALUES))
+        else:
+            parent[key] = draw(NUMBERS if action == "number" else VALUES)
+    return data
+
+
+def _loads_or_scene_error(source):
+    try:
+        inertia.load_scene(source)
+    except inertia.SceneError as exc:
+        assert str(exc) and "Traceback" not in str(exc)
+
+
+@PROPERTY
+@given(mutated_scenes())
+def test_mutated_scene_dicts_load_or_raise_a_scene_error(data):
+    _loads_or_scene_error(data)
+
+
+def _check_exit(path: Path) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["check", str(path)])
+    return code, err.getvalue()
+
+
+def _to_toml(obj) -> str | None:
+    """TOML text of a scene dict (None where TOML cannot say it: None values, mixed keys)."""
+    import json
+
+    def value(z):
+        if z is None:
+            raise TypeError
+        if isinstance(z, bool):
+            return "true" if z else "false"
+        if isinstance(z, float):
+            return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(repr(z), repr(z))
+        if isinstance(z, int):
+            return str(z)
+        if isinstance(z, str):
+            return json.dumps(z)
+        if isinstance(z, list):
+            return "[" + ", ".join(value(e) for e in z) + "]"
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {value(e)}" for k, e in z.items()) + "}"
+
+    try:
+        return "\n".join(f"{json.dumps(str(k))} = {value(v)}" for k, v in obj.items()) + "\n"
+    except (TypeError, AttributeError):
+        return None
+
+
+@PROPERTY
+@given(mutated_scenes())
+def test_mutated_scene_files_check_with_exit_0_or_2(data):
+    text = _to_toml(data)
+    if text is None:
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scene.toml"
+        path.write_text(text)
+        code, err = _check_exit(path)
+    assert code in (0, 2), err
+    assert "Traceback" not in err and (code == 0 or err.startswith("inertia: error: "))
+
+
+@PROPERTY
+@given(st.sampled_from(sorted(builtin_scenes())), st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)),
+                                                           min_size=1, max_size=4),
+       st.sampled_from(["flip", "set", "truncate", "insert"]))
+def test_byte_flipped_scene_files_check_with_exit_0_or_2(name, edits, how):
+    raw = bytearray(builtin_scenes()[name].read_bytes())
+    for where, byte in edits:
+        at = min(int(where * len(raw)), len(raw) - 1)
+        if how == "flip":
+            raw[at] ^= 1 << (byte % 8)
+        elif how == "set":
+            raw[at] = byte
+        elif how == "truncate":
+            del raw[at:]
+            break
+        else:
+            raw[at:at] = bytes([byte])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scene.toml"
+        path.write_bytes(bytes(raw))
+        code, err = _check_exit(path)
+    assert code in (0, 2), err
+    assert "Traceback" not in err and (code == 0 or err.startswith("inertia: error: "))

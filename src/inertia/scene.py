@@ -4,6 +4,7 @@ Every mistake raises a SceneError naming the file, the key path (``forces[2].K``
 the line."""
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib
 import json
@@ -195,6 +196,19 @@ def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
     return cls.from_scene(params, system, base_dir)
 
 
+@contextlib.contextmanager
+def _building(prefix: str):
+    """Errors from building one table of a scene, as SceneErrors at its key: its own SceneErrors (under_key),
+    and the ValueError / TypeError of a value the schema cannot judge (keyframe rows of two lengths)."""
+    with under_key(prefix):
+        try:
+            yield
+        except SceneError:
+            raise
+        except (ValueError, TypeError, IndexError, OverflowError) as exc:
+            raise SceneError(f"invalid value ({exc})") from None
+
+
 def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool = False) -> System:
     """The System of a resolved scene dict. ``type = "python"`` forces import their module only with
     ``allow_python``; without it they are a SceneError before anything is built."""
@@ -202,27 +216,27 @@ def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool
         _refuse_python(data)
     system = System(data.get("dim", 3))
     for i, spec in enumerate(data.get("particles", [])):
-        with under_key(f"particles[{i}]"):
+        with _building(f"particles[{i}]"):
             system.add_particles(spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []),
                                  name=spec["name"])
     for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
         for i, spec in enumerate(data.get(table, [])):
             before = len(system.forces)
-            with under_key(f"{table}[{i}]"):
+            with _building(f"{table}[{i}]"):
                 add(system, **spec)
             for k in range(before, len(system.forces)):
                 system.provenance[k] = f"{table}[{i}]"
     for i, spec in enumerate(data.get("cloud", [])):
-        with under_key(f"cloud[{i}]"):
+        with _building(f"cloud[{i}]"):
             spec = dict(spec)
             box, ball = spec.pop("box", None), spec.pop("ball", None)
             bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
                              ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
     for i, spec in enumerate(data.get("colliders", [])):
-        with under_key(f"colliders[{i}]"):
+        with _building(f"colliders[{i}]"):
             system.add_collider(build_collider(spec, system.dim, base_dir))
     for i, spec in enumerate(data.get("forces", [])):
-        with under_key(f"forces[{i}]"):
+        with _building(f"forces[{i}]"):
             system.add_force(_build_force(system, spec, base_dir), key=f"forces[{i}]")
     return system.finalize()
 

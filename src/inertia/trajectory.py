@@ -125,12 +125,39 @@ class Trajectory:
                     _grid_faces(traj.scene, traj.groups)
                 if "contacts" in f:
                     traj.contacts = {k: d[()] for k, d in f["contacts"].items()}
-        except (OSError, KeyError) as exc:
+            _check_layout(traj)
+        # what a foreign or damaged file raises: a missing or mistyped item, bad JSON, a broken HDF5 structure
+        except (OSError, KeyError, ValueError, TypeError, AttributeError, IndexError, RuntimeError) as exc:
             raise InertiaError(f"{path}: unreadable or corrupt trajectory file ({exc})") from None
         summary = path.with_name("summary.json")
         if summary.is_file():
-            traj.summary = json.loads(summary.read_text())
+            try:
+                traj.summary = json.loads(summary.read_text())
+            except (OSError, ValueError) as exc:
+                raise InertiaError(f"{summary}: unreadable or corrupt summary ({exc})") from None
         return traj
+
+
+def _check_layout(traj: "Trajectory") -> None:
+    """ValueError unless the arrays of a read trajectory have the layout of the module docstring (shapes,
+    finite numbers, indices in range), so that every command can draw, export or plot it."""
+    if traj.x.ndim != 3 or traj.x.shape[2] not in (2, 3) or traj.x.shape[0] < 1:
+        raise ValueError(f"x has shape {traj.x.shape}, not (frames >= 1, particles, 2 or 3)")
+    frames, n, _ = traj.x.shape
+    expect = {"t": (traj.t, (frames,)), "v": (traj.v, traj.x.shape), "particles/mass": (traj.mass, (n,)),
+              "particles/pinned": (traj.pinned, (n,))}
+    if traj.kinetic is not None:
+        expect.update({"energy/kinetic": (traj.kinetic, (frames,)), "energy/potential": (traj.potential, (frames,))})
+    for name, (a, shape) in expect.items():
+        if a.shape != shape or a.dtype.kind not in "fiub":
+            raise ValueError(f"{name} has shape {a.shape} ({a.dtype}), expected {shape} of numbers")
+    if not (isinstance(traj.scene, dict) and isinstance(traj.settings, dict) and isinstance(traj.colliders, list)):
+        raise ValueError("the scene, settings or colliders attribute is not the JSON it should be")
+    for name, idx, width in (("topology/springs", traj.springs, 2), ("topology/faces", traj.faces, 4),
+                             *((f"groups/{k}", g.reshape(-1, 1), 1) for k, g in traj.groups.items())):
+        if idx.ndim != 2 or idx.shape[1] != width or idx.dtype.kind not in "iu" or \
+                (idx.size and not (0 <= idx.min() and idx.max() < n)):
+            raise ValueError(f"{name} is not a ({'Q' if width == 4 else 'S'}, {width}) array of particle indices")
 
 
 def _grid_faces(scene: dict, groups: dict) -> np.ndarray:
