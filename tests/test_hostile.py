@@ -8,18 +8,12 @@ import pytest
 import inertia
 from inertia.cli import main
 
-PYTHON_SCENE = """dim = 2
-[run]
-dt = 0.01
-duration = 0.05
-fps = 20
-[[particles]]
+BASE = "dim = 2\nrun = { dt = 0.01, duration = 0.05, fps = 20 }\n"
+PARTICLE = """[[particles]]
 name = "p"
 x = [[0.0, 0.0]]
-[[forces]]
-type = "python"
-class = "trap:Lift"
 """
+PYTHON_SCENE = BASE + PARTICLE + '[[forces]]\ntype = "python"\nclass = "trap:Lift"\n'
 
 TRAP = """import pathlib
 pathlib.Path(__file__).with_name("imported.marker").write_text("ran")
@@ -57,7 +51,7 @@ def test_a_python_force_is_not_imported_by_the_api_without_consent(trap):
     for call in (inertia.load_scene, inertia.run):
         with pytest.raises(inertia.SceneError, match="allow_python=True") as exc:
             call(str(scene))
-        assert exc.value.key == "forces[0].type" and exc.value.line == 10
+        assert exc.value.key == "forces[0].type" and exc.value.line == 7
     assert not marker.exists()
 
 
@@ -69,18 +63,6 @@ def test_a_python_force_loads_with_consent(trap, tmp_path, capsys):
     assert traj.x[-1, 0, 1] > 0
     assert main(["run", str(scene), "--allow-python", "-q", "--no-movie", "--no-preview",
                  "-o", str(tmp_path / "out")]) == 0
-
-
-BASE = """dim = 2
-[run]
-dt = 0.01
-duration = 0.05
-fps = 20
-"""
-PARTICLE = """[[particles]]
-name = "p"
-x = [[0.0, 0.0]]
-"""
 
 
 def check_and_run(tmp_path, capsys, text: str | bytes) -> str:
@@ -103,12 +85,13 @@ def test_a_scene_file_that_is_not_utf8(tmp_path, capsys):
     at = raw.index(b'"p"') + 1
     raw[at] ^= 0x80
     err = check_and_run(tmp_path, capsys, bytes(raw))
-    assert f"scene.toml:7: not UTF-8 text: byte 0xf0 at position {at}" in err
+    assert f"scene.toml:4: not UTF-8 text: byte 0xf0 at position {at}" in err
 
 
 @pytest.mark.parametrize("key, text", [
     ("grid[0].resolution", '[[grid]]\nname = "g"\norigin = [0, 0]\nsize = 1\nresolution = 1180591620717411303424\n'),
-    ("grid[0].resolution[1]", '[[grid]]\nname = "g"\norigin = [0, 0]\nsize = 1\nresolution = [2, 1180591620717411303424]\n'),
+    ("grid[0].resolution[1]",
+     '[[grid]]\nname = "g"\norigin = [0, 0]\nsize = 1\nresolution = [2, 1180591620717411303424]\n'),
     ("particles[0].mass", PARTICLE + "mass = 1180591620717411303424\n"),
     ("particles[0].pinned[0]", PARTICLE + "pinned = [-1180591620717411303424]\n"),
     ("chain[0].count", '[[chain]]\nname = "c"\nstart = [0, 0]\nend = [1, 0]\ncount = 1180591620717411303424\n'),
@@ -139,7 +122,8 @@ def test_the_memory_rule_uses_the_machines_memory(monkeypatch):
     assert exc.value.key == "grid[0].resolution"
     implicit = {**grid, "run": {"integrator": "backward_euler"},
                 "grid": [{**grid["grid"][0], "resolution": 1500}]}
-    with pytest.raises(inertia.SceneError, match=r"2,250,000 particles need about 68.7 GiB \(32 KiB per particle with implicit"):
+    with pytest.raises(inertia.SceneError, match=r"2,250,000 particles need about 68.7 GiB \(32 KiB per particle "
+                                                 r"with implicit"):
         scene_mod.resolve(implicit, "s")
     monkeypatch.setattr(scene_mod, "physical_memory", lambda: 2**50)
     scene_mod.resolve(grid)  # validated only: nothing is built
@@ -263,9 +247,12 @@ TEXTS = st.one_of(st.sampled_from(["", "a", "cloth", "g", "s", "c", "a/b", "..",
                                    "mesh", "x" * 300]),
                   st.text(max_size=12))
 LEAVES = st.one_of(NUMBERS, TEXTS, st.booleans(), st.none())
-VALUES = st.recursive(LEAVES, lambda inner: st.one_of(
-    st.lists(inner, max_size=4), st.dictionaries(TEXTS, inner, max_size=3),
-    st.builds(lambda z, k: [z] * k, inner, st.sampled_from([0, 1, 2, 3, 500]))), max_leaves=12)
+# huge arrays only of leaves or of one vector: nested ones would grow as 500^depth
+VALUES = st.one_of(
+    st.recursive(LEAVES, lambda inner: st.one_of(st.lists(inner, max_size=4),
+                                                 st.dictionaries(TEXTS, inner, max_size=3)), max_leaves=12),
+    st.builds(lambda z, k: [z] * k, st.one_of(LEAVES, st.lists(NUMBERS, min_size=2, max_size=3)),
+              st.sampled_from([0, 500, 5000])))
 
 
 def _paths(obj, path=()):
@@ -302,6 +289,7 @@ def mutated_scenes(draw):
             parent[key].append(draw(VALUES))
         else:
             parent[key] = draw(NUMBERS if action == "number" else VALUES)
+        data = copy.deepcopy(data)  # no shared lists: a later mutation changes one place, not 5000
     return data
 
 
@@ -387,3 +375,108 @@ def test_byte_flipped_scene_files_check_with_exit_0_or_2(name, edits, how):
         code, err = _check_exit(path)
     assert code in (0, 2), err
     assert "Traceback" not in err and (code == 0 or err.startswith("inertia: error: "))
+
+
+# ---- corrupt, truncated or foreign files given to the commands
+
+
+@pytest.fixture(scope="module")
+def good_trajectory(tmp_path_factory):
+    out = tmp_path_factory.mktemp("traj")
+    inertia.run("cloth", out, duration=0.05, fps=40)
+    return (out / "trajectory.h5").read_bytes()
+
+
+def _foreign(path: Path, kind: str, good: bytes) -> None:
+    import h5py
+    if kind == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif kind == "flipped":
+        raw = bytearray(good)
+        for at in range(0, len(raw), 997):
+            raw[at] ^= 0xFF
+        path.write_bytes(bytes(raw))
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "text":
+        path.write_text("not hdf5 at all\n")
+    else:
+        path.write_bytes(good)
+        with h5py.File(path, "r+") as f:
+            if kind == "foreign":
+                for key in list(f):
+                    del f[key]
+                f["data"] = np.arange(3)
+                del f.attrs["format"]
+            elif kind == "no_x":
+                del f["x"]
+            elif kind == "x_shape":
+                del f["x"]
+                f["x"] = np.zeros((2, 3))
+            elif kind == "t_group":
+                del f["t"]
+                f.create_group("t")
+            elif kind == "bad_json":
+                f.attrs["scene"] = "{not json"
+            elif kind == "bad_springs":
+                del f["topology/springs"]
+                f["topology/springs"] = np.array([[0, 10**6]])
+            elif kind == "text_mass":
+                del f["particles/mass"]
+                f["particles/mass"] = np.array([b"a"] * f["x"].shape[1])
+
+
+CORRUPTIONS = ["truncated", "flipped", "empty", "text", "foreign", "no_x", "x_shape", "t_group", "bad_json",
+               "bad_springs", "text_mass"]
+
+
+@pytest.mark.parametrize("kind", CORRUPTIONS)
+def test_a_corrupt_or_foreign_trajectory_is_exit_2_for_every_command(tmp_path, capsys, good_trajectory, kind):
+    path = tmp_path / "trajectory.h5"
+    _foreign(path, kind, good_trajectory)
+    with pytest.raises(inertia.InertiaError, match="trajectory"):
+        inertia.read_trajectory(path)
+    for argv in (["view", str(path), "-o", str(tmp_path / "v.html")],
+                 ["render", str(path), "-o", str(tmp_path / "m.gif")],
+                 ["plot", str(path), "-o", str(tmp_path / "p.png")],
+                 ["export", str(path), "--format", "csv", "-o", str(tmp_path / "x.csv")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"inertia: error: {path}") and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.h5"]
+
+
+def test_a_corrupt_summary_beside_a_trajectory(tmp_path, capsys, good_trajectory):
+    (tmp_path / "trajectory.h5").write_bytes(good_trajectory)
+    (tmp_path / "summary.json").write_text("{truncated")
+    assert main(["view", str(tmp_path / "trajectory.h5")]) == 2
+    assert "summary.json: unreadable or corrupt summary" in capsys.readouterr().err
+
+
+MESH_SCENE = """[run]
+duration = 0.01
+[[particles]]
+name = "p"
+x = [[0.0, 3.0, 0.0]]
+[[colliders]]
+type = "mesh"
+path = "{path}"
+"""
+
+
+@pytest.mark.parametrize("name, content", [
+    ("m.stl", b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0\n"),
+    ("m.stl", b"\x00" * 80 + b"\xff\xff\xff\x7f"),  # binary STL claiming 2^31 triangles
+    ("m.stl", b""),
+    ("m.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n"),
+    ("m.obj", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"),
+    ("m.obj", "v é ☃\n".encode("utf-8") + b"\xff\xfe"),
+    ("m.ply", b"ply\nformat ascii 1.0\nelement vertex 99999999999\nend_header\n"),
+])
+def test_a_corrupt_or_foreign_mesh_file_is_exit_2(tmp_path, capsys, name, content):
+    (tmp_path / name).write_bytes(content)
+    scene = tmp_path / "scene.toml"
+    scene.write_text(MESH_SCENE.format(path=name))
+    assert main(["check", str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert "colliders[0].path" in err and "Traceback" not in err

@@ -128,7 +128,8 @@ def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
     elif err.validator == "type":
         message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
     elif err.validator == "pattern":
-        message = f"got {json.dumps(err.instance)[:60]}; " + err.schema.get("description", f"must match {err.validator_value}")
+        rule = err.schema.get("description", f"must match {err.validator_value}")
+        message = f"got {json.dumps(err.instance)[:60]}; {rule}"
     elif err.validator == "oneOf":
         message = (f"got {json.dumps(err.instance)[:60]}; expected "
                    + " or ".join(_expected(b) for b in err.validator_value))
