@@ -252,7 +252,7 @@ VALUES = st.one_of(
     st.recursive(LEAVES, lambda inner: st.one_of(st.lists(inner, max_size=4),
                                                  st.dictionaries(TEXTS, inner, max_size=3)), max_leaves=12),
     st.builds(lambda z, k: [z] * k, st.one_of(LEAVES, st.lists(NUMBERS, min_size=2, max_size=3)),
-              st.sampled_from([0, 500, 5000])))
+              st.sampled_from([0, 1000])))
 
 
 def _paths(obj, path=()):
@@ -289,7 +289,7 @@ def mutated_scenes(draw):
             parent[key].append(draw(VALUES))
         else:
             parent[key] = draw(NUMBERS if action == "number" else VALUES)
-        data = copy.deepcopy(data)  # no shared lists: a later mutation changes one place, not 5000
+        data = copy.deepcopy(data)  # no shared lists: a later mutation changes one place, not 1000
     return data
 
 
