@@ -480,3 +480,26 @@ def test_a_corrupt_or_foreign_mesh_file_is_exit_2(tmp_path, capsys, name, conten
     assert main(["check", str(scene)]) == 2
     err = capsys.readouterr().err
     assert "colliders[0].path" in err and "Traceback" not in err
+
+
+@settings(PROPERTY, max_examples=_EXPLORE or 40)
+@given(mutated_scenes())
+def test_mutated_scenes_run_or_raise_an_inertia_error(data):
+    """A short run of what loads: it completes, or ends in a SceneError or a DivergenceError (exit 2 or 3)."""
+    import warnings
+    run = data.get("run") if isinstance(data.get("run"), dict) else {}
+    dt = run.get("dt", 1e-3)
+    fast = {"duration": 0.01, "fps": 100.0, "dt": dt if isinstance(dt, float) and dt >= 1e-4 else None}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            inertia.simulate(inertia.load_scene(data, fast), preview=False, progress=False)
+        except inertia.InertiaError as exc:
+            assert str(exc)
+
+
+def test_a_run_setting_that_is_not_a_table_with_command_line_overrides(tmp_path, capsys):
+    path = tmp_path / "scene.toml"
+    path.write_text("dim = 2\nrun = 0\n" + PARTICLE)
+    assert main(["run", str(path), "--dt", "0.01", "-q", "--no-movie", "-o", str(tmp_path / "out")]) == 2
+    assert "run: must be of type object" in capsys.readouterr().err

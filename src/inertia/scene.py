@@ -386,7 +386,9 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             raise SceneError(f"TOML syntax error: {exc}", file=file, line=int(m.group(1)) if m else None) from None
     if overrides:
         data = copy.deepcopy(data)
-        data["run"] = {**data.get("run", {}), **{k: v for k, v in overrides.items() if v is not None}}
+        run = data.get("run", {})
+        if isinstance(run, dict):  # a [run] of another type is left for the schema to report
+            data["run"] = {**run, **{k: v for k, v in overrides.items() if v is not None}}
     try:
         resolved = resolve(data, name)
         system = build_system(resolved, base_dir, allow_python=allow_python)
