@@ -96,7 +96,7 @@ def _source(path: Path) -> Path:
 
 
 def branch(path, at: float, changes: dict, out, until: float | None = None, *, progress: bool = False,
-           preview: bool = True) -> Trajectory:
+           preview: bool = True, allow_python: bool = False) -> Trajectory:
     """A variation of a recorded run, written into the folder ``out``: the run's scene (``path``: its folder
     or trajectory file) with ``changes`` (scene key path -> value, spelt as ``inertia sweep --set`` spells
     them), started from the recorded frame at time ``at`` (its x and v; the method starts afresh there) and
@@ -118,7 +118,7 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     duration = settings["duration"] if until is None else float(until)
     if not duration > traj.t[frame]:
         raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
-    scene = load_scene(data, {"duration": duration})
+    scene = load_scene(data, {"duration": duration}, allow_python=allow_python)
     start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
     result, _, failure = _execute(scene, Path(out), progress, preview, state=start)
     if failure is not None:
@@ -126,7 +126,8 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     return result
 
 
-def resume(path, until: float | None = None, *, progress: bool = False, preview: bool = True) -> Trajectory:
+def resume(path, until: float | None = None, *, progress: bool = False, preview: bool = True,
+           allow_python: bool = False) -> Trajectory:
     """Continue a run from its last checkpoint, bit for bit as if it had not stopped: ``path`` is its output
     folder (an interrupted or killed run continues from trajectory.h5.part, a finished one from
     trajectory.h5) or one of those files. ``until``: the time to run to (default the run's duration). Writes
@@ -157,17 +158,20 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
                            f"to run until (--until)")
     spec = {"name": settings["integrator"], **settings["integrator_params"]}
     scene = load_scene(data, {"integrator": spec, "dt": settings["dt"], "duration": duration,
-                              "fps": settings["fps"]})
+                              "fps": settings["fps"]}, allow_python=allow_python)
     traj, _, failure = _execute(scene, folder, progress, preview, checkpoint, source)
     if failure is not None:
         raise failure
     return traj
 
 
-def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False) -> Trajectory:
+def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False,
+        allow_python: bool = False) -> Trajectory:
     """Run a scene (a TOML path, a built-in scene name, or a dict with the TOML keys) and return its
-    Trajectory (``t``, ``x``, ``v`` arrays). Raises SceneError on bad input, DivergenceError if it blew up."""
-    loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps})
+    Trajectory (``t``, ``x``, ``v`` arrays). Raises SceneError on bad input, DivergenceError if it blew up.
+    ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module (see load_scene)."""
+    loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps},
+                        allow_python=allow_python)
     traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None)
     if failure is not None:
         raise failure

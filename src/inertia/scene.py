@@ -4,10 +4,12 @@ Every mistake raises a SceneError naming the file, the key path (``forces[2].K``
 the line."""
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib
 import json
 import math
+import os
 import re
 import sys
 import tomllib
@@ -28,6 +30,12 @@ from .system import System
 SCENES_DIR = Path(__file__).parent / "scenes"
 DEFAULT_SCENE = "cloth"
 RUN_DEFAULTS = {"integrator": "staggered_symplectic_euler", "dt": 1e-3, "duration": 2.0, "fps": 60.0}
+INT64_MAX = 2**63 - 1
+MAX_STEPS = 1e9
+#: the peak memory of a run per particle (state, forces, springs and, for implicit and mixed integrators, the
+#: sparse Jacobian and its factorisation), rounded up from cloth grids; docs/scene-format.md states the rule
+BYTES_PER_PARTICLE = {"explicit": 8 * 1024, "implicit": 32 * 1024, "mixed": 32 * 1024}
+MEMORY_FRACTION = 0.8  # a scene may take at most this share of the machine's physical memory
 
 
 @dataclass
@@ -61,6 +69,15 @@ def _nonfinite(obj, path=()):
             yield from _nonfinite(v, path + (k,))
 
 
+def _huge_ints(obj, path=()):
+    """The key paths of every integer of ``obj`` beyond 64 bits, in order."""
+    if isinstance(obj, int) and not isinstance(obj, bool) and abs(obj) > INT64_MAX:
+        yield path
+    elif isinstance(obj, (dict, list)):
+        for k, v in obj.items() if isinstance(obj, dict) else enumerate(obj):
+            yield from _huge_ints(v, path + (k,))
+
+
 def _order(obj, path=(), out=None) -> dict[tuple, int]:
     """The position of every key path of ``obj`` in a depth-first walk (the order the file writes them)."""
     out = {} if out is None else out
@@ -71,10 +88,17 @@ def _order(obj, path=(), out=None) -> dict[tuple, int]:
     return out
 
 
+# "integer" means a TOML integer: 2.0 is a float, and true is not 1
+_Validator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
+        "integer", lambda _, z: isinstance(z, int) and not isinstance(z, bool)))
+
+
 def _schema_errors(data: dict) -> list[tuple[tuple, SceneError]]:
     """Every mistake the schema finds, one per key path: (path, SceneError). Where one mistake gives several
     schema errors at the same key, the deepest, not a oneOf, is kept."""
-    validator = jsonschema.Draft202012Validator(SCENE_SCHEMA)
+    validator = _Validator(SCENE_SCHEMA)
     best: dict[tuple, tuple] = {}
     for err in validator.iter_errors(data):
         for path, error in _scene_errors(err):
@@ -103,6 +127,9 @@ def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
         message = f"must be {op} {err.validator_value}, got {err.instance!r}"
     elif err.validator == "type":
         message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
+    elif err.validator == "pattern":
+        rule = err.schema.get("description", f"must match {err.validator_value}")
+        message = f"got {json.dumps(err.instance)[:60]}; {rule}"
     elif err.validator == "oneOf":
         message = (f"got {json.dumps(err.instance)[:60]}; expected "
                    + " or ".join(_expected(b) for b in err.validator_value))
@@ -146,6 +173,18 @@ def _python_force(spec: dict, base_dir: Path | None) -> Force:
         raise SceneError(f"bad params for {spec['class']}: {exc}", key="params") from None
 
 
+PYTHON_CONSENT = ("a python force imports and runs code ({cls}); load the scene with --allow-python (CLI) or "
+                  "allow_python=True (API) if you trust it")
+
+
+def _refuse_python(data: dict) -> None:
+    """SceneError at every ``type = "python"`` force of ``data``: nothing is imported without consent."""
+    errors = [SceneError(PYTHON_CONSENT.format(cls=spec.get("class")), key=f"forces[{i}].type")
+              for i, spec in enumerate(data.get("forces", [])) if spec.get("type") == "python"]
+    if errors:
+        raise SceneError.several(errors)
+
+
 def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
     """A force from its ``[[forces]]`` table: a class of FORCE_TYPES, or a user's ``type = "python"`` class."""
     kind = spec["type"]
@@ -158,30 +197,47 @@ def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
     return cls.from_scene(params, system, base_dir)
 
 
-def build_system(data: dict, base_dir: Path | None = None) -> System:
+@contextlib.contextmanager
+def _building(prefix: str):
+    """Errors from building one table of a scene, as SceneErrors at its key: its own SceneErrors (under_key),
+    and the ValueError / TypeError of a value the schema cannot judge (keyframe rows of two lengths)."""
+    with under_key(prefix):
+        try:
+            yield
+        except SceneError:
+            raise
+        except (ValueError, TypeError, IndexError, OverflowError) as exc:
+            raise SceneError(f"invalid value ({exc})") from None
+
+
+def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool = False) -> System:
+    """The System of a resolved scene dict. ``type = "python"`` forces import their module only with
+    ``allow_python``; without it they are a SceneError before anything is built."""
+    if not allow_python:
+        _refuse_python(data)
     system = System(data.get("dim", 3))
     for i, spec in enumerate(data.get("particles", [])):
-        with under_key(f"particles[{i}]"):
+        with _building(f"particles[{i}]"):
             system.add_particles(spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []),
                                  name=spec["name"])
     for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
         for i, spec in enumerate(data.get(table, [])):
             before = len(system.forces)
-            with under_key(f"{table}[{i}]"):
+            with _building(f"{table}[{i}]"):
                 add(system, **spec)
             for k in range(before, len(system.forces)):
                 system.provenance[k] = f"{table}[{i}]"
     for i, spec in enumerate(data.get("cloud", [])):
-        with under_key(f"cloud[{i}]"):
+        with _building(f"cloud[{i}]"):
             spec = dict(spec)
             box, ball = spec.pop("box", None), spec.pop("ball", None)
             bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
                              ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
     for i, spec in enumerate(data.get("colliders", [])):
-        with under_key(f"colliders[{i}]"):
+        with _building(f"colliders[{i}]"):
             system.add_collider(build_collider(spec, system.dim, base_dir))
     for i, spec in enumerate(data.get("forces", [])):
-        with under_key(f"forces[{i}]"):
+        with _building(f"forces[{i}]"):
             system.add_force(_build_force(system, spec, base_dir), key=f"forces[{i}]")
     return system.finalize()
 
@@ -191,11 +247,14 @@ def resolve(data: dict, name: str | None = None) -> dict:
     if not isinstance(data, dict):
         raise SceneError("a scene must be a table (dict)")
     nonfinite = list(_nonfinite(data))
+    huge = list(_huge_ints(data))
     errors = [(path, SceneError("must be a finite number (found NaN or infinity)", key=_key(path)))
               for path in nonfinite]
+    errors += [(path, SceneError(f"integer beyond 64 bits ({_short(data, path)})", key=_key(path)))
+               for path in huge]
     # a non-finite number also fails its schema check (nan >= 0 is false): report it once, as non-finite
     errors += [(path, err) for path, err in _schema_errors(data)
-               if not any(bad[:len(path)] == path for bad in nonfinite)]
+               if not any(bad[:len(path)] == path for bad in nonfinite + huge)]
     if errors:
         order = _order(data)
 
@@ -208,10 +267,69 @@ def resolve(data: dict, name: str | None = None) -> dict:
     out.setdefault("dim", 3)
     out.setdefault("name", name or "scene")
     out["run"] = {**RUN_DEFAULTS, **out.get("run", {})}
-    make_integrator(out["run"]["integrator"])  # unknown names and parameters fail here, with the list
+    # unknown names and parameters fail here, with the list
+    family = make_integrator(out["run"]["integrator"]).family
     if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
         raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
+    _check_sizes(out, family)
     return out
+
+
+def _short(data, path) -> str:
+    """The value at ``path`` of ``data``, shortened for a message."""
+    for part in path:
+        data = data[part]
+    text = str(data)
+    return text if len(text) <= 24 else f"{text[:10]}...{text[-6:]}, {len(text)} digits"
+
+
+def physical_memory() -> int | None:
+    """The machine's physical memory in bytes (None where the platform does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _particle_counts(data: dict):
+    """(key, particle count) of every body of a validated scene dict, before any array is made."""
+    for i, spec in enumerate(data.get("particles", [])):
+        yield f"particles[{i}]", len(spec["x"])
+    for i, spec in enumerate(data.get("grid", [])):
+        res = spec["resolution"]
+        yield f"grid[{i}].resolution", res * res if isinstance(res, int) else res[0] * res[1]
+    for table in ("chain", "cloud"):
+        for i, spec in enumerate(data.get(table, [])):
+            yield f"{table}[{i}].count", spec["count"]
+
+
+def _check_sizes(data: dict, family: str) -> None:
+    """SceneError for a scene whose estimated memory exceeds the machine's or whose step count is absurd,
+    before any memory is taken."""
+    counts = list(_particle_counts(data))
+    n = sum(count for _, count in counts)
+    per = BYTES_PER_PARTICLE.get(family, max(BYTES_PER_PARTICLE.values()))
+    memory = physical_memory()
+    if memory is not None and n * per > MEMORY_FRACTION * memory:
+        key = max(counts, key=lambda kc: kc[1])[0]
+        raise SceneError(f"{n:,} particles need about {_bytes(n * per)} ({_bytes(per)} per particle with "
+                         f"{family} integrators), more than {MEMORY_FRACTION:.0%} of this machine's "
+                         f"{_bytes(memory)}", key=key)
+    run = data["run"]
+    if run["dt"] != "auto":
+        steps = max(run["duration"] / run["dt"], run["duration"] * run["fps"])
+        if not steps <= MAX_STEPS:
+            key = "run.dt" if run["duration"] / run["dt"] >= run["duration"] * run["fps"] else "run.fps"
+            raise SceneError(f"duration {run['duration']:g} s takes about {steps:.3g} steps, more than "
+                             f"{MAX_STEPS:.0e}: a larger dt, a lower fps or a shorter duration", key=key)
+
+
+def _bytes(z: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if z < 1024 or unit == "PiB":
+            return f"{z:.3g} {unit}"
+        z /= 1024
+    return f"{z:.3g} PiB"  # pragma: no cover
 
 
 def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
@@ -228,10 +346,23 @@ def _located(exc: SceneError, file: str | None, text: str | None) -> SceneError:
     return SceneError.several(sorted(errors, key=lambda e: math.inf if e.line is None else e.line))
 
 
-def load_scene(source, overrides: dict | None = None) -> Scene:
+def _read_text(path: Path) -> str:
+    """A scene file's text, or a SceneError naming the file and the first byte that is not UTF-8."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = exc.object.count(b"\n", 0, exc.start) + 1
+        raise SceneError(f"not UTF-8 text: byte {exc.object[exc.start]:#04x} at position {exc.start} "
+                         f"cannot be decoded ({exc.reason})", file=str(path), line=line) from None
+    except OSError as exc:
+        raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
+
+
+def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
     """A Scene from a TOML path, a built-in scene name, or a dict with the same keys as the TOML file.
 
-    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation."""
+    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation. A scene's
+    ``type = "python"`` forces import and run code: they load only with ``allow_python=True``."""
     file = None
     text = None
     base_dir = None
@@ -247,7 +378,7 @@ def load_scene(source, overrides: dict | None = None) -> Scene:
                 raise SceneError(f"no such scene file or built-in scene {str(source)!r}; built-in scenes: "
                                  f"{', '.join(builtins)}")
         file, base_dir, name = str(path), path.parent, path.stem
-        text = path.read_text()
+        text = _read_text(path)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -255,10 +386,12 @@ def load_scene(source, overrides: dict | None = None) -> Scene:
             raise SceneError(f"TOML syntax error: {exc}", file=file, line=int(m.group(1)) if m else None) from None
     if overrides:
         data = copy.deepcopy(data)
-        data["run"] = {**data.get("run", {}), **{k: v for k, v in overrides.items() if v is not None}}
+        run = data.get("run", {})
+        if isinstance(run, dict):  # a [run] of another type is left for the schema to report
+            data["run"] = {**run, **{k: v for k, v in overrides.items() if v is not None}}
     try:
         resolved = resolve(data, name)
-        system = build_system(resolved, base_dir)
+        system = build_system(resolved, base_dir, allow_python=allow_python)
     except SceneError as exc:
         raise _located(exc, file, text) from None
     return Scene(resolved["name"], resolved, system, resolved["run"], file)
