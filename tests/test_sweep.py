@@ -126,7 +126,7 @@ def test_a_killed_workers_cell_is_retried_and_a_diverged_cell_is_data(cluster, t
     scene = _scene_file(tmp_path, 1e4, killer)
     out = tmp_path / "out"
     df = inertia.sweep(scene, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-4, 0.01]}, out=out,
-                       client=cluster, outputs=("csv", "contact-sheet"))
+                       allow_python=True, client=cluster, outputs=("csv", "contact-sheet"))
     assert marker.exists()  # one worker died ...
     assert len(df) == 4 and "failed" not in set(df["status"])  # ... and its cell ran again elsewhere
     assert set(df["status"]) == {"ok", "diverged"}  # dt = 0.01 blows up: data too

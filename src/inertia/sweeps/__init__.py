@@ -24,20 +24,21 @@ OUTPUTS = ("csv", "contact-sheet", "html")
 
 def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, zip: bool = False,
           keep_trajectories: bool = False, workers: int | None = None, frame_time: float | None = None,
-          outputs=OUTPUTS, progress: bool | None = None):
+          outputs=OUTPUTS, progress: bool | None = None, allow_python: bool = False):
     """Run ``scene`` (a TOML path, a built-in scene name or a dict) at every cell of ``axes`` ({key path:
     values}: ``"forces[1].K"``, ``"run.dt"``, or the short ``"integrator"``, ``"dt"``), every combination, or
     paired with ``zip=True``. Returns a pandas DataFrame, one row per cell (also DIR/sweep.csv).
 
     ``client``: a Dask Client or any concurrent.futures.Executor; None starts a LocalCluster of ``workers``
     processes (default: the physical cores) for the call. Cells already done in ``out`` (same resolved scene)
-    are not run again. Raises SceneError, before anything runs, if any cell's scene is invalid."""
+    are not run again. Raises SceneError, before anything runs, if any cell's scene is invalid.
+    ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module."""
     import pandas as pd
 
     from . import report
     from .engine import execute, local_cluster, physical_cores
     data, name, base_dir = read_scene(scene)
-    grid = cells(data, name, base_dir, axes, zip)
+    grid = cells(data, name, base_dir, axes, zip, allow_python)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[int, dict] = {}
@@ -49,7 +50,7 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
             continue
         tasks.append({"id": cell.id, "index": cell.index, "values": cell.values, "data": cell.data, "name": name,
                       "base_dir": None if base_dir is None else str(base_dir), "out": str(out.resolve()),
-                      "keep": keep_trajectories, "frame_time": frame_time})
+                      "keep": keep_trajectories, "frame_time": frame_time, "allow_python": allow_python})
     index_of = {task["id"]: task["index"] for task in tasks}
     bar = _Progress(len(grid), len(rows), progress)
 

@@ -54,7 +54,7 @@ def _run(task: dict, folder: Path) -> dict:
     from ..api import _write_json, simulate
     from .grid import build_scene
     base_dir = None if task["base_dir"] is None else Path(task["base_dir"])
-    scene = build_scene(task["data"], task["name"], base_dir)
+    scene = build_scene(task["data"], task["name"], base_dir, task.get("allow_python", False))
     traj, summary, failure = simulate(scene, folder if task["keep"] else None, progress=False, preview=False)
     if not task["keep"]:
         _write_json(folder / "summary.json", summary)

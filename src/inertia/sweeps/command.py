@@ -71,6 +71,7 @@ def cmd_sweep(args) -> int:
         client_cm = nullcontext()
     with client_cm as client:
         df = sweep(spec["scene"], axes, out=output, client=client, zip=args.zip or spec.get("zip", False),
+                   allow_python=args.allow_python,
                    keep_trajectories=args.keep_trajectories or spec.get("keep_trajectories", False),
                    workers=args.workers or spec.get("workers"), frame_time=args.frame_time or spec.get("frame_time"),
                    outputs=spec.get("outputs", OUTPUTS), progress=None if not args.quiet else False)
@@ -85,6 +86,8 @@ def add_parser(sub, read_value) -> None:
     """The ``sweep`` subcommand's arguments; ``read_value`` reads a value given on the command line."""
     s = sub.add_parser("sweep", help="run a scene over a grid of values, integrators and steps (on Dask)")
     s.add_argument("scene", help="a scene file, a built-in scene name, or a sweep TOML file ([sweep])")
+    s.add_argument("--allow-python", action="store_true",
+                   help='let the scene\'s type = "python" forces import and run their module')
     s.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
                    help="an axis: a scene key path (forces[1].K, grid[0].damping, run.dt) and its values")
     s.add_argument("--integrator", metavar="A,B,...", help="an axis of integrators")

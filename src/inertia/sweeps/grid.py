@@ -104,13 +104,16 @@ def read_scene(source) -> tuple[dict, str, Path | None]:
     return data, path.stem, path.parent
 
 
-def build_scene(data: dict, name: str, base_dir: Path | None) -> Scene:
-    """The validated Scene of a cell's data (with the scene file's folder, like inertia.load_scene)."""
+def build_scene(data: dict, name: str, base_dir: Path | None, allow_python: bool = False) -> Scene:
+    """The validated Scene of a cell's data (with the scene file's folder, like inertia.load_scene; python
+    forces only with ``allow_python``)."""
     resolved = resolve(data, name)
-    return Scene(resolved["name"], resolved, build_system(resolved, base_dir), resolved["run"])
+    return Scene(resolved["name"], resolved, build_system(resolved, base_dir, allow_python=allow_python),
+                 resolved["run"])
 
 
-def cells(data: dict, name: str, base_dir: Path | None, axes: dict, zip_axes: bool = False) -> list[Cell]:
+def cells(data: dict, name: str, base_dir: Path | None, axes: dict, zip_axes: bool = False,
+          allow_python: bool = False) -> list[Cell]:
     """Every cell of the sweep, each validated: a bad one raises a SceneError naming its key and value.
 
     The grid is ordered with the second axis innermost, so that cells in rows of len(axes[1]) lay out the
@@ -138,7 +141,7 @@ def cells(data: dict, name: str, base_dir: Path | None, axes: dict, zip_axes: bo
         try:
             for key, value in point.items():
                 set_key(cell_data, key, value)
-            scene = build_scene(cell_data, name, base_dir)
+            scene = build_scene(cell_data, name, base_dir, allow_python)
         except SceneError as exc:
             where = ", ".join(f"{k}={json.dumps(v)}" for k, v in point.items())
             raise SceneError(f"cell {index} ({where}): {exc}") from None
