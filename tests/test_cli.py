@@ -297,8 +297,9 @@ def test_exported_folder_gets_the_users_mode(fmt, trajectory, tmp_path):
 
 
 def test_cli_source_lines_fit_120_columns():
-    source = Path(inertia.cli.__file__).read_text().splitlines()
-    assert [k + 1 for k, line in enumerate(source) if len(line) > 120] == []
+    for path in Path(inertia.cli.__file__).parent.glob("*.py"):
+        source = path.read_text().splitlines()
+        assert [k + 1 for k, line in enumerate(source) if len(line) > 120] == [], path.name
 
 
 def test_check_warns_of_a_particle_that_starts_inside_a_collider(tmp_path, capsys):
