@@ -35,7 +35,7 @@ def local_cluster(workers: int | None = None):
     try:
         with dask.config.set(config):
             cluster = LocalCluster(n_workers=workers or physical_cores(), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=40,
+                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=50,
                                    preload=["inertia.sweeps.cell"])
             client = Client(cluster)
             try:
