@@ -120,6 +120,15 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
+def _continuation(parser: argparse.ArgumentParser, func) -> None:
+    """The options resume and branch share: how far to run, the outputs' chatter, the consent."""
+    parser.add_argument("--until", type=_positive, help="run until this time (default: the run's duration)")
+    parser.add_argument("--no-preview", action="store_true")
+    parser.add_argument("-q", "--quiet", action="store_true")
+    _allow_python(parser)
+    parser.set_defaults(func=func)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .._version import __version__
     p = _Parser(prog="inertia", description="Particle-based physics animation.")
@@ -183,22 +192,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("schema", help="print the scene JSON Schema").set_defaults(func=cmd_schema)
     rs = sub.add_parser("resume", help="continue a run from its last checkpoint, bit for bit")
     rs.add_argument("output", help="the run's output folder (or its trajectory.h5 / trajectory.h5.part)")
-    rs.add_argument("--until", type=_positive, help="run until this time (default: the run's duration)")
-    rs.add_argument("--no-preview", action="store_true")
-    rs.add_argument("-q", "--quiet", action="store_true")
-    _allow_python(rs)
-    rs.set_defaults(func=cmd_resume)
+    _continuation(rs, cmd_resume)
     br = sub.add_parser("branch", help="a variation of a run from one of its frames, with changed scene keys")
     br.add_argument("trajectory", help="the run's output folder or trajectory.h5")
     br.add_argument("--at", type=float, required=True, help="the time of the frame to start from (s)")
     br.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene key path and its new value, e.g. forces[1].K=500 (repeatable)")
     br.add_argument("-o", "--output", required=True, help="the branch's output folder")
-    br.add_argument("--until", type=_positive, help="run until this time (default: the run's duration)")
-    br.add_argument("--no-preview", action="store_true")
-    br.add_argument("-q", "--quiet", action="store_true")
-    _allow_python(br)
-    br.set_defaults(func=cmd_branch)
+    _continuation(br, cmd_branch)
     c = sub.add_parser("check", help="validate a scene file without running it")
     c.add_argument("scene")
     _allow_python(c)
