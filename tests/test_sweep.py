@@ -201,3 +201,13 @@ def test_zipped_axes_need_as_many_values_each(tmp_path):
     with pytest.raises(SceneError, match="--zip pairs the axes"):
         inertia.sweep(SCENE, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-3]}, out=tmp_path, zip=True,
                       client=_Refuses())
+
+
+def test_without_the_sweep_extra_the_message_names_the_pip_command(monkeypatch, capsys, tmp_path):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pandas" else real(name, *a))
+    with pytest.raises(inertia.InertiaError, match=r"pip install 'inertia\[sweep\]'"):
+        inertia.sweep("rope", {"dt": [1e-3]}, out=tmp_path)
+    assert main(["sweep", "rope", "--dt", "0.001", "-o", str(tmp_path / "cli")]) == 2
+    assert "pip install 'inertia[sweep]'" in capsys.readouterr().err

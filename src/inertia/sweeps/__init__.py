@@ -33,6 +33,7 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
     processes (default: the physical cores) for the call. Cells already done in ``out`` (same resolved scene)
     are not run again. Raises SceneError, before anything runs, if any cell's scene is invalid.
     ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module."""
+    require_extra()
     import pandas as pd
 
     from . import report
@@ -75,6 +76,17 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
     if "html" in outputs:
         report.write_html(df, axes, out)
     return df
+
+
+def require_extra() -> None:
+    """An InertiaError naming the pip command when the sweep extra (Dask distributed, pandas) is missing."""
+    import importlib.util
+
+    from ..errors import InertiaError
+    missing = [m for m in ("pandas", "dask", "distributed") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise InertiaError(f"sweeps need {', '.join(missing)}: pip install 'inertia[sweep]' (Dask distributed "
+                           f"and pandas)")
 
 
 class _Progress:

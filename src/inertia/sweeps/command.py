@@ -46,7 +46,8 @@ def sweep_file(path: Path) -> dict | None:
 
 
 def cmd_sweep(args) -> int:
-    from . import OUTPUTS, sweep
+    from . import OUTPUTS, require_extra, sweep
+    require_extra()
     spec = sweep_file(Path(args.scene)) or {"scene": args.scene, "axes": {}}
     axes = dict(spec["axes"])
     for item in args.set or []:

@@ -61,9 +61,11 @@ def add_comparison(df):
 
 
 def cmd_compare(args) -> int:
-    from . import sweep
-    from .engine import remote_client
     from contextlib import nullcontext
+
+    from . import require_extra, sweep
+    from .engine import remote_client
+    require_extra()
     axes = compare_axes(args.scene)
     output = Path(args.output or Path("out") / f"compare-{Path(args.scene).stem}")
     with remote_client(args.scheduler) if args.scheduler else nullcontext() as client:
