@@ -22,3 +22,20 @@ def test_import_and_a_run_with_outputs_leave_the_environment_and_the_backend_alo
     env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_import_inertia_leaves_the_heavy_libraries_for_the_commands_that_need_them():
+    """``import inertia`` loads no SciPy, Numba, matplotlib, h5py or trimesh; the first use of a public name
+    loads what it needs, and every name in ``__all__`` resolves."""
+    code = textwrap.dedent("""
+        import sys
+        import inertia
+        heavy = ("scipy", "numba", "matplotlib", "h5py", "trimesh")
+        print(sorted(m for m in sys.modules if m.split(".")[0] in heavy))
+        inertia.Springs
+        print("numba" in sys.modules, all(callable(getattr(inertia, n)) or n == "INTEGRATORS" for n in inertia.__all__))
+        print(inertia.trajectory.MemoryRecorder.__name__)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[:3] == ["[]", "True True", "MemoryRecorder"], out.stdout

@@ -3,22 +3,49 @@
     import inertia
     traj = inertia.run("cloth")            # a built-in scene, a TOML path, or a dict
     traj.t, traj.x, traj.v                 # (F,), (F, N, dim), (F, N, dim)
-"""
-from ._version import __version__
-from .errors import DivergenceError, InertiaError, SceneError
-from .forces import AeroDrag, Anchor, Drag, Force, Gravity, MutualGravity, PointGravity, Springs, critical_damping
-from .integrators import INTEGRATORS, Integrator, Stepper, make_integrator, register
-from .system import State, System
-from .bodies import add_chain, add_cloud, add_grid
-from .keyframes import Keyframes
-from .simulation import Simulation
-from .trajectory import Trajectory, read_trajectory
-from .scene import Scene, builtin_scenes, load_scene
-from .api import branch, resume, run, simulate
-from .sweeps import sweep
 
-__all__ = ["run", "simulate", "resume", "branch", "sweep", "load_scene", "builtin_scenes", "Scene", "System", "State",
-           "Simulation", "Trajectory", "read_trajectory", "Force", "Gravity", "PointGravity", "MutualGravity",
-           "Drag", "AeroDrag", "Springs", "Anchor", "critical_damping", "Keyframes", "Integrator", "Stepper",
-           "INTEGRATORS", "make_integrator", "register", "add_grid", "add_chain", "add_cloud", "InertiaError",
-           "SceneError", "DivergenceError"]
+The public names are loaded on first use (PEP 562), so ``import inertia`` and ``inertia --help`` do not pay
+for SciPy, Numba, matplotlib or h5py; a submodule (``inertia.trajectory``) is loaded on first use as well.
+"""
+from __future__ import annotations
+
+import importlib
+
+#: every public name and the submodule that defines it (one line each)
+_LAZY = {
+    "__version__": "_version",
+    "run": "api", "simulate": "api", "resume": "api", "branch": "api",
+    "sweep": "sweeps",
+    "load_scene": "scene", "builtin_scenes": "scene", "Scene": "scene",
+    "System": "system", "State": "system",
+    "Simulation": "simulation",
+    "Trajectory": "trajectory", "read_trajectory": "trajectory",
+    "Force": "forces", "Gravity": "forces", "PointGravity": "forces", "MutualGravity": "forces",
+    "Drag": "forces", "AeroDrag": "forces", "Springs": "forces", "Anchor": "forces", "critical_damping": "forces",
+    "Keyframes": "keyframes",
+    "Integrator": "integrators", "Stepper": "integrators", "INTEGRATORS": "integrators",
+    "make_integrator": "integrators", "register": "integrators",
+    "add_grid": "bodies", "add_chain": "bodies", "add_cloud": "bodies",
+    "InertiaError": "errors", "SceneError": "errors", "DivergenceError": "errors",
+}
+
+__all__ = [name for name in _LAZY if not name.startswith("_")]
+
+
+def __getattr__(name: str):
+    """A public name from its submodule, or a submodule itself, imported now and kept."""
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    else:
+        try:
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -4,8 +4,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SceneError
-from ..output.export import export
-from ..output.plots import plot
 from ._common import EXIT_OK, _output
 
 
@@ -33,6 +31,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    from ..output.plots import plot
     out = _output(Path(args.output) if args.output else Path(args.trajectory).with_name(f"{args.what}.png"),
                   False, bool(args.output))
     traj = _read(args.trajectory)
@@ -52,6 +51,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from ..output.export import export
     out = _output(Path(args.output), args.format in ("vtk", "ply"), True)
     traj = _read(args.trajectory)
     written = export(traj, out, args.format)

@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..colliders import Plane, build_collider
 from ..errors import InertiaError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -65,6 +64,7 @@ class Scenery:
     _shapes: list | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self):
+        from ..colliders import build_collider  # Numba kernels: loaded when a picture is drawn
         t = self.traj
         self.quads = np.asarray(t.faces if t.faces is not None else np.zeros((0, 4)), dtype=np.int64)
         springs = t.springs if t.springs is not None else np.zeros((0, 2), np.int64)
@@ -88,6 +88,7 @@ class Scenery:
         """Axis bounds holding every frame's particles, the bounded colliders and the nearby planes under
         them, no side shorter than MIN_ASPECT of the longest (a planar run is not drawn as a sheet), padded."""
         if self._box is None:
+            from ..colliders import Plane
             lo, hi = self.lo.copy(), self.hi.copy()
             for col in self.colliders:
                 R = col.bounding_radius()
