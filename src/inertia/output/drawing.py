@@ -119,15 +119,16 @@ class Scenery:
             return 22.0, -60.0
         return {0: (15.0, -20.0), 1: (65.0, -60.0), 2: (15.0, -75.0)}[int(np.argmax(flat))]
 
-    def collider_surfaces(self, t: float):
+    def collider_surfaces(self, t: float, moving: bool | None = None):
         """3-D: a list of (vertices (V, 3), triangles (T, 3)), cut to :meth:`bounds` (3-D axes draw past their
-        limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t."""
+        limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t.
+        ``moving`` True or False: only the colliders that move, or only those that stand still."""
         lo, hi = self.bounds()
         if self._shapes is None:  # the shapes at rest, made once
             self._shapes = [col.tessellate(lo, hi) for col in self.colliders]
         out = []
         for col, shape in zip(self.colliders, self._shapes):
-            if shape is None:
+            if shape is None or (moving is not None and moving == col.motion.static):
                 continue
             if self.traj.dim == 3:
                 verts, faces = shape

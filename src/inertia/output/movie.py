@@ -32,7 +32,7 @@ class FrameDrawer:
     def __init__(self, traj: Trajectory, size=(960, 720), title: str | None = None):
         self.traj, self.size = traj, size
         self.scenery = Scenery(traj)
-        self.fig = None  # the figure draw() renders onto, made at its first call
+        self.fig = None  # the figure draw() renders onto, with its axes and still background, made at its first call
         self.lo, self.hi = self.scenery.bounds()
         self.title = title or traj.scene.get("name", "")
         n = traj.x.shape[1]
@@ -49,15 +49,26 @@ class FrameDrawer:
     def draw_into(self, ax, k: int, trails=()) -> None:
         """Draw frame k onto ``ax`` (made by :meth:`axes`), with the paths of the particles ``trails`` (indices):
         solid up to frame k, faint after it."""
+        self._add(ax, k, trails)
+        self._frame(ax)
+
+    def _add(self, ax, k: int, trails=(), part: str = "all") -> None:
+        """Add frame k's artists to ``ax``: ``part`` "all", "still" (the colliders that do not move: the same in
+        every frame) or "moving" (everything else)."""
         traj, scenery = self.traj, self.scenery
         x = traj.x[k]
+        colliders = scenery.collider_surfaces(float(traj.t[k]), {"all": None, "still": False, "moving": True}[part])
+        if part == "still":
+            trails, x = (), None
         paths = [(traj.x[:, i], TRAIL_COLOURS[j % len(TRAIL_COLOURS)]) for j, i in enumerate(trails)]
         if traj.dim == 3:
             from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
-            P = z_up(x)
-            for verts, faces in scenery.collider_surfaces(float(traj.t[k])):
+            for verts, faces in colliders:
                 ax.add_collection3d(Poly3DCollection(z_up(verts)[faces], facecolor="#9aa4ad",
                                                      edgecolor="none", alpha=0.35, zorder=0))
+            if x is None:
+                return
+            P = z_up(x)
             if len(scenery.quads):
                 ax.add_collection3d(Poly3DCollection(P[scenery.quads], facecolors="#d9534f",
                                                      edgecolors="#8b1e1b", linewidths=0.2, alpha=0.9,
@@ -75,18 +86,25 @@ class FrameDrawer:
             if np.any(rest) or not len(scenery.quads):
                 ax.scatter(P[rest, 0], P[rest, 1], P[rest, 2], s=self.sizes[rest], c="#1f77b4", depthshade=False,
                            zorder=4)
-            self._frame_3d(ax)
         else:
             from matplotlib.collections import LineCollection
-            for line in scenery.collider_surfaces(float(traj.t[k])):
+            for line in colliders:
                 ax.fill(line[:, 0], line[:, 1], color="#9aa4ad", alpha=0.35) if len(line) > 2 else \
                     ax.plot(line[:, 0], line[:, 1], color="#59636b", lw=2)
+            if x is None:
+                return
             if len(scenery.segments):
                 ax.add_collection(LineCollection(x[scenery.segments], colors="#2c3e50", linewidths=0.8))
             for path, colour in paths:
                 ax.plot(path[:k + 1, 0], path[:k + 1, 1], color=colour, lw=1.2, alpha=0.9, zorder=2.5)
                 ax.plot(path[k:, 0], path[k:, 1], color=colour, lw=0.8, alpha=0.3, zorder=2.5)
             ax.scatter(x[:, 0], x[:, 1], s=self.sizes, c="#1f77b4", zorder=3)
+
+    def _frame(self, ax) -> None:
+        """The fixed bounds and camera of every frame."""
+        if self.traj.dim == 3:
+            self._frame_3d(ax)
+        else:
             ax.set_xlim(self.lo[0], self.hi[0])
             ax.set_ylim(self.lo[1], self.hi[1])
             ax.set_aspect("equal")
@@ -117,15 +135,36 @@ class FrameDrawer:
 
     def draw(self, k: int) -> np.ndarray:
         """Frame k as an RGB image (H, W, 3) of ``size``, titled with the scene's name and the time."""
+        return self.draw_rgba(k)[:, :, :3].copy()
+
+    def draw_rgba(self, k: int) -> np.ndarray:
+        """Frame k as the canvas's own RGBA pixels (H, W, 4), valid until the next call.
+
+        The axes, the fixed camera and the still colliders are drawn once; each frame starts from a copy of
+        that picture and draws over it what moves and the title, in the order a full draw would."""
         if self.fig is None:
             self.fig = agg_figure(self.size)
-        fig = self.fig
-        fig.clear()
-        self.draw_into(self.axes(fig), k)
-        fig.suptitle(f"{self.title}   t = {self.traj.t[k]:.3f} s", fontsize=11, y=0.97)
-        fig.canvas.draw()
-        rgba = np.asarray(fig.canvas.buffer_rgba())
-        return rgba[:, :, :3].copy()
+            self._ax = self.axes(self.fig)
+            self._add(self._ax, 0, part="still")
+            self._frame(self._ax)
+            self.fig.canvas.draw()
+            self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+            self._title = self.fig.suptitle("", fontsize=11, y=0.97)
+        fig, ax, canvas = self.fig, self._ax, self.fig.canvas
+        canvas.restore_region(self._background)
+        before = set(ax.get_children())
+        self._add(ax, k, part="moving")
+        moving = [a for a in ax.get_children() if a not in before]
+        for artist in moving:  # 3-D collections are projected before any is drawn (as Axes3D.draw does)
+            if hasattr(artist, "do_3d_projection"):
+                artist.do_3d_projection()
+        renderer = canvas.get_renderer()
+        for artist in sorted(moving, key=lambda a: a.get_zorder()):
+            artist.draw(renderer)
+            artist.remove()
+        self._title.set_text(f"{self.title}   t = {self.traj.t[k]:.3f} s")
+        self._title.draw(renderer)
+        return np.asarray(canvas.buffer_rgba())
 
 
 def _frame_indices(traj: Trajectory, fps: float | None):
@@ -158,12 +197,14 @@ def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), pr
         with atomic_path(path, keep_suffix=True) as tmp:
             if suffix == ".mp4":
                 import imageio_ffmpeg
+                # x264's veryfast preset: a third of the default's time at the same quality setting
                 writer = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=fps, codec="libx264",
-                                                     pix_fmt_out="yuv420p", quality=7, macro_block_size=2,
-                                                     ffmpeg_log_level="error")
+                                                     pix_fmt_in="rgba", pix_fmt_out="yuv420p", quality=7,
+                                                     macro_block_size=2, ffmpeg_log_level="error",
+                                                     output_params=["-preset", "veryfast"])
                 writer.send(None)
                 for k in frames:
-                    writer.send(np.ascontiguousarray(drawer.draw(int(k))))
+                    writer.send(drawer.draw_rgba(int(k)))
                     if bar is not None:
                         bar.update(1)
                 writer.close()
