@@ -167,15 +167,16 @@ def test_view_writes_a_self_contained_page(name, runs, tmp_path):
     import re
     assert not re.search(r"<script[^>]*\ssrc=", text)  # every script inline (the page loads nothing)
     assert not re.search(r"<link[^>]*\shref=\"http", text)
-    assert "Plotly.newPlot" in text and "frame=" in text
+    assert "inertiaViewer(" in text and "frame=" in text
 
 
 def test_large_runs_are_decimated_with_a_visible_note():
-    from inertia.output.viewer import figure
+    from inertia.output.viewer import html, page_data
     traj = inertia.run("nbody", duration=0.5)
-    fig = figure(traj, budget=traj.x.shape[1] * 3 * 3)
-    assert "decimated" in fig.layout.title.text
-    assert len(fig.frames) < traj.frames
+    budget = traj.x.shape[1] * 3 * 3
+    data = page_data(traj, budget=budget)
+    assert "decimated" in data["note"] and "decimated for the browser" in html(traj, budget)
+    assert 1 < len(data["t"]) < traj.frames
 
 
 def _page_requests(netlog: str) -> set:
@@ -240,7 +241,7 @@ def test_viewer_in_headless_chromium_draws_particles_and_follows_the_slider(runs
 def test_trajectory_shows_itself_in_a_notebook_and_animates():
     traj = inertia.run("rope", duration=0.1)
     page = traj._repr_html_()
-    assert "Plotly.newPlot" in page and "<html" not in page
+    assert "inertiaViewer(" in page and "<html" not in page
     anim = traj.animate(size=(320, 240))
     from matplotlib.animation import FuncAnimation
     assert isinstance(anim, FuncAnimation)
