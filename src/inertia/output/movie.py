@@ -197,7 +197,7 @@ def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), pr
         with atomic_path(path, keep_suffix=True) as tmp:
             if suffix == ".mp4":
                 import imageio_ffmpeg
-                # x264's veryfast preset: a third of the default's time at the same quality setting
+                # x264's veryfast preset: much faster than the default at about its quality (docs/benchmarks.md)
                 writer = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=fps, codec="libx264",
                                                      pix_fmt_in="rgba", pix_fmt_out="yuv420p", quality=7,
                                                      macro_block_size=2, ffmpeg_log_level="error",

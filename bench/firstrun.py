@@ -1,0 +1,82 @@
+"""The first thing a user sees: how long ``import inertia``, ``inertia --help`` and the default ``inertia run``
+(the built-in cloth, preview and movie included) take, and how fast the movie is drawn and encoded.
+
+Run it with the Python that has inertia installed (pip install -e . in the repository root):
+
+    python bench/firstrun.py                      # this tree as installed
+    python bench/firstrun.py --src /other/src     # another source tree (PYTHONPATH), e.g. a baseline
+    python bench/firstrun.py --repeat 5
+
+Every figure is the median of ``--repeat`` fresh processes, after one warm-up run (Numba's cache filled, the
+files in the page cache). Prints one JSON object: import_s (inside the process, around ``import inertia``),
+help_s and run_s (wall time of the whole command), movie_fps (frames drawn and encoded per second by
+``inertia render`` of the run's trajectory, the process's start-up excluded) and what was measured."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+IMPORT = "import time; t = time.perf_counter(); import inertia; print(time.perf_counter() - t)"
+RENDER = """
+import sys, time
+from inertia.output.movie import render
+from inertia.trajectory import Trajectory
+traj = Trajectory.read(sys.argv[1])
+t = time.perf_counter()
+n = render(traj, sys.argv[2], progress=False)
+print(n, n / (time.perf_counter() - t))
+"""
+
+
+def _env(src: str | None) -> dict:
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _wall(cmd: list[str], env: dict) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def _printed(cmd: list[str], env: dict) -> float:
+    return float(subprocess.run(cmd, check=True, env=env, capture_output=True, text=True).stdout.split()[-1])
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--src", help="a source tree to measure instead of the installed one (put first on PYTHONPATH)")
+    p.add_argument("--repeat", type=int, default=3, help="fresh processes per figure (default 3)")
+    args = p.parse_args(argv)
+    env, py = _env(args.src), sys.executable
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "cloth"
+        run = [py, "-m", "inertia", "run", "-o", str(out), "-q"]
+        _wall(run, env)  # warm-up: Numba's cache, the page cache
+        runs = [_wall(run, env) for _ in range(args.repeat)]
+        imports = [_printed([py, "-c", IMPORT], env) for _ in range(args.repeat)]
+        helps = [_wall([py, "-m", "inertia", "--help"], env) for _ in range(args.repeat)]
+        render = [py, "-c", RENDER, str(out / "trajectory.h5"), str(Path(tmp) / "movie.mp4")]
+        movies = [subprocess.run(render, check=True, env=env, capture_output=True, text=True).stdout.split()
+                  for _ in range(args.repeat)]
+    print(json.dumps({
+        "src": args.src or "installed", "repeat": args.repeat, "cpus": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
+        "import_s": round(statistics.median(imports), 3), "help_s": round(statistics.median(helps), 3),
+        "run_s": round(statistics.median(runs), 3), "run_s_all": [round(z, 3) for z in runs],
+        "movie_fps": round(statistics.median(float(m[1]) for m in movies), 1), "movie_frames": int(movies[0][0]),
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
