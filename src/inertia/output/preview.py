@@ -115,5 +115,5 @@ def write_preview(traj: Trajectory, path, title: str = "") -> Path:
     # 256 colours chosen to cover the picture: a few times smaller than full colour, small enough to commit
     picture = rgb.quantize(colors=256, method=Image.Quantize.MAXCOVERAGE, dither=Image.Dither.NONE)
     with atomic_path(path, keep_suffix=True) as tmp:
-        picture.save(tmp, format="PNG", optimize=True)
+        picture.save(tmp, format="PNG")  # zlib's default level: optimize=True is slow for a few per cent
     return path
