@@ -6,11 +6,14 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
     python bench/firstrun.py                      # this tree as installed
     python bench/firstrun.py --src /other/src     # another source tree (PYTHONPATH), e.g. a baseline
     python bench/firstrun.py --repeat 5
+    python bench/firstrun.py --same-frames /base/src   # and: the movie's frames of every built-in scene
+                                                       # against another tree's, pixel for pixel
 
 Every figure is the median of ``--repeat`` fresh processes, after one warm-up run (Numba's cache filled, the
 files in the page cache). Prints one JSON object: import_s (inside the process, around ``import inertia``),
 help_s and run_s (wall time of the whole command), movie_fps (frames drawn and encoded per second by
-``inertia render`` of the run's trajectory, the process's start-up excluded) and what was measured."""
+``inertia render`` of the run's trajectory, the process's start-up excluded), draw_ms (one frame drawn, no
+encoding) and what was measured; with --same-frames, frames_max_pixel_difference (0: identical)."""
 from __future__ import annotations
 
 import argparse
@@ -32,6 +35,30 @@ traj = Trajectory.read(sys.argv[1])
 t = time.perf_counter()
 n = render(traj, sys.argv[2], progress=False)
 print(n, n / (time.perf_counter() - t))
+"""
+DRAW = """
+import sys, time
+from inertia.output.movie import FrameDrawer
+from inertia.trajectory import Trajectory
+traj = Trajectory.read(sys.argv[1])
+drawer = FrameDrawer(traj, (960, 720))
+drawer.draw(0)
+t = time.perf_counter()
+for k in range(traj.frames):
+    drawer.draw(k)
+print((time.perf_counter() - t) / traj.frames)
+"""
+FRAMES = """
+import sys, numpy as np, inertia
+from inertia.output.movie import FrameDrawer
+from inertia.scene import builtin_scenes
+out = {}
+for name in sorted(builtin_scenes()):
+    traj = inertia.run(name, duration=0.4)
+    drawer = FrameDrawer(traj, (960, 720))
+    for k in sorted({0, traj.frames // 2, traj.frames - 1}):
+        out[f"{name}_{k}"] = drawer.draw(k)
+np.savez(sys.argv[1], **out)
 """
 
 
@@ -56,9 +83,20 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--src", help="a source tree to measure instead of the installed one (put first on PYTHONPATH)")
     p.add_argument("--repeat", type=int, default=3, help="fresh processes per figure (default 3)")
+    p.add_argument("--same-frames", metavar="SRC", help="compare the movie's frames with this source tree's")
     args = p.parse_args(argv)
     env, py = _env(args.src), sys.executable
+    extra = {}
     with tempfile.TemporaryDirectory() as tmp:
+        if args.same_frames:
+            import numpy as np
+            ours, theirs = Path(tmp) / "ours.npz", Path(tmp) / "theirs.npz"
+            subprocess.run([py, "-c", FRAMES, str(ours)], check=True, env=env, capture_output=True)
+            subprocess.run([py, "-c", FRAMES, str(theirs)], check=True, env=_env(args.same_frames),
+                           capture_output=True)
+            a, b = np.load(ours), np.load(theirs)
+            extra["frames_compared"] = len(a.files)
+            extra["frames_max_pixel_difference"] = max(int(np.abs(a[f].astype(int) - b[f]).max()) for f in a.files)
         out = Path(tmp) / "cloth"
         run = [py, "-m", "inertia", "run", "-o", str(out), "-q"]
         _wall(run, env)  # warm-up: Numba's cache, the page cache
@@ -68,12 +106,14 @@ def main(argv=None) -> int:
         render = [py, "-c", RENDER, str(out / "trajectory.h5"), str(Path(tmp) / "movie.mp4")]
         movies = [subprocess.run(render, check=True, env=env, capture_output=True, text=True).stdout.split()
                   for _ in range(args.repeat)]
+        draws = [_printed([py, "-c", DRAW, str(out / "trajectory.h5")], env) for _ in range(args.repeat)]
     print(json.dumps({
         "src": args.src or "installed", "repeat": args.repeat, "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),
         "import_s": round(statistics.median(imports), 3), "help_s": round(statistics.median(helps), 3),
         "run_s": round(statistics.median(runs), 3), "run_s_all": [round(z, 3) for z in runs],
         "movie_fps": round(statistics.median(float(m[1]) for m in movies), 1), "movie_frames": int(movies[0][0]),
+        "draw_ms": round(1e3 * statistics.median(draws), 1), **extra,
     }))
     return 0
 
