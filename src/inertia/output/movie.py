@@ -32,7 +32,9 @@ class FrameDrawer:
     def __init__(self, traj: Trajectory, size=(960, 720), title: str | None = None):
         self.traj, self.size = traj, size
         self.scenery = Scenery(traj)
-        self.fig = None  # the figure draw() renders onto, with its axes and still background, made at its first call
+        # what draw_rgba() renders with, made at its first call: the figure, its axes, the picture of what stands
+        # still, the title
+        self.fig = self._ax = self._background = self._title = None
         self.lo, self.hi = self.scenery.bounds()
         self.title = title or traj.scene.get("name", "")
         n = traj.x.shape[1]
@@ -150,7 +152,7 @@ class FrameDrawer:
             self.fig.canvas.draw()
             self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
             self._title = self.fig.suptitle("", fontsize=11, y=0.97)
-        fig, ax, canvas = self.fig, self._ax, self.fig.canvas
+        ax, canvas = self._ax, self.fig.canvas
         canvas.restore_region(self._background)
         before = set(ax.get_children())
         self._add(ax, k, part="moving")
