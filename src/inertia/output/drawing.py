@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..colliders import Plane, build_collider
 from ..errors import InertiaError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -65,6 +64,7 @@ class Scenery:
     _shapes: list | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self):
+        from ..colliders import build_collider  # Numba kernels: loaded when a picture is drawn
         t = self.traj
         self.quads = np.asarray(t.faces if t.faces is not None else np.zeros((0, 4)), dtype=np.int64)
         springs = t.springs if t.springs is not None else np.zeros((0, 2), np.int64)
@@ -88,6 +88,7 @@ class Scenery:
         """Axis bounds holding every frame's particles, the bounded colliders and the nearby planes under
         them, no side shorter than MIN_ASPECT of the longest (a planar run is not drawn as a sheet), padded."""
         if self._box is None:
+            from ..colliders import Plane
             lo, hi = self.lo.copy(), self.hi.copy()
             for col in self.colliders:
                 R = col.bounding_radius()
@@ -118,15 +119,16 @@ class Scenery:
             return 22.0, -60.0
         return {0: (15.0, -20.0), 1: (65.0, -60.0), 2: (15.0, -75.0)}[int(np.argmax(flat))]
 
-    def collider_surfaces(self, t: float):
+    def collider_surfaces(self, t: float, moving: bool | None = None):
         """3-D: a list of (vertices (V, 3), triangles (T, 3)), cut to :meth:`bounds` (3-D axes draw past their
-        limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t."""
+        limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t.
+        ``moving`` True or False: only the colliders that move, or only those that stand still."""
         lo, hi = self.bounds()
         if self._shapes is None:  # the shapes at rest, made once
             self._shapes = [col.tessellate(lo, hi) for col in self.colliders]
         out = []
         for col, shape in zip(self.colliders, self._shapes):
-            if shape is None:
+            if shape is None or (moving is not None and moving == col.motion.static):
                 continue
             if self.traj.dim == 3:
                 verts, faces = shape
