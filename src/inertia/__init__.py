@@ -16,8 +16,9 @@ from .trajectory import Trajectory, read_trajectory
 from .scene import Scene, builtin_scenes, load_scene
 from .api import branch, resume, run, simulate
 from .sweeps import sweep
+from .live import live
 
-__all__ = ["run", "simulate", "resume", "branch", "sweep", "load_scene", "builtin_scenes", "Scene", "System", "State",
+__all__ = ["run", "simulate", "resume", "branch", "sweep", "live", "load_scene", "builtin_scenes", "Scene", "System", "State",
            "Simulation", "Trajectory", "read_trajectory", "Force", "Gravity", "PointGravity", "MutualGravity",
            "Drag", "AeroDrag", "Springs", "Anchor", "critical_damping", "Keyframes", "Integrator", "Stepper",
            "INTEGRATORS", "make_integrator", "register", "add_grid", "add_chain", "add_cloud", "InertiaError",

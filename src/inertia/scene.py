@@ -395,3 +395,15 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
     except SceneError as exc:
         raise _located(exc, file, text) from None
     return Scene(resolved["name"], resolved, system, resolved["run"], file)
+
+
+def write_scene(data: dict, path) -> Path:
+    """Write the scene dict ``data`` (the keys of a scene file) as a TOML scene file at ``path`` (atomically:
+    an earlier file there stays whole until the new one is complete); ``load_scene`` reads it back."""
+    import tomli_w
+
+    from .output._atomic import atomic_path
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(tomli_w.dumps(data))
+    return path

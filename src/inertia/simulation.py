@@ -211,21 +211,12 @@ class Simulation:
         every = recorder.checkpoint_every
         try:
             for k, target in enumerate(times, start=frame + 1):
-                state, taken, events, message = self._advance(state, target, control)
+                state, taken, events, message = self.advance(state, target, control)
                 steps += taken
                 if message is None:
-                    state = stepper.synchronize(state)
-                    if stage and self.integrator.frame_velocity_estimated:
-                        state = stage.at_frame(state)
-                    ke, pe = system.energy(state)
-                    message = monitor.at_frame(ke, pe)
+                    state, ke, pe, message = self.at_frame(state, monitor)
                 if message is not None:
-                    raise DivergenceError(
-                        f"diverged at step {steps} (t = {state.t:.6g} s) with {self.integrator.name}: {message}. "
-                        + _capitalized(explain_limits(system, self.integrator, self.dt))
-                        + " Reduce dt or choose a more stable integrator.",
-                        step=steps, t=state.t, integrator=self.integrator.name,
-                        result=self._result(state, steps, control))
+                    raise self.divergence(state, steps, message, control)
                 if stage:
                     recorder.append_events(events)
                 recorder.append(state, ke, pe)
@@ -237,6 +228,24 @@ class Simulation:
             if bar is not None:
                 bar.close()
         return self._result(state, steps, control)
+
+    def at_frame(self, state: State, monitor: DivergenceMonitor) -> tuple[State, float, float, str | None]:
+        """A frame's state after ``advance``: v at the whole step (the contact stage's correction where the
+        method estimates it), its kinetic and potential energy, and the monitor's reason where it diverged."""
+        state = self.stepper.synchronize(state)
+        if self.contact_stage and self.integrator.frame_velocity_estimated:
+            state = self.contact_stage.at_frame(state)
+        ke, pe = self.system.energy(state)
+        return state, ke, pe, monitor.at_frame(ke, pe)
+
+    def divergence(self, state: State, steps: int, message: str, control: StepControl) -> DivergenceError:
+        """The error of a run that diverged at ``state`` after ``steps`` steps for the reason ``message``: it
+        names the stiffest spring's stability limit and the step (the text ``inertia run`` prints)."""
+        return DivergenceError(
+            f"diverged at step {steps} (t = {state.t:.6g} s) with {self.integrator.name}: {message}. "
+            + _capitalized(explain_limits(self.system, self.integrator, self.dt))
+            + " Reduce dt or choose a more stable integrator.",
+            step=steps, t=state.t, integrator=self.integrator.name, result=self._result(state, steps, control))
 
     def _checkpoint(self, frame, state, steps, control, monitor) -> Checkpoint:
         stage = self.contact_stage
@@ -256,7 +265,7 @@ class Simulation:
         monitor.e0, monitor.scale = cp.monitor
         return cp.frame, cp.steps, StepControl(**cp.control), cp.state.copy(), monitor
 
-    def _advance(self, state: State, target: float, control: StepControl):
+    def advance(self, state: State, target: float, control: StepControl):
         """Steps from ``state`` to the frame time ``target``, each followed by the contact stage: (the state
         there, the steps taken, the frame's events (the collisions and interference since the last frame and
         the contacts of its last step), None), or with the reason instead of None where it failed."""

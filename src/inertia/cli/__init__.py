@@ -208,6 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     from ..sweeps.compare import add_parser as add_compare
     add_sweep(sub, read_value=_option_value)
     add_compare(sub)
+    from ..live.command import add_parser as add_live
+    add_live(sub, _allow_python)
     return p
 
 

@@ -1,0 +1,380 @@
+"""The server side of ``inertia live``: a :class:`LiveSession` owns a scene's System, the stepper and the
+State, steps them in real time and applies the page's commands. It knows nothing of Viser, so it is tested
+without a browser.
+
+Every parameter the page changes is a key of the scene dict (the key paths of ``inertia sweep --set``): the
+session sets it, rebuilds the System from the scene (forces bind afresh, so their index arrays, rest lengths
+and Jacobians follow) and binds the integrator to it again from the current state. The mouse spring is an
+``anchor`` force of zero rest length to a one-key path moved with the pointer; it is not part of the scene and
+is left out of what :meth:`LiveSession.save` writes."""
+from __future__ import annotations
+
+import copy
+import math
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InertiaError, SceneError
+from ..forces import Anchor
+from ..integrators import INTEGRATORS, make_integrator
+from ..keyframes import Keyframes
+from ..scene import build_system, resolve
+from ..simulation import DivergenceMonitor, Simulation, StepControl
+from ..stability import eigen_rates, step_limits
+from ..sweeps.grid import read_scene, set_key
+from ..system import State
+from ..trajectory import MemoryRecorder
+
+#: the mouse spring's default stiffness, N/m per kg of the grabbed particle
+MOUSE_K_PER_KG = 200.0
+#: frames kept for trajectory.h5 (the oldest half goes when full): five minutes at 30 frames per second
+MAX_RECORDED = 9000
+#: a lag beyond this many seconds is given up (counted in ``behind_s``): the run does not race to catch up
+MAX_LAG = 0.25
+#: the bodies whose particles can be pinned, in the order build_system adds them
+_PINNABLE = ("particles", "grid", "chain")
+
+
+@dataclass
+class Frame:
+    """What the page shows: the state's time and positions, energies, how far the run is behind wall time,
+    and the divergence message (None while it runs)."""
+
+    t: float
+    x: np.ndarray
+    kinetic: float
+    potential: float
+    lag_s: float
+    behind_s: float
+    speed: float
+    playing: bool
+    divergence: str | None
+    pinned: np.ndarray
+    grabbed: int | None
+    target: np.ndarray | None
+    energy: tuple = field(default=((), (), ()))
+
+
+class LiveSession:
+    """A scene stepping in real time (simulated time follows the wall clock ``clock``, in seconds).
+
+    ``scene``: a TOML path, a built-in scene name or a scene dict. Thread-safe: :meth:`tick` (the stepping
+    loop calls it) and the commands take one lock. A run that diverges pauses with ``divergence`` set to the
+    message ``inertia run`` gives; :meth:`reset` recovers."""
+
+    def __init__(self, scene="cloth", *, allow_python: bool = False, clock=time.perf_counter):
+        raw, name, self.base_dir = read_scene(scene)
+        self.allow_python = allow_python
+        self.data = resolve(raw, name)
+        self.clock = clock
+        self.lock = threading.RLock()
+        self.mouse_k = None  # N/m; None: MOUSE_K_PER_KG times the grabbed particle's mass
+        self._grab: tuple[int, np.ndarray] | None = None
+        run = self.data["run"]
+        self.fps = float(run["fps"])
+        self.integrator = make_integrator(run["integrator"])
+        self.dt = float(run["dt"]) if run["dt"] != "auto" else None
+        self._rebuild(None)
+        self.reset()
+
+    # ---- building -----------------------------------------------------------------------------------------
+    def _scene_with_mouse(self) -> dict:
+        data = copy.deepcopy(self.data)
+        if self._grab is not None:
+            i, target = self._grab
+            group, local = self._where(i)
+            data.setdefault("forces", []).append(
+                {"type": "anchor", "particles": [[group, local]], "K": self._mouse_stiffness(i),
+                 "keyframes": [[0.0, *map(float, target)]]})
+        return data
+
+    def _rebuild(self, state: State | None) -> None:
+        """A new System from the scene (and the mouse spring), the integrator bound to it, continuing from
+        ``state`` (its t, x and v; the method starts afresh there) or, with None, only built."""
+        self.system = build_system(self._scene_with_mouse(), self.base_dir, allow_python=self.allow_python)
+        self.mouse = self.system.forces[-1] if self._grab is not None else None
+        self.rates = eigen_rates(self.system)
+        self._bind(state)
+
+    def _bind(self, state: State | None) -> None:
+        with warnings.catch_warnings():  # the page marks the stability limit on the dt slider instead
+            warnings.simplefilter("ignore")
+            run = self.data["run"]
+            dt = self.dt if self.dt is not None else "auto"
+            self.sim = Simulation(self.system, self.integrator, dt, float(run["duration"]), self.fps,
+                                  safety=run.get("safety", 0.5))
+        self.dt = self.sim.dt
+        self.control = StepControl(self.dt)
+        self.limits = step_limits(self.system, self.sim.integrator, self.rates)
+        if state is not None:
+            pinned = self.system.pinned
+            v = np.where(pinned[:, None], 0.0, state.v)
+            self.state = self.sim.stepper.synchronize(self.sim.stepper.start(State(state.t, state.x.copy(), v)))
+
+    def _frame_state(self) -> State:
+        """The current state with v at the whole step (what a frame shows and a rebuild continues from)."""
+        return self.sim.stepper.synchronize(self.state)
+
+    def _where(self, i: int) -> tuple[str, int]:
+        """(group name, index in it) of the global particle ``i``."""
+        for name, idx in self.system.groups.items():
+            hit = np.flatnonzero(idx == i)
+            if hit.size:
+                return name, int(hit[0])
+        raise InertiaError(f"particle {i} is in no group")  # pragma: no cover - every body is a group
+
+    def _mouse_stiffness(self, i: int) -> float:
+        return self.mouse_k if self.mouse_k is not None else MOUSE_K_PER_KG * float(self.system.mass[i])
+
+    # ---- commands -----------------------------------------------------------------------------------------
+    def play(self) -> None:
+        with self.lock:
+            if self.divergence is None:
+                self.playing = True
+                self._origin = (self.clock(), self.state.t)
+
+    def pause(self) -> None:
+        with self.lock:
+            self.playing = False
+
+    def reset(self) -> None:
+        """Back to the scene's initial state (the parameters changed so far stay), the recording restarted."""
+        with self.lock:
+            self._grab = None
+            self._rebuild(None)
+            start = self.sim.stepper.start(self.system.initial_state())
+            self.state = self.sim.stepper.synchronize(start)
+            self.sim.contact_stage.check_start(self.state)
+            ke, pe = self.system.energy(self.state)
+            self.monitor = DivergenceMonitor(self.system, self.state, ke + pe)
+            self.steps = 0
+            self.divergence = None
+            self.playing = False
+            self.behind_s = 0.0
+            self.lag_s = 0.0
+            self._speed = (self.clock(), 0.0, 1.0)
+            self._origin = (self.clock(), 0.0)
+            self.recorder = MemoryRecorder(self.system, self.data, {})
+            self._record(self.state, ke, pe, None, first=True)
+
+    def step(self) -> None:
+        """One frame (1 / fps of the scene) forward, playing or not."""
+        with self.lock:
+            if self.divergence is None:
+                self._advance_frame()
+
+    def set_integrator(self, name: str, **params) -> None:
+        """Switch to the registered method ``name`` (with its parameters: Newmark's beta and gamma) from the
+        current state. A bad name or parameter raises a SceneError and changes nothing."""
+        integrator = make_integrator({"name": name, **params})
+        with self.lock:
+            state = self._frame_state()
+            self.integrator = integrator
+            self._bind(state)
+
+    def set_dt(self, dt: float) -> None:
+        """The step length, seconds (a positive finite number)."""
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise SceneError(f"must be a positive finite number, got {dt!r}", key="run.dt")
+        with self.lock:
+            self.dt = float(dt)
+            self.sim.dt = self.dt
+            self.control = StepControl(self.dt)
+
+    def set(self, key: str, value) -> None:
+        """Set the scene key ``key`` (``forces[1].D``, ``colliders[0].friction``, ``grid[0].damping``) and go
+        on from the current state on the rebuilt System; the scene as it was where the new one is invalid or
+        changes the particle count."""
+        with self.lock:
+            before = self.data
+            data = copy.deepcopy(before)
+            set_key(data, key, value)
+            self.data = resolve(data, before["name"])
+            try:
+                state = self._frame_state()
+                n = self.system.n
+                self._rebuild(state)
+                if self.system.n != n:
+                    raise SceneError("a live change cannot add or remove particles", key=key)
+            except SceneError:
+                self.data = before
+                self._rebuild(state)
+                raise
+
+    def get(self, key: str):
+        """The current value of the scene key ``key`` (None where it is not set)."""
+        from ..sweeps.grid import key_parts
+        node = self.data
+        for part in key_parts(key):
+            try:
+                node = node[part]
+            except (KeyError, IndexError, TypeError):
+                return None
+        return node
+
+    def grab(self, i: int, target) -> None:
+        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` to the
+        point ``target``."""
+        with self.lock:
+            state = self._frame_state()
+            self._grab = (int(i), np.asarray(target, dtype=float))
+            self._rebuild(state)
+
+    def move(self, target) -> None:
+        """Move the mouse spring's end to ``target`` (nothing while no particle is grabbed)."""
+        with self.lock:
+            if self._grab is None:
+                return
+            point = np.asarray(target, dtype=float)
+            self._grab = (self._grab[0], point)
+            self.mouse.path = Keyframes([self.state.t], [point])
+
+    def release(self) -> None:
+        """Detach the mouse spring."""
+        with self.lock:
+            if self._grab is not None:
+                state = self._frame_state()
+                self._grab = None
+                self._rebuild(state)
+
+    def set_mouse_k(self, K: float) -> None:
+        """The mouse spring's stiffness, N/m (it applies to the next grab and to one held now)."""
+        with self.lock:
+            self.mouse_k = float(K)
+            if self._grab is not None:
+                self._rebuild(self._frame_state())
+
+    def toggle_pin(self, i: int) -> bool:
+        """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
+        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``)."""
+        with self.lock:
+            group, local = self._where(int(i))
+            found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
+                     if spec.get("name") == group]
+            if not found:
+                raise SceneError(f"the particles of {group!r} cannot be pinned (a cloud has no pinned list)")
+            table, k = found[0]
+            # the body's pins as flat indices into it, read back from the System the scene built
+            pins = set(np.flatnonzero(self.system.pinned[self.system.groups[group]]).tolist())
+            now = local not in pins
+            pins.symmetric_difference_update({local})
+            self.set(f"{table}[{k}].pinned", sorted(pins))
+            return now
+
+    # ---- stepping -----------------------------------------------------------------------------------------
+    def _advance_frame(self) -> None:
+        """Step to the next frame time k / fps, record it, and pause with the message where it diverged."""
+        k = math.floor(self.state.t * self.fps + 1e-9) + 1
+        target = k / self.fps
+        state, taken, events, message = self.sim.advance(self.state, target, self.control)
+        self.steps += taken
+        ke = pe = math.nan
+        if message is None:
+            state, ke, pe, message = self.sim.at_frame(state, self.monitor)
+        self.state = state
+        if message is not None:
+            self.divergence = str(self.sim.divergence(state, self.steps, message, self.control))
+            self.playing = False
+            return
+        if self._grab is not None:
+            self.mouse.path = Keyframes([state.t], [self._grab[1]])
+        self._record(state, ke, pe, events)
+
+    def tick(self, budget_s: float = 1.0 / 30.0) -> None:
+        """Step while the simulated time is behind the wall clock, for at most ``budget_s`` seconds of wall
+        time; what is left is the lag the page shows (beyond MAX_LAG it is given up and counted in
+        ``behind_s``)."""
+        with self.lock:
+            if not self.playing:
+                return
+            start = self.clock()
+            wall0, t0 = self._origin
+            while self.playing and self.state.t + 0.5 / self.fps <= t0 + (self.clock() - wall0):
+                self._advance_frame()
+                if self.clock() - start > budget_s:
+                    break
+            now = self.clock()
+            self.lag_s = max(0.0, t0 + (now - wall0) - self.state.t)
+            if self.lag_s > MAX_LAG:
+                self.behind_s += self.lag_s
+                self._origin = (now, self.state.t)
+                self.lag_s = 0.0
+            w, t, speed = self._speed
+            if now - w >= 1.0:
+                self._speed = (now, self.state.t, (self.state.t - t) / (now - w))
+
+    def _record(self, state: State, ke: float, pe: float, events, first: bool = False) -> None:
+        rec = self.recorder
+        if self.sim.contact_stage:
+            from ..events import Events
+            rec.append_events(Events.empty(self.system.dim) if first else events)
+        rec.append(state, ke, pe)
+        if len(rec.t) > MAX_RECORDED:
+            half = len(rec.t) // 2
+            for name in ("t", "x", "v", "ke", "pe", "events"):
+                lst = getattr(rec, name)
+                del lst[:half if lst else 0]
+
+    # ---- what the page reads ----------------------------------------------------------------------------
+    def frame(self, history: int = 300) -> Frame:
+        """The current frame and the last ``history`` recorded energies (t, kinetic, potential)."""
+        with self.lock:
+            rec = self.recorder
+            ke, pe = rec.ke[-1], rec.pe[-1]
+            energy = (tuple(rec.t[-history:]), tuple(rec.ke[-history:]), tuple(rec.pe[-history:]))
+            return Frame(self.state.t, self.state.x.copy(), ke, pe, self.lag_s, self.behind_s,
+                         self._speed[2], self.playing, self.divergence, self.system.pinned.copy(),
+                         None if self._grab is None else self._grab[0],
+                         None if self._grab is None else self._grab[1].copy(), energy)
+
+    def describe_limits(self) -> dict:
+        """The advisor's step limits of the current integrator on the scene (seconds; inf where none)."""
+        with self.lock:
+            return dict(self.limits)
+
+    @staticmethod
+    def integrators() -> list[str]:
+        """Every registered method's name."""
+        return sorted(INTEGRATORS)
+
+    # ---- keeping what was found ---------------------------------------------------------------------------
+    def scene_data(self) -> dict:
+        """The scene as tuned now: its keys with the current integrator (and parameters) and dt."""
+        with self.lock:
+            data = copy.deepcopy(self.data)
+            data["run"]["integrator"] = {"name": self.integrator.name, **self.integrator.params}
+            data["run"]["dt"] = self.dt
+            return data
+
+    def save(self, folder) -> tuple[Path, Path]:
+        """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
+        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths."""
+        from ..api import _settings
+        from ..scene import write_scene
+        from ..trajectory import H5Recorder
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        with self.lock:
+            data = self.scene_data()
+            rec = self.recorder
+            frames = list(zip(rec.t, rec.x, rec.v, rec.ke, rec.pe))
+            events = list(rec.events)
+            system = build_system(data, self.base_dir, allow_python=self.allow_python)
+            settings = _settings(None, self.sim)
+        scene_path = write_scene(data, folder / "scene.toml")
+        out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
+        try:
+            for k, (t, x, v, ke, pe) in enumerate(frames):
+                if events:
+                    out.append_events(events[k])
+                out.append(State(t, x, v), ke, pe)
+        except BaseException:
+            out.discard()
+            raise
+        out.finish()
+        return scene_path, folder / "trajectory.h5"
