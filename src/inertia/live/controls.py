@@ -71,7 +71,7 @@ class Controls:
         with gui.add_folder("Forces"):
             self._parameters(gui)
         with gui.add_folder("Mouse spring"):
-            k = s.mouse_k if s.mouse_k is not None else 200.0 * float(np.mean(s.system.mass))
+            k = s.mouse_k if s.mouse_k is not None else s.default_mouse_k()
             self.mouse_k = gui.add_slider("K (N/m)", 0.0, round(10 * k, 6), round(k / 100, 8), round(k, 6),
                                           hint="drag a particle; shift-click pins or frees one")
             self.mouse_k.on_update(lambda e: _user(e) and app._command(s.set_mouse_k, float(e.target.value)))

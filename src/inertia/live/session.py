@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InertiaError, SceneError
+from ..errors import InertiaError, SceneError, under_key
 from ..forces import Anchor
 from ..integrators import INTEGRATORS, make_integrator
 from ..keyframes import Keyframes
@@ -30,8 +30,10 @@ from ..sweeps.grid import read_scene, set_key
 from ..system import State
 from ..trajectory import MemoryRecorder
 
-#: the mouse spring's default stiffness, N/m per kg of the grabbed particle
-MOUSE_K_PER_KG = 200.0
+#: the mouse spring's default angular frequency on the grabbed particle alone, as a share of the scene's
+#: stiffest omega (well inside every explicit method's limit), and where the scene has no springs, rad/s
+MOUSE_OMEGA_SHARE = 0.25
+MOUSE_OMEGA = 4.0 * math.pi
 #: frames kept for trajectory.h5 (the oldest half goes when full): five minutes at 30 frames per second
 MAX_RECORDED = 9000
 #: a lag beyond this many seconds is given up (counted in ``behind_s``): the run does not race to catch up
@@ -73,7 +75,7 @@ class LiveSession:
         self.data = resolve(raw, name)
         self.clock = clock
         self.lock = threading.RLock()
-        self.mouse_k = None  # N/m; None: MOUSE_K_PER_KG times the grabbed particle's mass
+        self.mouse_k = None  # N/m; None: default_mouse_k of the grabbed particle
         self._grab: tuple[int, np.ndarray] | None = None
         run = self.data["run"]
         self.fps = float(run["fps"])
@@ -96,7 +98,11 @@ class LiveSession:
     def _rebuild(self, state: State | None) -> None:
         """A new System from the scene (and the mouse spring), the integrator bound to it, continuing from
         ``state`` (its t, x and v; the method starts afresh there) or, with None, only built."""
-        self.system = build_system(self._scene_with_mouse(), self.base_dir, allow_python=self.allow_python)
+        system = build_system(self._scene_with_mouse(), self.base_dir, allow_python=self.allow_python)
+        if state is not None and system.n != len(state.x):
+            raise SceneError(f"a live change cannot add or remove particles ({len(state.x)} before, "
+                             f"{system.n} after)")
+        self.system = system
         self.mouse = self.system.forces[-1] if self._grab is not None else None
         self.rates = eigen_rates(self.system)
         self._bind(state)
@@ -129,7 +135,15 @@ class LiveSession:
         raise InertiaError(f"particle {i} is in no group")  # pragma: no cover - every body is a group
 
     def _mouse_stiffness(self, i: int) -> float:
-        return self.mouse_k if self.mouse_k is not None else MOUSE_K_PER_KG * float(self.system.mass[i])
+        return self.mouse_k if self.mouse_k is not None else self.default_mouse_k(i)
+
+    def default_mouse_k(self, i: int | None = None) -> float:
+        """The mouse spring's stiffness unless :meth:`set_mouse_k` set one, N/m: m omega^2 with omega a
+        quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is particle ``i``'s mass,
+        or the mean mass."""
+        m = float(np.mean(self.system.mass)) if i is None else float(self.system.mass[i])
+        omega = MOUSE_OMEGA_SHARE * self.rates[0] if self.rates[0] > 0 else MOUSE_OMEGA
+        return m * omega * omega
 
     # ---- commands -----------------------------------------------------------------------------------------
     def play(self) -> None:
@@ -194,13 +208,12 @@ class LiveSession:
             before = self.data
             data = copy.deepcopy(before)
             set_key(data, key, value)
-            self.data = resolve(data, before["name"])
+            with under_key(key):
+                self.data = resolve(data, before["name"])
+            state = self._frame_state()
             try:
-                state = self._frame_state()
-                n = self.system.n
-                self._rebuild(state)
-                if self.system.n != n:
-                    raise SceneError("a live change cannot add or remove particles", key=key)
+                with under_key(key):
+                    self._rebuild(state)
             except SceneError:
                 self.data = before
                 self._rebuild(state)

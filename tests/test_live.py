@@ -1,0 +1,379 @@
+"""inertia live: the stepping session without a browser (a clock the test moves), then the Viser app in Debian's
+headless chromium driven by Playwright (WebGL through SwiftShader)."""
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import inertia
+from inertia.cli import main
+from inertia.errors import DivergenceError, SceneError
+from inertia.live import LiveSession
+from inertia.simulation import StabilityWarning
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+class Clock:
+    """A wall clock the test moves by hand."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _rope(**run) -> dict:
+    """A short rope pinned at one end: quick to step, with springs for the stability limits."""
+    return {"name": "rope", "run": {"integrator": "staggered_symplectic_euler", "dt": 1e-3, "fps": 30, **run},
+            "chain": [{"name": "rope", "start": [0.0, 1.0, 0.0], "end": [1.0, 1.0, 0.0], "count": 10,
+                       "mass": 0.1, "stiffness": 200.0, "damping": 0.01, "pinned": [0]}],
+            "forces": [{"type": "gravity"}, {"type": "drag", "D": 0.05, "mass_proportional": True}]}
+
+
+# ---- the session, no browser ----------------------------------------------------------------------------------
+def test_simulated_time_follows_the_wall_clock_and_a_slow_run_says_how_far_behind_it_is():
+    clock = Clock()
+    s = LiveSession(_rope(), clock=clock)
+    s.play()
+    clock.now = 0.5
+    s.tick(budget_s=math.inf)
+    assert s.state.t == pytest.approx(0.5, abs=1.0 / 30)
+    assert s.lag_s < 1.0 / 30 and s.behind_s == 0.0
+    clock.now = 0.5 + 1e-3  # not a frame later: nothing steps
+
+    before = s.state.t
+    s.tick(budget_s=math.inf)
+    assert s.state.t == before
+
+    class Slow(Clock):  # every reading of the clock is 0.2 s later: stepping cannot keep up
+        def __call__(self):
+            self.now += 0.2
+            return self.now
+
+    slow = Slow()
+    s = LiveSession(_rope(), clock=slow)
+    s.play()
+    for _ in range(10):
+        s.tick(budget_s=0.1)
+    assert s.behind_s + s.lag_s > 0.5  # the page shows this, never a silent slow motion
+    assert s.state.t < slow.now * 0.5
+    s.pause()
+    t = s.state.t
+    s.tick()
+    assert s.state.t == t  # paused: nothing steps
+
+
+def test_switching_the_integrator_keeps_the_state_and_every_registered_method_steps():
+    s = LiveSession(_rope())
+    for _ in range(5):
+        s.step()
+    before = s.sim.stepper.synchronize(s.state)
+    for name in s.integrators():
+        params = {"beta": 0.3, "gamma": 0.6} if name == "newmark" else {}
+        s.set_integrator(name, **params)
+        now = s.sim.stepper.synchronize(s.state)
+        assert now.t == before.t and np.array_equal(now.x, before.x), name
+        assert s.integrator.name == name
+    s.set_integrator("newmark", beta=0.3, gamma=0.6)
+    assert s.integrator.params["beta"] == 0.3 and s.integrator.params["gamma"] == 0.6
+    s.step()
+    assert s.state.t > before.t and s.divergence is None
+    with pytest.raises(SceneError, match="unknown integrator"):
+        s.set_integrator("no_such_method")
+    assert s.integrator.name == "newmark"
+
+
+def test_dt_past_symplectic_eulers_limit_diverges_with_the_message_of_inertia_run_and_reset_recovers():
+    s = LiveSession(_rope())
+    s.set_integrator("symplectic_euler")
+    limit = s.describe_limits()["dt_stable"]
+    dt = 1.5 * limit
+    s.set_dt(dt)
+    s.play()
+    for _ in range(300):
+        s.step()
+        if s.divergence:
+            break
+    assert s.divergence is not None and not s.playing
+    with pytest.raises(DivergenceError) as exc, pytest.warns(StabilityWarning):
+        inertia.run(_rope(integrator="symplectic_euler", dt=dt, duration=20.0))
+    assert s.divergence == str(exc.value)
+    assert "symplectic_euler (stable for omega h <= 2) needs dt <=" in s.divergence
+    s.play()
+    assert not s.playing  # a diverged run waits for reset
+    s.reset()
+    assert s.divergence is None and s.state.t == 0.0
+    assert np.array_equal(s.state.x, s.system.x0)
+    s.set_dt(0.5 * limit)
+    for _ in range(30):
+        s.step()
+    assert s.divergence is None and s.state.t == pytest.approx(1.0)
+
+
+def test_the_mouse_spring_pulls_the_grabbed_particle_to_the_pointer_and_lets_go_on_release():
+    free, held = LiveSession(_rope()), LiveSession(_rope())
+    i = 9  # the free end
+    target = held.state.x[i] + np.array([0.0, 0.5, 0.0])
+    held.set_mouse_k(50.0)
+    held.grab(i, target)
+    assert len(held.system.forces) == len(free.system.forces) + 1
+
+    def mean_path(session, frames=30):  # the particle swings about where the springs balance: its mean
+        path = []
+        for _ in range(frames):
+            session.step()
+            path.append(session.state.x[i].copy())
+        return np.mean(path, axis=0)
+
+    pulled, hanging = mean_path(held), mean_path(free)
+    assert np.linalg.norm(pulled - target) < 0.3 * np.linalg.norm(hanging - target)
+    other = target + np.array([0.0, 0.0, 0.3])  # a swing: the rope hardly stretches
+    held.move(other)
+    moved = mean_path(held)
+    assert abs(pulled[2]) < 0.02 and moved[2] > 0.6 * 0.3  # it followed the pointer sideways
+    held.release()
+    assert len(held.system.forces) == len(free.system.forces)
+    assert held.frame().grabbed is None
+    assert "anchor" not in str(held.scene_data()["forces"])  # the mouse is not part of the scene
+
+
+def test_pinning_holds_a_particle_where_it_is_and_unpinning_frees_it():
+    s = LiveSession(_rope())
+    for _ in range(10):
+        s.step()
+    here = s.state.x[5].copy()
+    assert s.toggle_pin(5) is True
+    for _ in range(10):
+        s.step()
+    assert np.array_equal(s.state.x[5], here) and s.system.pinned[5]
+    assert s.data["chain"][0]["pinned"] == [0, 5]
+    assert s.toggle_pin(5) is False
+    for _ in range(10):
+        s.step()
+    assert not np.array_equal(s.state.x[5], here)
+    with pytest.raises(SceneError, match="cannot be pinned"):
+        LiveSession("nbody").toggle_pin(0)
+
+
+def test_a_parameter_change_rebuilds_the_force_and_a_bad_one_changes_nothing():
+    s = LiveSession(_rope())
+    s.step()
+    s.set("forces[0].g", [0.0, -20.0, 0.0])
+    gravity = next(f for f in s.system.forces if isinstance(f, inertia.Gravity))
+    assert np.array_equal(gravity.g, [0.0, -20.0, 0.0])
+    x = s.state.x.copy()
+    with pytest.raises(SceneError, match="forces"):
+        s.set("forces[1].D", -1.0)
+    assert s.get("forces[1].D") == 0.05 and np.array_equal(s.state.x, x)
+    with pytest.raises(SceneError, match="particles"):
+        s.set("chain[0].count", 12)
+    assert s.system.n == 10
+
+
+def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_trajectory_h5(tmp_path):
+    s = LiveSession(_rope())
+    s.set("forces[1].D", 0.2)
+    s.set_integrator("newmark", beta=0.3, gamma=0.6)
+    s.set_dt(5e-4)
+    for _ in range(12):
+        s.step()
+    scene, traj_path = s.save(tmp_path / "kept")
+    loaded = inertia.load_scene(scene)
+    assert loaded.data["forces"][1]["D"] == 0.2
+    assert loaded.run["integrator"] == {"name": "newmark", "beta": 0.3, "gamma": 0.6, "preset": None} or \
+        loaded.run["integrator"]["beta"] == 0.3
+    assert loaded.run["dt"] == 5e-4
+    traj = inertia.read_trajectory(traj_path)
+    assert traj.frames == 13 and traj.t[-1] == pytest.approx(12 / 30)
+    assert np.array_equal(traj.x[-1], s.state.x)
+    assert main(["run", str(scene), "-o", str(tmp_path / "run"), "--duration", "0.1", "--no-movie",
+                 "--no-preview", "--quiet"]) == 0
+
+
+def test_without_viser_the_command_names_the_pip_command(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "viser", None)
+    assert main(["live", "rope"]) == 2
+    assert "pip install 'inertia[live]'" in capsys.readouterr().err
+
+
+# ---- the page in a real browser -------------------------------------------------------------------------------
+# WebGL through SwiftShader (no GPU); pages in the background keep drawing (two pages at once)
+BROWSER_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshader",
+                "--ignore-gpu-blocklist", "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
+                "--disable-backgrounding-occluded-windows"]
+VIEW = {"width": 1200, "height": 800}
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def served():
+    if CHROMIUM is None:
+        pytest.skip("needs Debian's chromium (installed by .ci/run)")
+    pytest.importorskip("viser")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    app = inertia.live("cloth", port=_free_port())
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=BROWSER_ARGS)
+        try:
+            yield app, browser
+        finally:
+            browser.close()
+            app.stop()
+
+
+def _open(app, browser):
+    """A page of the app in a window of its own, once it shows the status line."""
+    page = browser.new_context(viewport=VIEW).new_page()
+    page.goto(app.url)
+    assert _wait(lambda: _status(page).startswith("t = "), 60)
+    return page
+
+
+def _status(page) -> str:
+    """The page's status line ("t = ... s, method, dt = ..."), or "" before it is drawn."""
+    return page.evaluate("() => (document.body.innerText.match(/t = [^\\n]*/) || [''])[0]")
+
+
+def _shown_t(page) -> float:
+    """The simulated time the page's status line shows."""
+    return float(_status(page).split("t = ")[1].split(" s")[0])
+
+
+def _wait(predicate, timeout=30.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _screen(app, page, point) -> tuple[float, float]:
+    """The page pixel where the world ``point`` is drawn (the page's camera, as Viser reports it)."""
+    cam = next(iter(app.server.get_clients().values())).camera
+    w, x, y, z = cam.wxyz
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    pc = R.T @ (np.asarray(point, float) - cam.position)  # OpenCV camera axes: x right, y down, z forward
+    f = 1.0 / (2.0 * math.tan(cam.fov / 2.0))
+    box = page.locator("canvas").first.bounding_box()
+    return (box["x"] + box["width"] * (0.5 + f / cam.aspect * pc[0] / pc[2]),
+            box["y"] + box["height"] * (0.5 + f * pc[1] / pc[2]))
+
+
+def _restart(app):
+    app.session.reset()
+    app.session.play()
+
+
+def test_the_page_loads_and_frames_arrive(served):
+    app, browser = served
+    _restart(app)
+    page = _open(app, browser)
+    first = page.screenshot()
+    t0 = _shown_t(page)
+    assert _wait(lambda: _shown_t(page) > t0 + 0.3)
+    assert page.screenshot() != first  # the cloth moved on the canvas
+    page.context.close()
+
+
+def test_a_drag_on_a_particle_pulls_it_toward_the_pointer(served):
+    app, browser = served
+    _restart(app)
+    page = _open(app, browser)
+    time.sleep(1.0)
+    app.session.pause()
+    time.sleep(2.0)  # the page draws the paused state (software WebGL draws a few frames a second)
+    x = app.session.frame().x
+    i = int(np.argmin(np.linalg.norm(x - x.mean(axis=0), axis=1)))  # the middle of the cloth
+    u, v = _screen(app, page, x[i])
+    page.mouse.move(u, v)
+    page.mouse.down()
+    page.mouse.move(u + 80, v - 80, steps=8)  # up and to the right, the cloth standing still
+    assert _wait(lambda: app.session.frame().grabbed is not None, 20)
+    j = app.session.frame().grabbed
+    assert np.linalg.norm(x[j] - x[i]) < 0.06  # the particle under the pointer, or its neighbour at most
+    start = app.session.frame()
+    gap0 = np.linalg.norm(start.x[j] - start.target)
+    assert gap0 > 0.05
+    app.session.play()
+    time.sleep(1.5)
+    now = app.session.frame()
+    assert now.grabbed == j
+    assert np.linalg.norm(now.x[j] - now.target) < 0.5 * gap0
+    page.mouse.up()
+    assert _wait(lambda: app.session.frame().grabbed is None, 20)
+    page.context.close()
+
+
+def test_switching_the_integrator_on_the_page_keeps_the_state(served):
+    app, browser = served
+    _restart(app)
+    page = _open(app, browser)
+    assert _wait(lambda: _shown_t(page) > 0.5)
+    page.get_by_label("method").click()
+    page.get_by_role("option", name="rk4", exact=True).click()
+    assert _wait(lambda: app.session.integrator.name == "rk4", 20)
+    t_switch = app.session.state.t
+    assert t_switch > 0.5  # continued, not restarted
+    assert _wait(lambda: "rk4" in _status(page))
+    assert _wait(lambda: _shown_t(page) > t_switch)
+    assert app.session.divergence is None
+    page.context.close()
+
+
+def test_dt_past_the_limit_shows_the_divergence_message_and_reset_recovers(served):
+    app, browser = served
+    _restart(app)
+    page = _open(app, browser)
+    page.get_by_label("method").click()
+    page.get_by_role("option", name="symplectic_euler", exact=True).click()
+    assert _wait(lambda: app.session.integrator.name == "symplectic_euler", 20)
+    dt = 1.5 * app.session.describe_limits()["dt_stable"]
+    box = page.get_by_label("dt (s)")
+    box.fill(f"{dt:.6g}")
+    box.press("Enter")
+    assert _wait(lambda: app.session.divergence is not None, 60)
+    message = page.get_by_text("diverged at step")
+    message.first.wait_for(timeout=30000)
+    assert "symplectic_euler (stable for omega h <= 2)" in message.first.inner_text()
+    page.get_by_role("button", name="Reset").click()
+    assert _wait(lambda: page.get_by_text("diverged at step").count() == 0, 30)
+    assert app.session.divergence is None
+    app.session.set_dt(2.5e-4)
+    page.get_by_role("button", name="Play").click()
+    assert _wait(lambda: _shown_t(page) > 0.2)
+    page.context.close()
+
+
+def test_a_page_opened_again_and_two_pages_at_once_show_the_one_running_simulation(served):
+    app, browser = served
+    _restart(app)
+    page = _open(app, browser)
+    assert _wait(lambda: _shown_t(page) > 0.5)
+    t_closed = _shown_t(page)
+    page.context.close()
+    time.sleep(1.0)
+    again, other = _open(app, browser), _open(app, browser)
+    assert _wait(lambda: _shown_t(again) > t_closed + 0.5)  # the same run went on, it did not restart
+    app.session.pause()
+    t = app.session.state.t
+    assert _wait(lambda: _shown_t(again) == _shown_t(other) == pytest.approx(t, abs=1e-3))
+    other.get_by_role("button", name="Play").click()  # one page drives, the other follows
+    assert _wait(lambda: app.session.playing and _shown_t(again) > t + 0.2)
+    again.context.close()
+    other.context.close()
