@@ -320,18 +320,26 @@ def test_a_drag_on_a_particle_pulls_it_toward_the_pointer(served):
     page.context.close()
 
 
+def _choose(app, page, method: str) -> None:
+    """Pick ``method`` in the page's integrator menu; returns once the session runs it."""
+    page.get_by_label("method").click()
+    page.get_by_role("option", name=method, exact=True).click()
+    assert _wait(lambda: app.session.integrator.name == method, 20)
+
+
 def test_switching_the_integrator_on_the_page_keeps_the_state(served):
     app, browser = served
     _restart(app)
     page = _open(app, browser)
     assert _wait(lambda: _shown_t(page) > 0.5)
-    page.get_by_label("method").click()
-    page.get_by_role("option", name="rk4", exact=True).click()
-    assert _wait(lambda: app.session.integrator.name == "rk4", 20)
-    t_switch = app.session.state.t
-    assert t_switch > 0.5  # continued, not restarted
+    app.session.pause()
+    before = app.session.frame()
+    _choose(app, page, "rk4")
+    after = app.session.frame()
+    assert after.t == before.t > 0.5 and np.array_equal(after.x, before.x)  # continued, not restarted
     assert _wait(lambda: "rk4" in _status(page))
-    assert _wait(lambda: _shown_t(page) > t_switch)
+    page.get_by_role("button", name="Play").click()
+    assert _wait(lambda: _shown_t(page) > before.t + 0.2)
     assert app.session.divergence is None
     page.context.close()
 
@@ -340,9 +348,7 @@ def test_dt_past_the_limit_shows_the_divergence_message_and_reset_recovers(serve
     app, browser = served
     _restart(app)
     page = _open(app, browser)
-    page.get_by_label("method").click()
-    page.get_by_role("option", name="symplectic_euler", exact=True).click()
-    assert _wait(lambda: app.session.integrator.name == "symplectic_euler", 20)
+    _choose(app, page, "symplectic_euler")
     dt = 1.5 * app.session.describe_limits()["dt_stable"]
     box = page.get_by_label("dt (s)")
     box.fill(f"{dt:.6g}")

@@ -60,6 +60,7 @@ class LiveApp:
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.url = f"http://{'localhost' if host in ('0.0.0.0', '127.0.0.1') else host}:{self.server.get_port()}"
         self.message = ""
+        self.frames_sent = 0  # frames the loop has sent to the pages (bench/live.py measures the rate)
         self._build_scene()
         from .controls import Controls
         self.controls = Controls(self)
@@ -145,9 +146,11 @@ class LiveApp:
         period = 1.0 / DISPLAY_FPS
         last_plot = 0.0
         last_pins = None
+        due = time.perf_counter()  # frames are due on a fixed grid of the period, never later than now
         while not self._stop.is_set():
             start = time.perf_counter()
-            self.session.tick(budget_s=period)
+            due = max(due + period, start)
+            self.session.tick(budget_s=0.75 * period)
             frame = self.session.frame()
             with self.server.atomic():
                 self.particles.batched_positions = _xyz(frame.x)
@@ -164,7 +167,8 @@ class LiveApp:
             if start - last_plot >= 1.0 / PLOT_HZ:
                 last_plot = start
             self.server.flush()
-            self._stop.wait(max(0.0, period - (time.perf_counter() - start)))
+            self.frames_sent += 1
+            self._stop.wait(max(0.0, due - time.perf_counter()))
 
     def stop(self) -> None:
         """Stop stepping and serving."""
