@@ -288,6 +288,7 @@ def test_the_page_loads_and_frames_arrive(served):
     t0 = _shown_t(page)
     assert _wait(lambda: _shown_t(page) > t0 + 0.3)
     assert page.screenshot() != first  # the cloth moved on the canvas
+    assert f'<iframe src="{app.url}"' in app._repr_html_()  # what a Jupyter cell shows
     page.context.close()
 
 

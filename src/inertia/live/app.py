@@ -77,8 +77,8 @@ class LiveApp:
         self.radius = 0.012 * extent if s.system.n > 50 else 0.04 * extent
         scene.set_up_direction("+y")
         centre = _xyz(((lo + hi) / 2.0)[None])[0]
-        self.server.initial_camera.look_at = tuple(map(float, centre))
-        self.server.initial_camera.position = tuple(map(float, centre + np.array([0.0, 0.6, 2.2]) * extent))
+        self.server.initial_camera.look_at = tuple(map(float, centre - np.array([0.0, 0.3, 0.0]) * extent))
+        self.server.initial_camera.position = tuple(map(float, centre + np.array([0.7, 0.2, 1.4]) * extent))
         vertices, faces = _icosphere(self.radius)
         n = s.system.n
         self.particles = scene.add_batched_meshes_simple(
@@ -150,7 +150,11 @@ class LiveApp:
         while not self._stop.is_set():
             start = time.perf_counter()
             due = max(due + period, start)
-            self.session.tick(budget_s=0.75 * period)
+            try:
+                self.session.tick(budget_s=0.75 * period)
+            except Exception as exc:  # a failure of the step is shown on the page; the server goes on
+                self.session.pause()
+                self.message = f"**the step failed: {type(exc).__name__}: {exc}** Press Reset to start again."
             frame = self.session.frame()
             with self.server.atomic():
                 self.particles.batched_positions = _xyz(frame.x)

@@ -64,7 +64,8 @@ class Controls:
             self.gamma.on_update(self._switch)
             lg = math.log10(s.dt)
             self.dt_slider = gui.add_slider("log10 dt", round(lg - 2.0, 2), round(lg + 1.5, 2), 0.01,
-                                            round(lg, 2), marks=self._marks())
+                                            round(lg, 2), marks=self._marks(),
+                                            hint="the advisor's limits: S stability, M monotone decay")
             self.dt_number = gui.add_number("dt (s)", s.dt, min=1e-9, step=1e-6)
             self.dt_slider.on_update(lambda e: _user(e) and app._command(self._set_dt, 10.0 ** e.target.value))
             self.dt_number.on_update(lambda e: _user(e) and app._command(self._set_dt, float(e.target.value)))
@@ -103,10 +104,10 @@ class Controls:
         self.dt_number.value = dt
 
     def _marks(self):
-        """The dt slider's marks: the advisor's stability and monotonicity limits of the current method."""
+        """The dt slider's marks: the advisor's stability (S) and monotonicity (M) limits of the method."""
         lim = self.session.describe_limits()
         marks = []
-        for key, label in (("dt_stable", "stable"), ("dt_monotone", "monotone")):
+        for key, label in (("dt_stable", "S"), ("dt_monotone", "M")):
             if math.isfinite(lim[key]) and lim[key] > 0:
                 marks.append((round(math.log10(lim[key]), 2), label))
         return tuple(marks) or None
