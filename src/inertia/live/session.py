@@ -25,6 +25,7 @@ from ..integrators import INTEGRATORS, make_integrator
 from ..keyframes import Keyframes
 from ..scene import build_system, resolve
 from ..simulation import DivergenceMonitor, Simulation, StepControl
+from ..solve import SOLVE_KEYS
 from ..stability import eigen_rates, step_limits
 from ..sweeps.grid import read_scene, set_key
 from ..system import State
@@ -113,7 +114,7 @@ class LiveSession:
             run = self.data["run"]
             dt = self.dt if self.dt is not None else "auto"
             self.sim = Simulation(self.system, self.integrator, dt, float(run["duration"]), self.fps,
-                                  safety=run.get("safety", 0.5))
+                                  solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
         self.dt = self.sim.dt
         self.control = StepControl(self.dt)
         self.limits = step_limits(self.system, self.sim.integrator, self.rates)
