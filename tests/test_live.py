@@ -198,6 +198,29 @@ def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_traject
                  "--no-preview", "--quiet"]) == 0
 
 
+def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path):
+    pytest.importorskip("viser")
+    import os
+    import signal
+    import subprocess
+    import urllib.request
+    port = _free_port()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "inertia", "live", "rope", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    try:
+        line = proc.stdout.readline()
+        while line and "inertia live:" not in line:  # Viser's own banner comes first
+            line = proc.stdout.readline()
+        assert f"rope at http://localhost:{port}" in line
+        with urllib.request.urlopen(f"http://localhost:{port}/", timeout=30) as page:
+            assert b"<html" in page.read().lower()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+
+
 def test_without_viser_the_command_names_the_pip_command(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "viser", None)
     assert main(["live", "rope"]) == 2
@@ -318,6 +341,24 @@ def test_a_drag_on_a_particle_pulls_it_toward_the_pointer(served):
     assert np.linalg.norm(now.x[j] - now.target) < 0.5 * gap0
     page.mouse.up()
     assert _wait(lambda: app.session.frame().grabbed is None, 20)
+    page.context.close()
+
+
+def test_a_shift_click_on_a_particle_pins_it_and_another_frees_it(served):
+    app, browser = served
+    app.session.reset()  # paused at the start: the cloth stands where the page draws it
+    page = _open(app, browser)
+    time.sleep(2.0)
+    i = 210
+    for pinned in (True, False):
+        u, v = _screen(app, page, app.session.frame().x[i])
+        page.keyboard.down("Shift")
+        page.mouse.move(u, v)
+        page.mouse.down()
+        page.mouse.up()
+        page.keyboard.up("Shift")
+        assert _wait(lambda: bool(app.session.system.pinned[i]) == pinned, 20)
+        assert app.session.system.pinned.sum() == 2 + pinned  # the scene's two corners and this one
     page.context.close()
 
 

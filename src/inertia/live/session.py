@@ -82,7 +82,6 @@ class LiveSession:
         self.fps = float(run["fps"])
         self.integrator = make_integrator(run["integrator"])
         self.dt = float(run["dt"]) if run["dt"] != "auto" else None
-        self._rebuild(None)
         self.reset()
 
     # ---- building -----------------------------------------------------------------------------------------
