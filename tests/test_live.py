@@ -221,6 +221,18 @@ def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path
     assert proc.returncode == 0, err
 
 
+@pytest.mark.parametrize("name", sorted(inertia.builtin_scenes()))
+def test_the_app_serves_and_steps_every_built_in_scene(name):
+    pytest.importorskip("viser")
+    app = inertia.live(name, port=_free_port())
+    try:
+        app.session.play()
+        assert _wait(lambda: app.session.state.t > 0 and app.frames_sent > 2, 60)
+        assert app.session.divergence is None and app.message == ""
+    finally:
+        app.stop()
+
+
 def test_without_viser_the_command_names_the_pip_command(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "viser", None)
     assert main(["live", "rope"]) == 2

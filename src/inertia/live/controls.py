@@ -142,7 +142,8 @@ class Controls:
                     self._model(gui, key, label, value)
                 elif isinstance(value, (int, float)):
                     self._slider(gui, key, label, float(value))
-                elif isinstance(value, list) and value and all(isinstance(c, (int, float)) for c in value):
+                elif isinstance(value, list) and len(value) == data["dim"] and \
+                        all(isinstance(c, (int, float)) for c in value):  # a vector (g, wind), not a list per particle
                     self._vector(gui, key, label, [float(c) for c in value])
         for i, spec in enumerate(data.get("colliders", [])):
             for name, (lo, hi) in COLLIDER_KEYS.items():
