@@ -15,7 +15,7 @@ import importlib
 _LAZY = {
     "__version__": "_version",
     "run": "api", "simulate": "api", "resume": "api", "branch": "api",
-    "sweep": "sweeps",
+    "sweep": "sweeps", "live": "liveapp",
     "load_scene": "scene", "builtin_scenes": "scene", "Scene": "scene",
     "System": "system", "State": "system",
     "Simulation": "simulation",
