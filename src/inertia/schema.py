@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from .colliders import DETECTIONS
+from .forces.gravity import GRAVITY_METHODS, TREE_FROM
 from .forces.repulsion import LAWS
 from .forces.springs import DAMPING_MODELS
 from .solve import SOLVE_SCHEMA
@@ -40,7 +41,14 @@ def _obj(properties: dict, required=()) -> dict:
 FORCE_PARAMS = {
     "gravity": _obj({"g": VEC, "group": GROUP}),
     "point_gravity": _obj({"center": VEC, "GM": POS, "softening": NONNEG, "group": GROUP}, ["center", "GM"]),
-    "mutual_gravity": _obj({"G": POS, "softening": NONNEG, "group": GROUP}),
+    "mutual_gravity": _obj({"G": POS, "softening": NONNEG, "group": GROUP,
+                            "method": {"enum": list(GRAVITY_METHODS),
+                                       "description": "direct: every pair; tree: Barnes-Hut octree (treated "
+                                                      "explicitly by implicit methods); auto (default): the tree "
+                                                      f"from {TREE_FROM} particles on"},
+                            "theta": {"type": "number", "exclusiveMinimum": 0, "maximum": 1,
+                                      "description": "the tree's opening angle (default 0.5): smaller is more "
+                                                     "accurate and slower"}}),
     "drag": _obj({"D": NONNEG, "wind": {"oneOf": [VEC, KEYFRAMES]}, "cross_section": NUM_OR_LIST,
                   "mass_proportional": {"type": "boolean"}, "group": GROUP}, ["D"]),
     "aerodynamic": _obj({

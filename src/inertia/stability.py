@@ -112,6 +112,18 @@ def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]
     return rows
 
 
+def explicit_note(system: System) -> str | None:
+    """A sentence naming the forces that the implicit and mixed methods treat explicitly (tree gravity): their
+    own time scales (an orbit, a close encounter) still limit the step of every method; None if there are none."""
+    names = [f"{f.type_name} ({f.describe().get('method', 'no Jacobian')})" for f in system.forces
+             if f.treated_explicitly]
+    if not names:
+        return None
+    return (f"{', '.join(names)}: treated explicitly by the implicit and mixed methods (held at the step's "
+            f"predicted positions, no Jacobian), so its time scales limit dt for every method and are not in the "
+            f"limits below")
+
+
 def auto_step(limits: dict, fps: float, safety: float) -> float:
     """What dt = "auto" takes given step_limits(): safety x the stable step, at most a quarter frame."""
     quarter = 0.25 / fps

@@ -93,10 +93,12 @@ def cmd_analyze(args) -> int:
 
 def cmd_advise(args) -> int:
     from ..scene import load_scene
-    from ..stability import advise
+    from ..stability import advise, explicit_note
     scene = load_scene(args.scene, allow_python=args.allow_python)
     rows = advise(scene.system, fps=scene.run["fps"], safety=scene.run.get("safety", 0.5))
     print(_advise_header(scene.name, rows[0]))
+    if (note := explicit_note(scene.system)) is not None:
+        print(note)
     head = (f"{'integrator':<30}{'family':<10}{'dt spring':>11}{'dt damping':>11}{'dt stable':>11}"
             f"{'dt monotone':>12}{'dt auto':>10}")
     print(head)

@@ -122,49 +122,14 @@ def _anchor_add(x, v, idx, xt, vt, Kl, invL, Kz, dL, simple, out):
             out[i, k] += c_d * (x[i, k] - xt[a, k]) + c_v * (v[i, k] - vt[a, k])
 
 
-def _mutual_gravity(x, m, idx, G, eps2, out):
-    """F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5, gathered per particle."""
-    n = idx.shape[0]
-    dim = x.shape[1]
-    for a in prange(n):
-        i = idx[a]
-        acc0 = 0.0
-        acc1 = 0.0
-        acc2 = 0.0
-        for b in range(n):
-            if b == a:
-                continue
-            j = idx[b]
-            d0 = x[i, 0] - x[j, 0]
-            d1 = x[i, 1] - x[j, 1]
-            d2 = x[i, 2] - x[j, 2] if dim == 3 else 0.0
-            s2 = d0 * d0 + d1 * d1 + d2 * d2 + eps2
-            w = m[j] / (s2 * math.sqrt(s2))
-            acc0 += w * d0
-            acc1 += w * d1
-            acc2 += w * d2
-        c = -G * m[i]
-        out[i, 0] += c * acc0
-        out[i, 1] += c * acc1
-        if dim == 3:
-            out[i, 2] += c * acc2
-
-
 spring_forces_serial = njit(cache=True, fastmath=FASTMATH)(_spring_forces)
 spring_forces_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(_spring_forces)
 anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
-mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
-mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
 
 
 def spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
     variant(pairs.shape[0], spring_forces_serial, spring_forces_parallel)(
         x, v, pairs, constants, simple, f, offsets, incident, out)
-
-
-def mutual_gravity(x, m, idx, G, eps2, out):
-    n = idx.shape[0]
-    variant(n * n, mutual_gravity_serial, mutual_gravity_parallel)(x, m, idx, G, eps2, out)
 
 
 def _drag_add(v, idx, coeff, wind, out):

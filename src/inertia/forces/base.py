@@ -28,6 +28,10 @@ class Force:
     type_name: str = "force"
     #: F = F0(x, t) + C(x, t) v (declared by each force; the safe default is Newton)
     linear_in_v: bool = False
+    #: True: the implicit and mixed methods hold this force at its value at the step's predictor
+    #: x_b + alpha u_b (:class:`inertia.solve.ImplicitProblem`) instead of differentiating it, and it needs no
+    #: Jacobian or Hessian bound (a force may set it in :meth:`bind`, as tree gravity does)
+    treated_explicitly: bool = False
 
     @classmethod
     def from_scene(cls, spec: dict, system: "System", base_dir: Path | None = None) -> "Force":

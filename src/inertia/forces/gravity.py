@@ -4,8 +4,16 @@ from __future__ import annotations
 import numpy as np
 
 from .._checks import finite_vector, number
-from . import _kernels
+from ..errors import SceneError
+from ._gravity_kernels import direct_energy, direct_forces
+from ._tree import Octree
 from .base import Force, clip_eigenvalues
+
+#: mutual_gravity's methods (the scene key ``method``)
+GRAVITY_METHODS = ("direct", "tree", "auto")
+#: method = "auto" takes the tree from this many particles of the group on (the measured crossover,
+#: docs/benchmarks.md)
+TREE_FROM = 2000
 
 
 def inverse_square_jacobian(r, coeff, eps2):
@@ -102,39 +110,64 @@ class PointGravity(Force):
 
 class MutualGravity(Force):
     """Gravity between every pair of particles of ``group``, equal and opposite:
-    F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5 (direct summation)."""
+    F_i = -sum_j G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5.
+
+    ``method`` = "direct" sums every pair (compiled, exact to rounding, with analytic Jacobians); "tree" takes
+    a Barnes-Hut octree with monopole and quadrupole moments and opening angle ``theta`` (0 < theta <= 1;
+    smaller is more accurate and slower): O(N log N), its energy the tree's potential, no Jacobian, so the
+    implicit and mixed methods treat it explicitly (:attr:`Force.treated_explicitly`); "auto" takes the tree
+    from TREE_FROM particles of the group on, direct summation below."""
 
     type_name = "mutual_gravity"
     linear_in_v = True
 
-    def __init__(self, G=1.0, softening=0.0, group=None):
+    def __init__(self, G=1.0, softening=0.0, group=None, method: str = "auto", theta: float = 0.5):
         self.G = number(G, "G", positive=True)
         self.eps2 = number(softening, "softening") ** 2
         self.group = group
+        if method not in GRAVITY_METHODS:
+            raise SceneError(f"must be one of {', '.join(GRAVITY_METHODS)}, got {method!r}", key="method")
+        self.method = method
+        self.theta = number(theta, "theta", positive=True)
+        if self.theta > 1.0:
+            raise SceneError(f"must be at most 1 (a wider opening angle gives no error bound), got {theta!r}",
+                             key="theta")
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
-        return cls(spec.get("G", 1.0), spec.get("softening", 0.0), spec.get("group"))
+        return cls(spec.get("G", 1.0), spec.get("softening", 0.0), spec.get("group"), spec.get("method", "auto"),
+                   spec.get("theta", 0.5))
 
     def bind(self, system):
         super().bind(system)
         self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
         self._m = np.ascontiguousarray(system.mass)
+        self.uses_tree = self.method == "tree" or (self.method == "auto" and len(self.idx) >= TREE_FROM)
+        self.treated_explicitly = self.uses_tree
+
+    def _tree(self, x) -> Octree:
+        p = x[self.idx]
+        if p.shape[1] == 2:  # the plane z = 0 of the 3-D law
+            p = np.column_stack([p, np.zeros(len(p))])
+        return Octree(np.ascontiguousarray(p), self._m[self.idx], self.theta)
 
     def add_forces(self, x, v, t, out):
-        _kernels.mutual_gravity(x, self._m, self.idx, self.G, self.eps2, out)
+        if not self.uses_tree:
+            direct_forces(x, self._m, self.idx, self.G, self.eps2, out)
+            return
+        acc, _ = self._tree(x).field(self.eps2, potential=False)
+        out[self.idx] += (self.G * self._m[self.idx])[:, None] * acc[:, :x.shape[1]]
 
     def energy(self, x, t):
-        xi = x[self.idx]
-        mi = self._m[self.idx]
-        total = 0.0
-        for a in range(len(xi) - 1):  # O(N^2) memory-safe: one row at a time
-            r = xi[a + 1:] - xi[a]
-            total -= self.G * mi[a] * float(np.sum(mi[a + 1:] / np.sqrt(np.einsum("ij,ij->i", r, r) + self.eps2)))
-        return total
+        if not self.uses_tree:
+            return direct_energy(x, self._m, self.idx, self.G, self.eps2)
+        _, phi = self._tree(x).field(self.eps2, potential=True)
+        return -0.5 * self.G * float(np.sum(self._m[self.idx] * phi))
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
-        """Dense in the group: N^2 blocks."""
+        """Dense in the group: N^2 blocks (direct summation only)."""
+        if self.uses_tree:
+            raise NotImplementedError("mutual_gravity with the tree gives no Jacobian (treated explicitly)")
         n, dim = x.shape
         k = len(self.idx)
         a, b = np.nonzero(~np.eye(k, dtype=bool))
@@ -151,4 +184,5 @@ class MutualGravity(Force):
         return rows, cols, blocks, None
 
     def describe(self):
-        return {"type": self.type_name, "G": self.G, "particles": int(len(self.idx))}
+        return {"type": self.type_name, "G": self.G, "particles": int(len(self.idx)),
+                "method": "tree" if self.uses_tree else "direct", **({"theta": self.theta} if self.uses_tree else {})}

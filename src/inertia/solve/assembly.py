@@ -9,7 +9,8 @@ from ..errors import SceneError
 
 class Assembler:
     """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
-    pattern (the union of every force's block positions and the diagonal) is computed once."""
+    pattern (the union of every force's block positions and the diagonal) is computed once. Forces that are
+    ``treated_explicitly`` are constant in the solve and add nothing."""
 
     def __init__(self, system):
         self.system = system
@@ -22,6 +23,9 @@ class Assembler:
         x, v = system.x0, system.v0
         keys, per_force = [np.arange(self.nf) * (self.nf + 1)], []
         for f in system.forces:
+            if f.treated_explicitly:  # held fixed in the solve (Residual.held): no blocks
+                per_force.append(np.zeros(0, dtype=np.int64))
+                continue
             try:
                 rows, cols, _, _ = f.jacobian_blocks(x, v, 0.0)
             except NotImplementedError:
@@ -47,5 +51,7 @@ class Assembler:
         data = np.zeros((self.nnzb, self.dim, self.dim))
         data[self.diag_pos] += self.mass_blocks
         for f, pos in zip(self.system.forces, self.pos):
+            if f.treated_explicitly:
+                continue
             f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
         return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)

@@ -40,6 +40,8 @@ class LocalGlobal:
         fidx[free] = np.arange(len(free))
         terms = []
         for f in self.system.forces:
+            if f.treated_explicitly:  # constant in the solve: nothing to bound
+                continue
             try:
                 rows, cols, wx, wv = f.hessian_bound()
             except NotImplementedError:

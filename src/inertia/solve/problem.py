@@ -3,7 +3,9 @@
     find u:   R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) = 0,        x = x_b + alpha u
 
 u is the new velocity; c and alpha are the method's weights (backward Euler c = alpha = h; trapezoidal
-c = h/2, alpha = h/4; alpha = 0 for the mixed methods, explicit in position)."""
+c = h/2, alpha = h/4; alpha = 0 for the mixed methods, explicit in position). A force that is
+``treated_explicitly`` enters F at the problem's predictor x_b + alpha u_b, held fixed while u is solved for
+(with alpha = 0 and a force of x alone, that is its exact value)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,11 +37,33 @@ class Residual:
         # the free particles' rows: a slice when every particle is free (no copies in the iterations)
         self.rows = slice(None) if len(self.free) == system.n else self.free
         self._mass_column = system.mass[:, None]
+        self.explicit = [f for f in system.forces if f.treated_explicitly]
+        self.implicit = [f for f in system.forces if not f.treated_explicitly]
+        self._held: tuple[ImplicitProblem, np.ndarray] | None = None
+
+    def held(self, p: ImplicitProblem) -> np.ndarray:
+        """The explicitly treated forces at the predictor x_b + alpha u_b of ``p``, evaluated once per problem."""
+        if self._held is None or self._held[0] is not p:
+            out = np.zeros_like(p.u_base)
+            for f in self.explicit:
+                f.add_forces(p.position(p.u_base), p.u_base, p.t, out)
+            self._held = (p, out)
+        return self._held[1]
+
+    def forces(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
+        """F(x_b + alpha u, u, t), the explicitly treated forces held at :meth:`held`."""
+        if not self.explicit:
+            return self.system.force(p.position(u), u, p.t)
+        F = self.held(p).copy()
+        x = p.position(u)
+        for f in self.implicit:
+            f.add_forces(x, u, p.t, F)
+        return F
 
     def __call__(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
         """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
         self.stats.force_evaluations += 1
-        R = self.system.force(p.position(u), u, p.t)
+        R = self.forces(p, u)
         R *= -p.c
         R += self._mass_column * (u - p.u_base)
         return R[self.rows]
@@ -51,10 +75,12 @@ class Residual:
         x = p.position(u)
         total = float(np.linalg.norm(self.system.mass[self.free, None] * (u - p.u_base)[self.free]))
         out = np.zeros_like(u)
-        for f in self.system.forces:
+        for f in self.implicit:
             out[...] = 0.0
             f.add_forces(x, u, p.t, out)
             total += p.c * float(np.linalg.norm(out[self.free]))
+        if self.explicit:
+            total += p.c * float(np.linalg.norm(self.held(p)[self.free]))
         return max(total, 1e-300)
 
     def start(self, p: ImplicitProblem, guess: np.ndarray | None) -> np.ndarray:
