@@ -26,7 +26,9 @@ from numba import njit, prange
 from .._parallel import variant
 
 #: particles a leaf holds at most
-LEAF = 8
+LEAF = 16
+#: targets a walk serves at most (a node's particles, taken together)
+GROUP = 64
 #: bits per coordinate of the Morton key (3 x 21 = 63)
 LEVELS = 21
 #: columns of the node arrays: integers (first particle, one past the last, skip, is-leaf) and floats
@@ -174,62 +176,109 @@ def _moments(px, py, pz, pm, ints, geo, theta, out):
         row[F_R2] = reach * reach
 
 
-def _walk(px, py, pz, pm, ints, nodes, eps2, potential, acc, phi):
-    """Per target a (sorted order): acc[a] = a(x_a)/G and, if ``potential``, phi[a] = -phi(x_a)/G."""
-    n = px.shape[0]
+@njit(cache=True)
+def target_groups(ints, size):
+    """The walk's target groups: the highest nodes with at most ``size`` particles (or leaves), disjoint and in
+    sorted order, as (start, end) rows."""
     count = ints.shape[0]
-    for a in prange(n):
-        xa = px[a]
-        ya = py[a]
-        za = pz[a]
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        pot = 0.0
+    out = np.zeros((count, 2), dtype=np.int64)
+    k = 0
+    node = 0
+    while node < count:
+        if ints[node, I_END] - ints[node, I_START] <= size or ints[node, I_LEAF]:
+            out[k, 0] = ints[node, I_START]
+            out[k, 1] = ints[node, I_END]
+            k += 1
+            node = ints[node, I_SKIP]
+        else:
+            node += 1
+    return out[:k].copy()
+
+
+def _walk(px, py, pz, pm, ints, nodes, groups, eps2, potential, acc, phi):
+    """Per target group (a parallel loop): one walk accepts a node when the group's bounding box lies farther
+    than its acceptance distance from its centre of mass (so it is accepted for every target of the group),
+    and each accepted node or leaf particle is applied to the group's targets in turn, in a loop over the
+    targets that vectorises. acc[a] = a(x_a)/G and, if ``potential``, phi[a] = -phi(x_a)/G (sorted order)."""
+    count = ints.shape[0]
+    for g in prange(groups.shape[0]):
+        s = groups[g, 0]
+        ng = groups[g, 1] - s
+        buf = np.zeros(7 * GROUP)  # the targets' x, y, z, then their sums: a x, y, z and -phi/G
+        lo0 = hi0 = px[s]
+        lo1 = hi1 = py[s]
+        lo2 = hi2 = pz[s]
+        for t in range(ng):
+            buf[t] = px[s + t]
+            buf[GROUP + t] = py[s + t]
+            buf[2 * GROUP + t] = pz[s + t]
+            lo0, hi0 = min(lo0, px[s + t]), max(hi0, px[s + t])
+            lo1, hi1 = min(lo1, py[s + t]), max(hi1, py[s + t])
+            lo2, hi2 = min(lo2, pz[s + t]), max(hi2, pz[s + t])
         node = 0
         while node < count:
-            dx = xa - nodes[node, F_CX]
-            dy = ya - nodes[node, F_CY]
-            dz = za - nodes[node, F_CZ]
-            r2 = dx * dx + dy * dy + dz * dz
-            if r2 > nodes[node, F_R2]:
-                inv = 1.0 / math.sqrt(r2 + eps2)
-                inv2 = inv * inv
-                inv3 = inv * inv2
-                inv5 = inv3 * inv2
-                qx = nodes[node, F_QXX] * dx + nodes[node, F_QXY] * dy + nodes[node, F_QXZ] * dz
-                qy = nodes[node, F_QXY] * dx + nodes[node, F_QYY] * dy + nodes[node, F_QYZ] * dz
-                qz = nodes[node, F_QXZ] * dx + nodes[node, F_QYZ] * dy + nodes[node, F_QZZ] * dz
-                dqd = dx * qx + dy * qy + dz * qz
-                trq = nodes[node, F_QXX] + nodes[node, F_QYY] + nodes[node, F_QZZ]
-                radial = -nodes[node, F_M] * inv3 + 1.5 * trq * inv5 - 7.5 * dqd * inv5 * inv2
-                a0 += radial * dx + 3.0 * inv5 * qx
-                a1 += radial * dy + 3.0 * inv5 * qy
-                a2 += radial * dz + 3.0 * inv5 * qz
-                if potential:
-                    pot += nodes[node, F_M] * inv + 0.5 * (3.0 * dqd * inv5 - trq * inv3)
+            cx = nodes[node, F_CX]
+            cy = nodes[node, F_CY]
+            cz = nodes[node, F_CZ]
+            gx = max(lo0 - cx, 0.0, cx - hi0)
+            gy = max(lo1 - cy, 0.0, cy - hi1)
+            gz = max(lo2 - cz, 0.0, cz - hi2)
+            if gx * gx + gy * gy + gz * gz > nodes[node, F_R2]:
+                mass = nodes[node, F_M]
+                qxx = nodes[node, F_QXX]
+                qyy = nodes[node, F_QYY]
+                qzz = nodes[node, F_QZZ]
+                qxy = nodes[node, F_QXY]
+                qxz = nodes[node, F_QXZ]
+                qyz = nodes[node, F_QYZ]
+                trq = qxx + qyy + qzz
+                for t in range(ng):
+                    dx = buf[t] - cx
+                    dy = buf[GROUP + t] - cy
+                    dz = buf[2 * GROUP + t] - cz
+                    inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz + eps2)
+                    inv2 = inv * inv
+                    inv3 = inv * inv2
+                    inv5 = inv3 * inv2
+                    qx = qxx * dx + qxy * dy + qxz * dz
+                    qy = qxy * dx + qyy * dy + qyz * dz
+                    qz = qxz * dx + qyz * dy + qzz * dz
+                    dqd = dx * qx + dy * qy + dz * qz
+                    radial = -mass * inv3 + 1.5 * trq * inv5 - 7.5 * dqd * inv5 * inv2
+                    buf[3 * GROUP + t] += radial * dx + 3.0 * inv5 * qx
+                    buf[4 * GROUP + t] += radial * dy + 3.0 * inv5 * qy
+                    buf[5 * GROUP + t] += radial * dz + 3.0 * inv5 * qz
+                    if potential:
+                        buf[6 * GROUP + t] += mass * inv + 0.5 * (3.0 * dqd * inv5 - trq * inv3)
                 node = ints[node, I_SKIP]
             elif ints[node, I_LEAF]:
                 for j in range(ints[node, I_START], ints[node, I_END]):
-                    ex = xa - px[j]
-                    ey = ya - py[j]
-                    ez = za - pz[j]
-                    s2 = ex * ex + ey * ey + ez * ez + eps2
-                    w = pm[j] / (s2 * math.sqrt(s2))
-                    w = 0.0 if j == a else w  # no self-force
-                    a0 -= w * ex
-                    a1 -= w * ey
-                    a2 -= w * ez
-                    if potential and j != a:
-                        pot += pm[j] / math.sqrt(s2)
+                    xj = px[j]
+                    yj = py[j]
+                    zj = pz[j]
+                    mj = pm[j]
+                    self_t = j - s
+                    for t in range(ng):
+                        ex = buf[t] - xj
+                        ey = buf[GROUP + t] - yj
+                        ez = buf[2 * GROUP + t] - zj
+                        inv = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez + eps2)
+                        w = 0.0 if t == self_t else mj * inv  # no self-force (and no 1/0 without softening)
+                        w3 = w * inv * inv
+                        buf[3 * GROUP + t] -= w3 * ex
+                        buf[4 * GROUP + t] -= w3 * ey
+                        buf[5 * GROUP + t] -= w3 * ez
+                        if potential:
+                            buf[6 * GROUP + t] += w
                 node = ints[node, I_SKIP]
             else:
                 node += 1
-        acc[a, 0] = a0
-        acc[a, 1] = a1
-        acc[a, 2] = a2
-        if potential:
-            phi[a] = pot
+        for t in range(ng):
+            acc[s + t, 0] = buf[3 * GROUP + t]
+            acc[s + t, 1] = buf[4 * GROUP + t]
+            acc[s + t, 2] = buf[5 * GROUP + t]
+            if potential:
+                phi[s + t] = buf[6 * GROUP + t]
 
 
 moments_serial = njit(**COMPILE)(_moments)
@@ -248,6 +297,7 @@ class Octree:
         self.pm = np.ascontiguousarray(m[self.order])
         self.ints, geo, _ = build_nodes(keys, lo, side)
         self.nodes = np.zeros((self.ints.shape[0], 11))
+        self.groups = target_groups(self.ints, GROUP)
         variant(len(self.px), moments_serial, moments_parallel)(self.px, self.py, self.pz, self.pm, self.ints,
                                                                 geo, theta, self.nodes)
 
@@ -257,7 +307,7 @@ class Octree:
         acc = np.empty((n, 3))
         phi = np.empty(n if potential else 0)
         variant(n * 64, walk_serial, walk_parallel)(self.px, self.py, self.pz, self.pm, self.ints, self.nodes,
-                                                   eps2, potential, acc, phi)
+                                                   self.groups, eps2, potential, acc, phi)
         out_acc = np.empty_like(acc)
         out_acc[self.order] = acc
         if not potential:
