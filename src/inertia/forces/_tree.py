@@ -263,8 +263,11 @@ def _walk(px, py, pz, pm, ints, nodes, groups, eps2, potential, acc, phi):
                         ey = buf[GROUP + t] - yj
                         ez = buf[2 * GROUP + t] - zj
                         inv = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez + eps2)
-                        w = 0.0 if t == self_t else mj * inv  # no self-force (and no 1/0 without softening)
+                        w = mj * inv
                         w3 = w * inv * inv
+                        if t == self_t:  # no self-force (and no 1/0 without softening)
+                            w = 0.0
+                            w3 = 0.0
                         buf[3 * GROUP + t] -= w3 * ex
                         buf[4 * GROUP + t] -= w3 * ey
                         buf[5 * GROUP + t] -= w3 * ez
