@@ -50,11 +50,46 @@ def load_tile(px, py, pz, a0, buf):
     buf[3 * TILE:] = 0.0
 
 
-def _direct_forces(x, m, idx, G, eps2, out):
-    """F_i = -G m_i sum_{j != i} m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5, added into ``out``.
+@njit(cache=True, inline="always")
+def separation(buf, t, stride, x, y, z, eps2):
+    """d = (target t of a tile buffer, its x, y, z ``stride`` apart) - (x, y, z), and |d|^2 + eps^2."""
+    d0 = buf[t] - x
+    d1 = buf[stride + t] - y
+    d2 = buf[2 * stride + t] - z
+    return d0, d1, d2, d0 * d0 + d1 * d1 + d2 * d2 + eps2
 
-    One flat buffer per tile with constant offsets (targets' x, y, z, then their three sums) lets the
-    compiler see that the innermost loop's stores never overlap its loads."""
+
+def _direct_sums(px, py, pz, pm, eps2, potential, buf, a0):
+    """For the tile of targets from a0: with ``potential``, sum_{b != a} m_b / s_ab into buf[3 TILE:4 TILE];
+    else sum_{b != a} m_b (x_a - x_b) / s_ab^3 into buf[3 TILE:6 TILE] (s^2 = |x_a - x_b|^2 + eps^2)."""
+    for b in range(px.shape[0]):
+        xb = px[b]
+        yb = py[b]
+        zb = pz[b]
+        mb = pm[b]
+        self_t = b - a0
+        if potential:
+            for t in range(TILE):
+                _, _, _, s2 = separation(buf, t, TILE, xb, yb, zb, eps2)
+                w = mb / math.sqrt(s2)
+                buf[3 * TILE + t] += 0.0 if t == self_t else w
+        else:
+            for t in range(TILE):
+                d0, d1, d2, s2 = separation(buf, t, TILE, xb, yb, zb, eps2)
+                w = mb / (s2 * math.sqrt(s2))
+                w = 0.0 if t == self_t else w  # no self-force (and no 0/0 without softening)
+                buf[3 * TILE + t] += w * d0
+                buf[4 * TILE + t] += w * d1
+                buf[5 * TILE + t] += w * d2
+
+
+def _direct(x, m, idx, G, eps2, potential, out, phi):
+    """With ``potential``: phi_a = sum_{b != a} m_b / (|x_a - x_b|^2 + eps^2)^0.5 per group member a (G and
+    the sign left out). Else F_i = -G m_i sum_{j != i} m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^1.5 added into
+    ``out``.
+
+    One flat buffer per tile with constant offsets (targets' x, y, z, then their sums) lets the compiler see
+    that the innermost loop's stores never overlap its loads."""
     n = idx.shape[0]
     px, py, pz, pm = gather_coordinates(x, m, idx)
     three = x.shape[1] == 3
@@ -63,23 +98,11 @@ def _direct_forces(x, m, idx, G, eps2, out):
         a0 = tile * TILE
         buf = np.empty(6 * TILE)
         load_tile(px, py, pz, a0, buf)
-        for b in range(n):
-            xb = px[b]
-            yb = py[b]
-            zb = pz[b]
-            mb = pm[b]
-            self_t = b - a0
-            for t in range(TILE):
-                d0 = buf[t] - xb
-                d1 = buf[TILE + t] - yb
-                d2 = buf[2 * TILE + t] - zb
-                s2 = d0 * d0 + d1 * d1 + d2 * d2 + eps2
-                w = mb / (s2 * math.sqrt(s2))
-                w = 0.0 if t == self_t else w  # no self-force (and no 0/0 without softening)
-                buf[3 * TILE + t] += w * d0
-                buf[4 * TILE + t] += w * d1
-                buf[5 * TILE + t] += w * d2
+        direct_sums(px, py, pz, pm, eps2, potential, buf, a0)
         for t in range(min(TILE, n - a0)):
+            if potential:
+                phi[a0 + t] = buf[3 * TILE + t]
+                continue
             i = idx[a0 + t]
             c = -G * pm[a0 + t]
             out[i, 0] += c * buf[3 * TILE + t]
@@ -88,49 +111,22 @@ def _direct_forces(x, m, idx, G, eps2, out):
                 out[i, 2] += c * buf[5 * TILE + t]
 
 
-def _direct_potentials(x, m, idx, eps2):
-    """phi_a = sum_{b != a} m_b / (|x_a - x_b|^2 + eps^2)^0.5 per group member a (G and the sign left out)."""
-    n = idx.shape[0]
-    px, py, pz, pm = gather_coordinates(x, m, idx)
-    phi = np.zeros(n)
-    tiles = (n + TILE - 1) // TILE
-    for tile in prange(tiles):
-        a0 = tile * TILE
-        buf = np.empty(4 * TILE)
-        load_tile(px, py, pz, a0, buf)
-        for b in range(n):
-            xb = px[b]
-            yb = py[b]
-            zb = pz[b]
-            mb = pm[b]
-            self_t = b - a0
-            for t in range(TILE):
-                d0 = buf[t] - xb
-                d1 = buf[TILE + t] - yb
-                d2 = buf[2 * TILE + t] - zb
-                w = mb / math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + eps2)
-                buf[3 * TILE + t] += 0.0 if t == self_t else w
-        for t in range(min(TILE, n - a0)):
-            phi[a0 + t] = buf[3 * TILE + t]
-    return phi
-
-
 #: error_model "numpy": a division by zero gives inf (no Python exception check), so the loops vectorise
 COMPILE = {"cache": True, "error_model": "numpy"}
-direct_forces_serial = njit(**COMPILE)(_direct_forces)
-direct_forces_parallel = njit(parallel=True, **COMPILE)(_direct_forces)
-direct_potentials_serial = njit(**COMPILE)(_direct_potentials)
-direct_potentials_parallel = njit(parallel=True, **COMPILE)(_direct_potentials)
+direct_sums = njit(inline="always", **COMPILE)(_direct_sums)
+direct_serial = njit(**COMPILE)(_direct)
+direct_parallel = njit(parallel=True, **COMPILE)(_direct)
 
 
 def direct_forces(x, m, idx, G, eps2, out):
     """Add the group's mutual gravity by direct summation into ``out`` (N, dim)."""
     n = idx.shape[0]
-    variant(n * n, direct_forces_serial, direct_forces_parallel)(x, m, idx, G, eps2, out)
+    variant(n * n, direct_serial, direct_parallel)(x, m, idx, G, eps2, False, out, np.zeros(0))
 
 
 def direct_energy(x, m, idx, G, eps2) -> float:
     """-G sum_{a < b} m_a m_b / (|x_a - x_b|^2 + eps^2)^0.5, as half the sum over ordered pairs."""
     n = idx.shape[0]
-    phi = variant(n * n, direct_potentials_serial, direct_potentials_parallel)(x, m, idx, eps2)
+    phi = np.zeros(n)
+    variant(n * n, direct_serial, direct_parallel)(x, m, idx, G, eps2, True, np.zeros((0, x.shape[1])), phi)
     return -0.5 * G * float(np.sum(m[idx] * phi))

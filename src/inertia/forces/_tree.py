@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit, prange
 
 from .._parallel import variant
+from ._gravity_kernels import separation
 
 #: particles a leaf holds at most
 LEAF = 16
@@ -233,10 +234,8 @@ def _walk(px, py, pz, pm, ints, nodes, groups, eps2, potential, acc, phi):
                 qyz = nodes[node, F_QYZ]
                 trq = qxx + qyy + qzz
                 for t in range(ng):
-                    dx = buf[t] - cx
-                    dy = buf[GROUP + t] - cy
-                    dz = buf[2 * GROUP + t] - cz
-                    inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz + eps2)
+                    dx, dy, dz, s2 = separation(buf, t, GROUP, cx, cy, cz, eps2)
+                    inv = 1.0 / math.sqrt(s2)
                     inv2 = inv * inv
                     inv3 = inv * inv2
                     inv5 = inv3 * inv2
@@ -259,10 +258,8 @@ def _walk(px, py, pz, pm, ints, nodes, groups, eps2, potential, acc, phi):
                     mj = pm[j]
                     self_t = j - s
                     for t in range(ng):
-                        ex = buf[t] - xj
-                        ey = buf[GROUP + t] - yj
-                        ez = buf[2 * GROUP + t] - zj
-                        inv = 1.0 / math.sqrt(ex * ex + ey * ey + ez * ez + eps2)
+                        ex, ey, ez, s2 = separation(buf, t, GROUP, xj, yj, zj, eps2)
+                        inv = 1.0 / math.sqrt(s2)
                         w = mj * inv
                         w3 = w * inv * inv
                         if t == self_t:  # no self-force (and no 1/0 without softening)

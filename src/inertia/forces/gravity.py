@@ -13,7 +13,7 @@ from .base import Force, clip_eigenvalues
 GRAVITY_METHODS = ("direct", "tree", "auto")
 #: method = "auto" takes the tree from this many particles of the group on (the measured crossover,
 #: docs/benchmarks.md)
-TREE_FROM = 2000
+TREE_FROM = 1000
 
 
 def inverse_square_jacobian(r, coeff, eps2):
