@@ -2,19 +2,20 @@
 
 Run it with the Python that has inertia installed (pip install -e . in the repository root):
 
-    python bench/nbody.py --n 4000 16000 100000 [--method direct tree] [--theta 0.7] [--repeat 3]
+    python bench/nbody.py --n 4000 16000 100000 [--method direct tree] [--theta 0.5 0.7] [--repeat 3]
                           [--versus pytreegrav rebound]
 
-Prints one JSON object per (n, method). Bodies: a uniform ball of radius 1 and total mass 1 (seed 0), G = 1,
-Plummer softening --softening. s_per_step is the median over --repeat steps of staggered_symplectic_euler
-(one force evaluation each) through the library's own step, compilation excluded; energy_s the median time of
-the potential energy a recorded frame computes. rms_force_error: sqrt(mean |F - F_direct|^2 / |F_direct|^2)
-against inertia's direct sum (for n above --check-n, on --check-n bodies drawn at random, their direct forces
-summed exactly). --versus: the peers' figures on the same bodies in the same process, where installed:
-pytreegrav (MIT; Accel with method "bruteforce" and "tree" at the same theta, parallel, monopole) and REBOUND (GPL,
-bench only: never a dependency of inertia; its compiled direct sum and Barnes-Hut tree, opening angle theta,
-one thread), each with its RMS error against the same reference. Timings are wall-clock; on a shared machine
-compare only figures from the same run."""
+Prints one JSON object per (n, method, theta), ours first, then each peer's. Bodies: a uniform ball of
+radius 1 and total mass 1 (seed 0), G = 1, Plummer softening --softening. s_per_step is the median over
+--repeat steps of staggered_symplectic_euler (one force evaluation each) through the library's own step,
+compilation excluded; energy_s the median time of the potential energy a recorded frame computes.
+rms_force_error: sqrt(mean |F - F_direct|^2 / |F_direct|^2) against inertia's direct sum (for n above
+--check-n, on --check-n bodies drawn at random, their direct forces summed exactly). --versus: the peers'
+figures on the same bodies in the same process, where installed: pytreegrav (MIT; Accel with method
+"bruteforce" and "tree" at the same theta, parallel, monopole; its softening is a spline kernel, so its error
+is against its own direct sum) and REBOUND (GPL, bench only: never a dependency of inertia; its compiled
+direct sum and Barnes-Hut tree with opening angle theta, Plummer softening, one thread; its error against
+inertia's direct sum). Timings are wall-clock; on a shared machine compare only figures from the same run."""
 from __future__ import annotations
 
 import argparse
@@ -148,7 +149,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, nargs="+", default=[4000, 16000, 100000])
     p.add_argument("--method", nargs="+", choices=["direct", "tree"], default=["direct", "tree"])
-    p.add_argument("--theta", type=float, default=0.5)
+    p.add_argument("--theta", type=float, nargs="+", default=[0.5], help="the tree's opening angles")
     p.add_argument("--softening", type=float, default=0.01)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--check-n", type=int, default=2000, help="bodies whose force error is measured (n larger)")
@@ -163,21 +164,23 @@ def main(argv=None) -> int:
         sample = np.arange(n) if n <= args.check_n else np.sort(rng.choice(n, args.check_n, replace=False))
         ref = reference(x, m, eps * eps, sample)
         methods = [k for k in args.method if k == "tree" or n <= args.max_direct_n]
-        for method in methods:
-            s_step, s_energy, acc = ours(x, m, eps, method, args.theta, args.repeat, sample)
-            row = {"n": n, "method": method, "theta": args.theta if method == "tree" else None,
-                   "softening": eps, "s_per_step": round(s_step, 5), "energy_s": round(s_energy, 5),
-                   "rms_force_error": rms_error(acc, ref)}
+        runs = [("direct", None)] * ("direct" in methods)
+        runs += [("tree", theta) for theta in args.theta] * ("tree" in methods)
+        for method, theta in runs:
+            s_step, s_energy, acc = ours(x, m, eps, method, theta or 0.5, args.repeat, sample)
+            row = {"n": n, "method": method, "theta": theta, "softening": eps, "s_per_step": round(s_step, 5),
+                   "energy_s": round(s_energy, 5), "rms_force_error": rms_error(acc, ref)}
             print(json.dumps(row), flush=True)
         for peer in args.versus:
-            try:
-                rows = (pytreegrav_rows if peer == "pytreegrav" else rebound_rows)(
-                    x, m, eps, args.theta, args.repeat, sample, methods)
-            except ImportError:
-                print(json.dumps({"n": n, "peer": peer, "skipped": "not installed"}), flush=True)
-                continue
-            for row in rows:
-                print(json.dumps({"n": n, "theta": args.theta, **row}), flush=True)
+            for method, theta in runs:
+                try:
+                    rows = (pytreegrav_rows if peer == "pytreegrav" else rebound_rows)(
+                        x, m, eps, theta or 0.5, args.repeat, sample, [method])
+                except ImportError:
+                    print(json.dumps({"n": n, "peer": peer, "skipped": "not installed"}), flush=True)
+                    break
+                for row in rows:
+                    print(json.dumps({"n": n, "theta": theta, **row}), flush=True)
     return 0
 
 
