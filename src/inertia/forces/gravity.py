@@ -142,7 +142,9 @@ class MutualGravity(Force):
         super().bind(system)
         self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
         self._m = np.ascontiguousarray(system.mass)
-        self.uses_tree = self.method == "tree" or (self.method == "auto" and len(self.idx) >= TREE_FROM)
+        # a group of one particle (or none) feels no mutual gravity: direct summation returns zero at once
+        self.uses_tree = len(self.idx) > 1 and (self.method == "tree" or (self.method == "auto"
+                                                                          and len(self.idx) >= TREE_FROM))
         self.treated_explicitly = self.uses_tree
 
     def _tree(self, x) -> Octree:
