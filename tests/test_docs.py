@@ -96,6 +96,15 @@ def test_readme_starts_with_the_two_commands_ci_relies_on():
     assert blocks[:2] == [FIRST_COMMAND, ci[0]]
 
 
+def test_readme_names_the_docs_build_ci_runs():
+    """The site's build command is in README as CI runs it, after the test command."""
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    build = [line for line in ci if "mkdocs build" in line]
+    assert len(build) == 1
+    assert any(build[0] in body.splitlines() for _, body in code_blocks(README.read_text())), build[0]
+    assert ci.index(build[0]) > max(i for i, line in enumerate(ci) if line.startswith("python3 -m venv"))
+
+
 def test_readme_is_short():
     assert len(README.read_text().splitlines()) < 140
 
