@@ -35,6 +35,7 @@ plugins:
           paths: [src]
           options:
             docstring_style: google
+            docstring_options: { warn_missing_types: false }   # the types are in the signatures
             members_order: source
             show_source: false
             show_root_heading: true

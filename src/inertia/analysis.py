@@ -21,7 +21,14 @@ from .system import State, System
 
 
 def model_problem(kind: str, coefficient: float = 1.0, x0=(1.0, 0.0), v0=(0.0, 0.0)) -> System:
-    """One unit-mass particle in 2-D under a = g ("gravity"), a = -K x ("spring") or a = -D v ("drag")."""
+    """One unit-mass particle in 2-D under a = g ("gravity"), a = -K x ("spring") or a = -D v ("drag").
+
+    Args:
+        kind: ``"gravity"``, ``"spring"`` or ``"drag"``.
+        coefficient: g (m/s^2), K (1/s^2, unit mass) or D (1/s).
+        x0: the initial position, m.
+        v0: the initial velocity, m/s.
+    """
     s = System(dim=2)
     s.add_particles([x0], [v0], mass=1.0)
     if kind == "spring":
@@ -67,8 +74,17 @@ def _unflatten(template: State, vec: np.ndarray) -> State:
 
 
 def step_matrix(spec, kind: str, coefficient: float, h: float) -> np.ndarray:
-    """The linear one-step map of the integrator on a = -K x or a = -D v (unit mass, step h), on its whole
-    state (x, v and what it carries), in steady stepping (one step taken first so carried steps equal h)."""
+    """The linear one-step map of the integrator on a = -K x or a = -D v (unit mass, step h).
+
+    On its whole state (x, v and what it carries), in steady stepping (one step taken first so carried steps
+    equal h).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        kind: ``"spring"`` or ``"drag"``.
+        coefficient: K (1/s^2) or D (1/s).
+        h: the step, s.
+    """
     system = model_problem(kind, coefficient)
     stepper = _stepper(spec, system)
     s1 = stepper.step(stepper.start(system.initial_state()), h)
@@ -82,12 +98,25 @@ def step_matrix(spec, kind: str, coefficient: float, h: float) -> np.ndarray:
 
 
 def eigenvalues(spec, kind: str, z: float) -> np.ndarray:
-    """Eigenvalues of the step map at omega h = z (kind "spring") or D h = z (kind "drag"), with h = 1."""
+    """Eigenvalues of the step map at omega h = z (kind "spring") or D h = z (kind "drag"), with h = 1.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        kind: ``"spring"`` or ``"drag"``.
+        z: omega h or D h.
+    """
     coefficient = z * z if kind == "spring" else z
     return np.linalg.eigvals(step_matrix(spec, kind, coefficient, 1.0))
 
 
 def spectral_radius(spec, kind: str, z: float) -> float:
+    """The largest eigenvalue modulus of the step map at omega h = z or D h = z (> 1: unstable).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        kind: ``"spring"`` or ``"drag"``.
+        z: omega h or D h.
+    """
     return float(np.max(np.abs(eigenvalues(spec, kind, z))))
 
 
@@ -125,27 +154,60 @@ def _limit(predicate, z_max: float, rel_tol: float = 1e-6) -> float:
 
 
 def stability_limit_omega_h(spec, z_max: float = 1e3) -> float:
-    """Largest omega h for which the method is stable on a = -K x (inf: always; 0: never)."""
+    """Largest omega h for which the method is stable on a = -K x (inf: always; 0: never).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        z_max: the largest omega h tried; a method stable up to it is reported as always stable.
+
+    Example:
+        ```python
+        analysis.stability_limit_omega_h("symplectic_euler")     # 2.0 (to 1e-6)
+        ```
+    """
     return _limit(lambda z: _is_stable(spec, "spring", z), z_max)
 
 
 def stability_limit_Dh(spec, z_max: float = 1e3) -> float:
+    """Largest D h for which the method is stable on a = -D v (inf: always; 0: never).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        z_max: the largest D h tried.
+    """
     return _limit(lambda z: _is_stable(spec, "drag", z), z_max)
 
 
 def monotonicity_limit_Dh(spec, z_max: float = 1e3) -> float:
-    """Largest D h for which a = -D v decays without a sign flip of v from step to step."""
+    """Largest D h for which a = -D v decays without a sign flip of v from step to step.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        z_max: the largest D h tried.
+    """
     return _limit(lambda z: _is_monotone(spec, "drag", z), z_max)
 
 
 def damping_per_period(spec, omega_h: float) -> float:
-    """Amplitude ratio over one period 2 pi / omega on a = -K x: rho^(2 pi / (omega h)); 1 = no damping."""
+    """Amplitude ratio over one period 2 pi / omega on a = -K x: rho^(2 pi / (omega h)); 1 = no damping.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        omega_h: omega h, the step in units of 1/omega.
+    """
     rho = spectral_radius(spec, "spring", omega_h)
     return float(rho ** (2.0 * math.pi / omega_h))
 
 
 def constant_acceleration_error(spec, h: float = 0.1, steps: int = 20, g: float = 9.81) -> float:
-    """Max position error against the exact parabola x = x0 + v0 t - g t^2/2 e_y, over ``steps`` steps."""
+    """Max position error, m, against the exact parabola x = x0 + v0 t - g t^2/2 e_y.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        h: the step, s.
+        steps: the number of steps.
+        g: the acceleration, m/s^2.
+    """
     x0, v0 = np.array([0.3, 1.0]), np.array([1.5, 2.0])
     system = model_problem("gravity", g, x0=x0, v0=v0)
     stepper = _stepper(spec, system)
@@ -160,9 +222,19 @@ def constant_acceleration_error(spec, h: float = 0.1, steps: int = 20, g: float 
 
 
 def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0, alternate: float = 1.0) -> float:
-    """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0. Steps of h (``round(T/h)`` of
-    them); with ``alternate`` != 1 the steps alternate between h and alternate * h (the last one shortened to
-    land on T): a changing step, which the staggered methods must take at second order."""
+    """Error in (x, v) at time T on x'' = -omega^2 x, x(0) = 1, v(0) = 0.
+
+    Steps of h (``round(T/h)`` of them); with ``alternate`` != 1 the steps alternate between h and
+    alternate * h (the last one shortened to land on T): a changing step, which the staggered methods must take
+    at second order.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        h: the step, s.
+        T: the end time, s.
+        omega: the angular frequency, rad/s.
+        alternate: the ratio of every other step to h.
+    """
     system = model_problem("spring", omega * omega)
     stepper = _stepper(spec, system)
     state = stepper.start(system.initial_state())
@@ -181,15 +253,31 @@ def oscillator_error(spec, h: float, T: float = 2.0, omega: float = 1.0, alterna
 
 
 def convergence_order(spec, steps=(20, 40, 80, 160, 320), T: float = 2.0, alternate: float = 1.0) -> float:
-    """Slope of log error against log h on the undamped oscillator (``alternate``: see oscillator_error)."""
+    """Slope of log error against log h on the undamped oscillator (``alternate``: see oscillator_error).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        steps: the numbers of steps to T of the fit.
+        T: the end time, s.
+        alternate: the ratio of every other step to h.
+    """
     hs = np.array([T / n for n in steps])
     errs = np.array([oscillator_error(spec, h, T, alternate=alternate) for h in hs])
     return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
 
 
 def damped_oscillator_error(spec, n: int, T: float = 2.0, omega: float = 2.0, zeta: float = 0.15) -> float:
-    """Error in x at time T after n steps on x'' = -omega^2 x - 2 zeta omega x' (x(0) = 1, v(0) = 0): a force
-    that depends on v, which methods evaluating it at a lagging velocity take at first order only."""
+    """Error in x at time T after n steps on x'' = -omega^2 x - 2 zeta omega x' (x(0) = 1, v(0) = 0).
+
+    A force that depends on v, which methods evaluating it at a lagging velocity take at first order only.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        n: the number of steps.
+        T: the end time, s.
+        omega: the undamped angular frequency, rad/s.
+        zeta: the damping ratio.
+    """
     system = System(dim=2)
     system.add_particles([(1.0, 0.0)], [(0.0, 0.0)], mass=1.0)
     system.add_force(Anchor([0], K=omega * omega, target=[0.0, 0.0], rest_length=0.0, damping=2 * zeta * omega,
@@ -205,14 +293,26 @@ def damped_oscillator_error(spec, n: int, T: float = 2.0, omega: float = 2.0, ze
 
 
 def damped_convergence_order(spec, steps=(100, 200, 400, 800), T: float = 2.0) -> float:
-    """Slope of log error against log h on the damped oscillator (damped_oscillator_error)."""
+    """Slope of log error against log h on the damped oscillator (damped_oscillator_error).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        steps: the numbers of steps to T of the fit.
+        T: the end time, s.
+    """
     errs = np.array([damped_oscillator_error(spec, n, T) for n in steps])
     return float(np.polyfit(np.log(T / np.array(steps)), np.log(errs), 1)[0])
 
 
 def drag_factor(spec, Dh: float) -> float:
-    """The velocity's one-step factor on a = -D v (the step map's eigenvalue of largest modulus other than
-    the position's 1); negative means v flips sign from step to step."""
+    """The velocity's one-step factor on a = -D v; negative means v flips sign from step to step.
+
+    The step map's eigenvalue of largest modulus other than the position's 1.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        Dh: D h.
+    """
     lam = eigenvalues(spec, "drag", Dh)
     lam = lam[np.abs(lam - 1.0) > 1e-9]
     if len(lam) == 0:
@@ -222,8 +322,15 @@ def drag_factor(spec, Dh: float) -> float:
 
 
 def period_error(spec, omega_h: float) -> float:
-    """Relative period error on a = -K x: T_numerical / T - 1, from the phase of the step map's oscillating
-    eigenvalue pair (nan where the method has no oscillating pair there)."""
+    """Relative period error on a = -K x: T_numerical / T - 1.
+
+    From the phase of the step map's oscillating eigenvalue pair (nan where the method has no oscillating pair
+    there).
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        omega_h: omega h.
+    """
     lam = eigenvalues(spec, "spring", omega_h)
     osc = lam[np.abs(lam.imag) > 1e-12]
     if len(osc) == 0:
@@ -233,7 +340,16 @@ def period_error(spec, omega_h: float) -> float:
 
 
 def measure(spec) -> dict:
-    """Everything the lab measures for one integrator, by running its own step code."""
+    """Everything the lab measures for one integrator, by running its own step code.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+
+    Returns:
+        dict of ``order``, ``constant_acceleration_error`` (m), the limits ``stability_omega_h``,
+        ``stability_Dh``, ``monotone_Dh``, and ``damping_per_period`` and ``period_error`` at omega h = 0.1,
+        0.5 and 1.
+    """
     return {
         "order": convergence_order(spec),
         "constant_acceleration_error": constant_acceleration_error(spec),
@@ -246,7 +362,13 @@ def measure(spec) -> dict:
 
 
 def write_plots(spec, path, label: str | None = None) -> None:
-    """Spectral radius against omega h and D h; damping per period and period error against omega h."""
+    """Spectral radius against omega h and D h; damping per period and period error against omega h.
+
+    Args:
+        spec: the integrator: a name, a table ``{"name": ..., **parameters}``, an Integrator or its class.
+        path: the image file to write (PNG, SVG, PDF: by its suffix).
+        label: the figure's title (default the integrator's name).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     label = label or (spec if isinstance(spec, str) else spec.get("name", "integrator"))

@@ -31,9 +31,20 @@ def _write_json(path: Path, data: dict) -> None:
 
 def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool | None = None,
              preview: bool = True, checkpoint_every: int = 1):
-    """Run a loaded Scene. With ``out`` a folder, stream trajectory.h5 there (with a checkpoint for
-    :func:`resume` every ``checkpoint_every`` frames and at the last; 0: none) and write summary.json (and
-    preview.png). Returns (Trajectory, summary dict, DivergenceError or None)."""
+    """Run a loaded Scene, streaming trajectory.h5 into ``out`` when it is given.
+
+    Args:
+        scene: the Scene (``inertia.load_scene``).
+        out: output folder: trajectory.h5 (with a checkpoint for :func:`resume` every ``checkpoint_every``
+            frames and at the last; 0: none), summary.json and, with ``preview``, preview.png. None: in memory.
+        progress: show a progress bar (None: when the output is a terminal).
+        preview: write preview.png into ``out``.
+        checkpoint_every: frames between checkpoints (0: none).
+
+    Returns:
+        (Trajectory, summary dict, DivergenceError or None): a run that blew up returns its frames so far and
+        the error instead of raising it.
+    """
     return _execute(scene, out, progress, preview, checkpoint_every=checkpoint_every)
 
 
@@ -97,10 +108,25 @@ def _source(path: Path) -> Path:
 
 def branch(path, at: float, changes: dict, out, until: float | None = None, *, progress: bool = False,
            preview: bool = True, allow_python: bool = False) -> Trajectory:
-    """A variation of a recorded run, written into the folder ``out``: the run's scene (``path``: its folder
-    or trajectory file) with ``changes`` (scene key path -> value, spelt as ``inertia sweep --set`` spells
-    them), started from the recorded frame at time ``at`` (its x and v; the method starts afresh there) and
-    run until ``until`` (default the run's duration)."""
+    """A variation of a recorded run from one of its frames, written into the folder ``out``.
+
+    The run's scene with ``changes``, started from the recorded frame at time ``at`` (its x and v; the method
+    starts afresh there).
+
+    Args:
+        path: the recorded run's folder or trajectory file.
+        at: the time of the frame to start from, s (must be a recorded frame time).
+        changes: scene key path -> value, spelt as ``inertia sweep --set`` spells them
+            (``{"forces[1].D": 0.5}``).
+        out: the branch's output folder.
+        until: the time to run to, s (default the run's duration).
+        progress: show a progress bar.
+        preview: write preview.png.
+        allow_python: let the scene's ``type = "python"`` forces import their module.
+
+    Returns:
+        The branch's Trajectory, from ``at`` on.
+    """
     import copy
 
     from .sweeps.grid import set_key
@@ -128,10 +154,24 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
 
 def resume(path, until: float | None = None, *, progress: bool = False, preview: bool = True,
            allow_python: bool = False) -> Trajectory:
-    """Continue a run from its last checkpoint, bit for bit as if it had not stopped: ``path`` is its output
-    folder (an interrupted or killed run continues from trajectory.h5.part, a finished one from
-    trajectory.h5) or one of those files. ``until``: the time to run to (default the run's duration). Writes
-    the folder's outputs as ``run`` does; raises InertiaError when there is nothing to continue."""
+    """Continue a run from its last checkpoint, bit for bit as if it had not stopped.
+
+    Writes the folder's outputs as ``run`` does.
+
+    Args:
+        path: the run's output folder (an interrupted or killed run continues from trajectory.h5.part, a
+            finished one from trajectory.h5) or one of those files.
+        until: the time to run to, s (default the run's duration).
+        progress: show a progress bar.
+        preview: write preview.png.
+        allow_python: let the scene's ``type = "python"`` forces import their module.
+
+    Returns:
+        The whole run's Trajectory.
+
+    Raises:
+        InertiaError: there is nothing to continue (no checkpoint, another inertia version, already complete).
+    """
     import h5py
 
     from .checkpoint import latest
@@ -167,9 +207,31 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
 
 def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False,
         allow_python: bool = False) -> Trajectory:
-    """Run a scene (a TOML path, a built-in scene name, or a dict with the TOML keys) and return its
-    Trajectory (``t``, ``x``, ``v`` arrays). Raises SceneError on bad input, DivergenceError if it blew up.
-    ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module (see load_scene)."""
+    """Run a scene and return its Trajectory; with ``out`` a folder, also write its outputs there.
+
+    Args:
+        scene: a TOML path, a built-in scene name (``inertia.builtin_scenes()``) or a dict with the TOML keys.
+        out: output folder for trajectory.h5, summary.json and preview.png (None: keep the frames in memory).
+        integrator: override ``[run] integrator``: a name or a dict ``{"name": ..., **parameters}``.
+        dt: override ``[run] dt``, the step in s, or ``"auto"``.
+        duration: override ``[run] duration``, s.
+        fps: override ``[run] fps``, recorded frames per second.
+        progress: show a progress bar.
+        allow_python: let the scene's ``type = "python"`` forces import their module (see load_scene).
+
+    Returns:
+        The Trajectory: ``t`` (F,), ``x`` and ``v`` (F, N, dim) arrays, energies and contacts.
+
+    Raises:
+        SceneError: bad input (the message names the file, the key and, where it can, the line).
+        DivergenceError: the run blew up.
+
+    Example:
+        ```python
+        traj = inertia.run("rope", duration=0.5)
+        traj.x.shape          # (31, 30, 2): frames, particles, dim
+        ```
+    """
     loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps},
                         allow_python=allow_python)
     traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None)

@@ -55,10 +55,33 @@ def _add_spring_sets(system, base, sets: dict, stiffness: dict, damping, damping
 def add_grid(system: System, name: str, origin, size, resolution, plane: str = "xz", mass: float = 1.0,
              stiffness=None, damping: float | None = None, damping_model: str = "along", pinned=(),
              damping_ratio: float | None = None) -> np.ndarray:
-    """A cloth: ``resolution`` = (nu, nv) particles spanning ``size`` = (su, sv) metres in ``plane`` from the
-    corner ``origin``; ``mass`` is the total, shared equally; ``stiffness`` = {structural, shear, bending} K
-    per unit strain (0 leaves a kind out); ``pinned`` lists grid coordinates [i, j] or flat indices;
-    ``damping`` D (default 0) or ``damping_ratio`` of every spring (1: critical for it alone)."""
+    """Add a cloth: a grid of particles with structural, shear and bending springs, and its faces.
+
+    Args:
+        system: the System to add to (not yet finalized).
+        name: the group name of its particles.
+        origin: the grid's first corner, m.
+        size: (su, sv), its extent along the plane's two axes, m.
+        resolution: (nu, nv) particles along them (at least 2 x 2).
+        plane: ``"xz"`` (horizontal, the default), ``"xy"`` or ``"yz"``; 2-D: ``"xy"``.
+        mass: the total mass, kg, shared equally.
+        stiffness: {"structural", "shear", "bending"}: K per unit strain, N (0 or missing leaves a kind out).
+        damping: D of every spring (default 0): N s per unit strain rate for ``"along"``, N s/m for
+            ``"simple"``.
+        damping_model: ``"along"`` (along the spring; rigid rotation undamped) or ``"simple"`` (-D (v - v0)).
+        pinned: particles held fixed: grid coordinates [i, j] or flat indices (a chain: indices).
+        damping_ratio: instead of ``damping``: the ratio to each spring's own critical damping (1: critical).
+
+    Returns:
+        The indices of its particles (as ``System.add_particles`` returns them).
+
+    Example:
+        ```python
+        s = inertia.System(dim=3)
+        inertia.add_grid(s, "cloth", origin=[0, 1, 0], size=[1, 1], resolution=[10, 10], mass=0.5,
+                         stiffness={"structural": 300.0, "shear": 100.0, "bending": 5.0}, pinned=[[0, 0], [9, 0]])
+        ```
+    """
     dim = system.dim
     if plane not in PLANES or (dim == 2 and plane != "xy"):
         raise SceneError(f"plane must be one of {['xy'] if dim == 2 else list(PLANES)}, got {plane!r}", key="plane")
@@ -93,9 +116,26 @@ def add_grid(system: System, name: str, origin, size, resolution, plane: str = "
 def add_chain(system: System, name: str, start, end, count: int, mass: float = 1.0, stiffness: float = 100.0,
               bending: float = 0.0, damping: float | None = None, damping_model: str = "along", pinned=(),
               damping_ratio: float | None = None) -> np.ndarray:
-    """A rope of ``count`` particles from ``start`` to ``end`` (total ``mass``), springs between neighbours
-    (K per unit strain) and optionally between second neighbours (``bending``); ``damping`` D (default 0)
-    or ``damping_ratio`` of every spring (1: critical for it alone)."""
+    """Add a rope of ``count`` particles from ``start`` to ``end``, springs between neighbours.
+
+    Args:
+        system: the System to add to (not yet finalized).
+        name: the group name of its particles.
+        start: the first particle's position, m.
+        end: the last particle's position, m.
+        count: the number of particles (at least 2).
+        mass: the total mass, kg, shared equally.
+        stiffness: K per unit strain of the springs between neighbours, N.
+        bending: K per unit strain of springs between second neighbours, N (0: none).
+        damping: D of every spring (default 0): N s per unit strain rate for ``"along"``, N s/m for
+            ``"simple"``.
+        damping_model: ``"along"`` (along the spring; rigid rotation undamped) or ``"simple"`` (-D (v - v0)).
+        pinned: particles held fixed: grid coordinates [i, j] or flat indices (a chain: indices).
+        damping_ratio: instead of ``damping``: the ratio to each spring's own critical damping (1: critical).
+
+    Returns:
+        The indices of its particles.
+    """
     dim = system.dim
     start, end = finite_vector(start, dim, "start"), finite_vector(end, dim, "end")
     if int(count) < 2:
@@ -113,8 +153,21 @@ def add_chain(system: System, name: str, start, end, count: int, mass: float = 1
 
 def add_cloud(system: System, name: str, count: int, box=None, ball=None, mass: float = 1.0, seed: int = 0,
               velocity=None) -> np.ndarray:
-    """``count`` particles uniform in a box (``box`` = (lo, hi)) or a ball (``ball`` = (center, radius)),
-    from a seeded generator; ``mass`` is the total; ``velocity`` an optional common velocity."""
+    """Add ``count`` particles uniform in a box or a ball, from a seeded generator.
+
+    Args:
+        system: the System to add to (not yet finalized).
+        name: the group name of its particles.
+        count: the number of particles.
+        box: (lo, hi) corners of the box, m (give ``box`` or ``ball``).
+        ball: (center, radius) of the ball, m.
+        mass: the total mass, kg, shared equally.
+        seed: the random generator's seed (the same seed gives the same cloud).
+        velocity: a common initial velocity, m/s (default rest).
+
+    Returns:
+        The indices of its particles.
+    """
     dim = system.dim
     if int(count) < 1:
         raise SceneError(f"must be at least 1, got {count!r}", key="count")

@@ -9,7 +9,15 @@ class InertiaError(Exception):
 
 
 class SceneError(InertiaError, ValueError):
-    """A malformed scene or bad parameter: says what, where (file, key path, line) and how to fix it."""
+    """A malformed scene or bad parameter: says what, where (file, key path, line) and how to fix it.
+
+    Args:
+        message: what is wrong and how to fix it.
+        key: the key path in the scene (``forces[2].K``).
+        file: the scene file.
+        line: the line of the key in the file.
+        errors: the mistakes of a report of several (each a SceneError), () for one.
+    """
 
     def __init__(self, message: str, *, key: str | None = None, file: str | None = None,
                  line: int | None = None, errors: tuple["SceneError", ...] = ()):
@@ -60,7 +68,15 @@ def under_key(prefix: str):
 
 
 class DivergenceError(InertiaError, ArithmeticError):
-    """The run blew up: non-finite values or energy growth by orders of magnitude."""
+    """The run blew up: non-finite values or energy growth by orders of magnitude.
+
+    Args:
+        message: where, and how the energy grew, with the likely cause (a step above a stability limit).
+        step: the step at which it was detected.
+        t: the time then, s.
+        integrator: the integrator's name.
+        result: the run up to the failure (``inertia.simulation.RunResult``), when the loop raised it.
+    """
 
     def __init__(self, message: str, *, step: int, t: float, integrator: str, result=None):
         self.step = step

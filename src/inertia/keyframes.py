@@ -12,6 +12,16 @@ class Keyframes:
 
     ``value(t)`` is the interpolated position; ``rate(t)`` its time derivative (the velocity of a moving
     target), piecewise constant, zero outside the keyed range.
+
+    Args:
+        times: the key times, s, strictly increasing.
+        values: one value per time (a vector each, or a number).
+
+    Example:
+        ```python
+        mouse = Keyframes([0.0, 1.0, 2.0], [[0, 0], [1, 0], [1, 1]])
+        mouse.value(0.5), mouse.rate(0.5)      # [0.5, 0], [1, 0] per s
+        ```
     """
 
     def __init__(self, times, values):
@@ -32,7 +42,7 @@ class Keyframes:
 
     @classmethod
     def from_rows(cls, rows, dim: int) -> "Keyframes":
-        """From scene rows ``[[t, x, y(, z)], ...]``."""
+        """From scene rows ``[[t, x, y(, z)], ...]`` of ``dim`` + 1 numbers each."""
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != dim + 1:
             raise SceneError(f"keyframes must be rows [t, {', '.join('xyz'[:dim])}]")
@@ -40,12 +50,14 @@ class Keyframes:
 
     @property
     def dim(self) -> int:
+        """The number of components of a value."""
         return self.values.shape[1]
 
     def _segment(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
 
     def value(self, t: float) -> np.ndarray:
+        """The interpolated value at time t (s)."""
         if len(self.times) == 1 or t <= self.times[0]:
             return self.values[0].copy()
         if t >= self.times[-1]:
@@ -55,17 +67,25 @@ class Keyframes:
         return (1.0 - s) * self.values[k] + s * self.values[k + 1]
 
     def rate(self, t: float) -> np.ndarray:
+        """The value's time derivative at time t (s): piecewise constant, zero outside the keyed range."""
         if len(self.times) == 1 or t < self.times[0] or t >= self.times[-1]:
             return np.zeros(self.dim)
         k = self._segment(t)
         return (self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k])
 
     def to_rows(self) -> list:
+        """The scene rows ``[[t, value...], ...]`` (what ``from_rows`` reads)."""
         return np.column_stack([self.times, self.values]).tolist()
 
 
 def constant_or_keyframes(value, dim: int, key: str = "value"):
-    """A constant vector or a Keyframes path: what wind and spring targets accept."""
+    """A constant vector or a Keyframes path: what wind and spring targets accept.
+
+    Args:
+        value: a vector of ``dim`` numbers, or a Keyframes (returned as it is).
+        dim: 2 or 3.
+        key: the key to name in the error for a bad vector.
+    """
     if isinstance(value, Keyframes):
         return value
     return Keyframes([0.0], finite_vector(value, dim, key)[None, :])

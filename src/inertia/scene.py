@@ -50,6 +50,7 @@ class Scene:
 
 
 def builtin_scenes() -> dict[str, Path]:
+    """The built-in scenes: name -> path of its TOML file (what ``inertia scenes`` lists)."""
     return {p.stem: p for p in sorted(SCENES_DIR.glob("*.toml"))}
 
 
@@ -211,8 +212,13 @@ def _building(prefix: str):
 
 
 def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool = False) -> System:
-    """The System of a resolved scene dict. ``type = "python"`` forces import their module only with
-    ``allow_python``; without it they are a SceneError before anything is built."""
+    """The System of a resolved scene dict (its particles, bodies, forces and colliders), finalized.
+
+    Args:
+        data: the scene's data, schema-checked.
+        base_dir: the scene file's folder (for meshes and ``type = "python"`` forces), None for a dict.
+        allow_python: let ``type = "python"`` forces import their module.
+    """
     if not allow_python:
         _refuse_python(data)
     system = System(data.get("dim", 3))
@@ -243,7 +249,12 @@ def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool
 
 
 def resolve(data: dict, name: str | None = None) -> dict:
-    """Validate a scene dict and fill in defaults (``run`` settings, ``dim``, ``name``)."""
+    """The scene dict with its defaults filled in (``run``, ``dim``, ``name``), checked against the schema.
+
+    Args:
+        data: the scene's keys as read from TOML (or given as a dict).
+        name: the name to use when the data has none (default "scene").
+    """
     if not isinstance(data, dict):
         raise SceneError("a scene must be a table (dict)")
     nonfinite = list(_nonfinite(data))
@@ -359,10 +370,21 @@ def _read_text(path: Path) -> str:
 
 
 def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
-    """A Scene from a TOML path, a built-in scene name, or a dict with the same keys as the TOML file.
+    """A validated Scene from a TOML path, a built-in scene name, or a dict with the TOML keys.
 
-    ``overrides`` replaces ``run`` settings (integrator, dt, duration, fps) before validation. A scene's
-    ``type = "python"`` forces import and run code: they load only with ``allow_python=True``."""
+    Args:
+        source: a path to a TOML file, a built-in scene name, or a dict with the same keys as the file.
+        overrides: replaces ``run`` settings (``integrator``, ``dt``, ``duration``, ``fps``) before validation;
+            None values are ignored.
+        allow_python: a scene's ``type = "python"`` forces import and run code from the scene's folder: they
+            load only with True.
+
+    Returns:
+        The Scene: its resolved data (defaults filled in), the System built from it and the run settings.
+
+    Raises:
+        SceneError: the scene is invalid (the message names the file, the key and, where it can, the line).
+    """
     file = None
     text = None
     base_dir = None

@@ -138,9 +138,10 @@ class StabilityWarning(UserWarning):
 
 
 class Simulation:
-    """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames at
-    t = k / fps and at t = duration (:func:`frame_times`). A step is shortened where needed to land exactly on
-    a frame time.
+    """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames.
+
+    Frames are recorded at t = k / fps and at t = duration (:func:`frame_times`). A step is shortened where
+    needed to land exactly on a frame time.
 
     A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
     step, down to dt/16 (``halved_steps``); the step then doubles back towards dt after every GROW_AFTER
@@ -148,8 +149,25 @@ class Simulation:
 
     ``dt = "auto"`` takes ``safety`` times the largest stable step estimated for the scene (Lanczos on
     M^-1 K and M^-1 C), at most a quarter frame. An explicit or mixed run whose dt exceeds its estimated
-    limit warns (StabilityWarning) before it starts. ``solve``: the implicit solver's settings, a
-    :class:`~inertia.solve.SolveSettings` or a dict of its scene keys (``inertia.solve.SOLVE_KEYS``)."""
+    limit warns (StabilityWarning) before it starts.
+
+    Args:
+        system: the System (finalized here if it is not yet).
+        integrator: a name, a table ``{"name": ..., **parameters}`` or an Integrator (:func:`make_integrator`).
+        dt: the step, s, or ``"auto"``.
+        duration: the simulated time, s.
+        fps: recorded frames per second.
+        solve: the implicit solver's settings, a :class:`~inertia.solve.SolveSettings` or a dict of its scene
+            keys (``inertia.solve.SOLVE_KEYS``).
+        safety: the fraction of the stable step that ``dt = "auto"`` takes.
+
+    Example:
+        ```python
+        rec = inertia.trajectory.MemoryRecorder(system, scene={}, settings={})
+        result = inertia.Simulation(system, "trapezoidal", 1e-3, 2.0, 30).run(rec)
+        traj = rec.trajectory()
+        ```
+    """
 
     def __init__(self, system: System, integrator, dt, duration: float, fps: float,
                  solve: dict | SolveSettings | None = None, safety: float = 0.5):

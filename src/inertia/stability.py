@@ -14,7 +14,14 @@ from .system import System
 
 
 def stiffness_rates(system: System) -> tuple[float, float]:
-    """(omega_max, damping_rate_max) estimates in 1/s over free particles (0 where there are none)."""
+    """Cheap (omega_max, damping_rate_max) estimates, in rad/s and 1/s, over the free particles.
+
+    Per particle: the sums of its forces' linear stiffness and damping coefficients over its mass
+    (``Force.per_particle_rates``); 0 where there are none.
+
+    Args:
+        system: a finalized System.
+    """
     k = np.zeros(system.n)
     c = np.zeros(system.n)
     for f in system.forces:
@@ -31,9 +38,17 @@ def stiffness_rates(system: System) -> tuple[float, float]:
 
 
 def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, float]:
-    """(omega_max, damping_rate_max) at a state: the largest eigenvalues of M^-1 K and M^-1 C, with
-    K = -dF/dx and C = -dF/dv on the free particles (Lanczos on the symmetric M^-1/2 K M^-1/2); the cheap
-    per-particle estimate where Lanczos fails or the Jacobian is not finite."""
+    """(omega_max, damping_rate_max) at a state, in rad/s and 1/s: the largest eigenvalues of M^-1 K and M^-1 C.
+
+    By Lanczos on the forces' analytic Jacobians; the per-particle estimate (``stiffness_rates``) where Lanczos
+    fails or the Jacobian is not finite.
+
+    Args:
+        system: a finalized System.
+        x: positions (N, dim), m (default the initial state's).
+        v: velocities (N, dim), m/s (default the initial state's).
+        t: time, s.
+    """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
@@ -76,8 +91,17 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
 
 
 def step_limits(system: System, integrator, rates: tuple[float, float] | None = None) -> dict:
-    """The largest stable step for ``integrator`` from its declared test-equation limits and the scene's
-    omega_max and damping rate (the cheap estimate unless ``rates`` are given; inf where no limit)."""
+    """The largest stable step of ``integrator`` on a system, from its declared test-equation limits.
+
+    Args:
+        system: a finalized System.
+        integrator: an Integrator (its ``properties`` give the limits in omega h and D h).
+        rates: (omega_max rad/s, damping rate 1/s); default the cheap estimate ``stiffness_rates``.
+
+    Returns:
+        dict of ``omega_max``, ``damping_rate_max`` and the steps in s ``dt_spring``, ``dt_damping``,
+        ``dt_monotone`` and ``dt_stable`` (the smaller of the first two); inf where there is no limit.
+    """
     omega, rate = stiffness_rates(system) if rates is None else rates
     props = integrator.properties
 
@@ -95,10 +119,21 @@ def step_limits(system: System, integrator, rates: tuple[float, float] | None = 
 
 
 def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]:
-    """For every registered integrator: the largest stable step on this scene (from Lanczos estimates of
-    omega_max and the damping rate at the initial state) and the step that dt = "auto" takes: ``safety``
-    times the stable step, and for unconditionally stable methods a quarter frame (they pay off when the
-    stiff scales O(1/sqrt(K)) and O(1/D) need not be resolved)."""
+    """For every registered integrator, the largest stable step on this system and what dt = "auto" takes.
+
+    From Lanczos estimates of omega_max and the damping rate at the initial state (what ``inertia advise``
+    prints). Unconditionally stable methods are given a quarter frame: they pay off when the stiff scales
+    O(1/sqrt(K)) and O(1/D) need not be resolved.
+
+    Args:
+        system: a finalized System.
+        fps: the frame rate, frames per second (dt = "auto" takes at most a quarter frame).
+        safety: the fraction of the stable step that dt = "auto" takes.
+
+    Returns:
+        One dict per integrator: ``integrator``, ``family``, the keys of :func:`step_limits`, ``dt_auto`` and
+        ``resolve_spring`` / ``resolve_damping`` (a tenth of the stiffest time scales, s).
+    """
     from .integrators import INTEGRATORS
     rates = eigen_rates(system)
     rows = []
@@ -113,7 +148,13 @@ def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]
 
 
 def auto_step(limits: dict, fps: float, safety: float) -> float:
-    """What dt = "auto" takes given step_limits(): safety x the stable step, at most a quarter frame."""
+    """What dt = "auto" takes, s: ``safety`` times the stable step of ``limits``, at most a quarter frame.
+
+    Args:
+        limits: a dict of :func:`step_limits`.
+        fps: frames per second.
+        safety: the fraction of the stable step.
+    """
     quarter = 0.25 / fps
     if limits["dt_stable"] == 0.0:
         return 0.0
@@ -121,7 +162,13 @@ def auto_step(limits: dict, fps: float, safety: float) -> float:
 
 
 def explain_limits(system: System, integrator, dt: float) -> str:
-    """A sentence naming the stiffest spring's stability limit, for divergence messages and warnings."""
+    """A sentence naming the stiffest spring's stability limit, for divergence messages and warnings.
+
+    Args:
+        system: a finalized System.
+        integrator: the Integrator that ran (or was asked for).
+        dt: the step that was taken, s.
+    """
     lim = step_limits(system, integrator)
     props = integrator.properties
     parts = []

@@ -44,7 +44,28 @@ def spring_pairs(system: System) -> np.ndarray:
 
 @dataclass
 class Trajectory:
-    """Frames of a run: t (F,), x and v (F, N, dim), plus what describes the run."""
+    """Frames of a run: t (F,), x and v (F, N, dim), plus what describes the run.
+
+    Returned by ``inertia.run`` and read back from trajectory.h5 by ``inertia.read_trajectory``.
+
+    Attributes:
+        t: (F,) frame times, s.
+        x: (F, N, dim) positions, m.
+        v: (F, N, dim) velocities, m/s.
+        kinetic: (F,) kinetic energy, J (None when not recorded).
+        potential: (F,) potential energy, J.
+        mass: (N,) particle masses, kg.
+        pinned: (N,) True for pinned particles.
+        springs: (S, 2) particle pairs joined by springs (for drawing).
+        groups: group name -> particle indices.
+        scene: the resolved scene dict.
+        settings: the run settings (integrator and its parameters, dt, duration, fps, inertia version).
+        summary: the run's summary (the keys of summary.json), where known.
+        contacts: every contact event: ``particle``, ``collider``, ``time`` (s), ``normal``, ``impulse`` (m dv,
+            N s), ``kind`` (0 collision, 1 contact, 2 interference) and ``frame_start`` (F + 1,).
+        colliders: the colliders' descriptions (their scene keys).
+        faces: (Q, 4) particle indices of the quads drawn as surfaces (cloth), or None.
+    """
 
     t: np.ndarray
     x: np.ndarray
@@ -77,16 +98,22 @@ class Trajectory:
         return html(self, budget=1_000_000, full_html=False)
 
     def animate(self, size=(640, 480)):
-        """A matplotlib FuncAnimation of the run (in Jupyter: ``HTML(traj.animate().to_jshtml())``)."""
+        """A matplotlib FuncAnimation of the run (in Jupyter: ``HTML(traj.animate().to_jshtml())``).
+
+        Args:
+            size: (width, height) in pixels.
+        """
         from .output.movie import animate
         return animate(self, size)
 
     @property
     def frames(self) -> int:
+        """The number of frames F."""
         return len(self.t)
 
     @property
     def dim(self) -> int:
+        """The dimension, 2 or 3."""
         return self.x.shape[2]
 
     @property
@@ -99,11 +126,16 @@ class Trajectory:
 
     @property
     def energy(self) -> np.ndarray | None:
+        """(F,) total energy, J: kinetic plus potential (None when not recorded)."""
         return None if self.kinetic is None else self.kinetic + self.potential
 
     @classmethod
     def read(cls, path) -> "Trajectory":
-        """Read a trajectory.h5 (raises InertiaError naming the file when it is missing or not one)."""
+        """Read a trajectory.h5 (raises InertiaError naming the file when it is missing or not one).
+
+        Args:
+            path: a trajectory.h5.
+        """
         path = Path(path)
         if not path.is_file():
             raise InertiaError(f"{path}: no such trajectory file")
@@ -213,9 +245,17 @@ class Recorder(Protocol):
 
 
 class MemoryRecorder:
-    """Keeps frames in memory (the Python API's default). ``t``, ``x``, ``v``, ``ke``, ``pe`` and ``events``
-    are the lists of what was appended; ``checkpoints`` (frame -> Checkpoint) those asked for with
-    ``checkpoint_every``."""
+    """Keeps frames in memory (the Python API's default); ``trajectory()`` gives them as a Trajectory.
+
+    ``t``, ``x``, ``v``, ``ke``, ``pe`` and ``events`` are the lists of what was appended; ``checkpoints``
+    (frame -> Checkpoint) those asked for with ``checkpoint_every``.
+
+    Args:
+        system: the System being run.
+        scene: the scene dict to record with the frames ({} for a system built in code).
+        settings: the run settings to record ({} is fine).
+        checkpoint_every: keep a checkpoint every this many frames (0: none).
+    """
 
     def __init__(self, system: System, scene: dict, settings: dict, checkpoint_every: int = 0):
         self.system, self.scene, self.settings = system, scene, settings
@@ -251,6 +291,7 @@ class MemoryRecorder:
         return out
 
     def trajectory(self) -> Trajectory:
+        """The frames recorded so far, as a Trajectory."""
         s = self.system
         return Trajectory(np.array(self.t), np.array(self.x), np.array(self.v), np.array(self.ke),
                           np.array(self.pe), s.mass.copy(), s.pinned.copy(), spring_pairs(s),
@@ -389,4 +430,12 @@ class H5Recorder:
 
 
 def read_trajectory(path) -> Trajectory:
+    """Read a run's trajectory.h5 back as a Trajectory.
+
+    Args:
+        path: the file.
+
+    Raises:
+        InertiaError: it is missing or not an inertia trajectory.
+    """
     return Trajectory.read(path)

@@ -20,8 +20,25 @@ MAX_ADVANCE = 100
 
 
 class Collider:
-    """A signed-distance object. Subclasses implement the rest-frame ``_sdf(X) -> (phi, grad)`` and
-    ``_hessian(X, phi, grad) -> (k, dim, dim)``, and set ``center`` (the pivot of rotation) and ``size``."""
+    """A signed-distance object that particles collide with: the material and motion every shape shares.
+
+    Subclasses implement the rest-frame ``_sdf(X) -> (phi, grad)`` and ``_hessian(X, phi, grad) -> (k, dim,
+    dim)``, and set ``center`` (the pivot of rotation) and ``size``.
+
+    Args:
+        dim: 2 or 3.
+        restitution: eps in [0, 1]: the normal velocity relative to the surface becomes -eps v_N at an impact.
+        friction: Coulomb coefficient mu (>= 0) while sliding.
+        friction_static: static coefficient (>= friction; default friction): a particle at rest stays while the
+            tangential force is at most this times the normal force.
+        thickness: particles are kept this far outside the surface, m.
+        detection: ``"continuous"`` (the time of impact along the path), ``"interference"`` (the end of the
+            step only) or ``"none"`` (for repulsion forces only).
+        velocity: a constant translation velocity from t = 0, m/s (at most one of it and ``keyframes``).
+        angular_velocity: rad/s about ``center`` (a vector in 3-D, a number in 2-D).
+        keyframes: the translation over time, rows ``[t, dx, dy(, dz)]`` (s, m).
+        name: a name for messages and outputs.
+    """
 
     type_name = "collider"
 
@@ -64,6 +81,7 @@ class Collider:
         return H
 
     def surface_velocity(self, x: np.ndarray, t) -> np.ndarray:
+        """The velocity of the surface point under each of the world points x (k, dim), m/s, at time(s) t."""
         return self.motion.surface_velocity(x, self._times(t, len(x)))
 
     def project(self, x: np.ndarray, t, snap: bool = False) -> np.ndarray:
@@ -147,6 +165,7 @@ class Collider:
 
     # ---- description ---------------------------------------------------------------------------------
     def material(self) -> dict:
+        """The contact material: restitution, friction, friction_static, thickness and detection."""
         return {"restitution": self.restitution, "friction": self.friction,
                 "friction_static": self.friction_static, "thickness": self.thickness,
                 "detection": self.detection}
@@ -159,6 +178,7 @@ class Collider:
         return out
 
     def geometry(self) -> dict:  # pragma: no cover - abstract
+        """The shape's own scene keys (a plane's point and normal, a sphere's center and radius, ...)."""
         raise NotImplementedError
 
     # ---- drawing -------------------------------------------------------------------------------------

@@ -85,11 +85,24 @@ def rewound(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray, shared: 
 
 
 class Mesh(Collider):
-    """A closed triangle mesh (OBJ, PLY, STL, ... read by trimesh), scaled, rotated and placed:
-    rest-frame vertices = position + R(rotation) (scale * file vertices). Open meshes are refused: inside and
+    """A closed triangle mesh (OBJ, PLY, STL, ... read by trimesh), scaled, rotated and placed.
+
+    Rest-frame vertices = position + R(rotation) (scale * file vertices). Open meshes are refused: inside and
     outside are not defined for them. A mesh turned inside out (every face wound clockwise) is turned back; one
     whose faces disagree is rewound (:func:`rewound`) with a :class:`MeshWarning`, or refused where no
-    consistent winding exists."""
+    consistent winding exists.
+
+    Args:
+        path: the mesh file (OBJ / PLY / STL / ...); or give ``vertices`` and ``faces``.
+        scale: a number or one per axis, applied to the file's vertices.
+        position: the translation of the scaled, rotated mesh, m.
+        rotation: axis-angle vector, rad.
+        vertices: (V, 3) vertices, m, instead of ``path``.
+        faces: (F, 3) vertex indices of the triangles, with ``vertices``.
+        dim: must be 3 (meshes are 3-D only).
+        **material: the Collider keywords: ``restitution``, ``friction``, ``friction_static``, ``thickness``
+            (m), ``detection``, the motion (``velocity``, ``angular_velocity``, ``keyframes``) and ``name``.
+    """
 
     type_name = "mesh"
 

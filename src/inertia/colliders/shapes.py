@@ -15,7 +15,20 @@ from .motion import rotation_matrix
 
 
 class Plane(Collider):
-    """The half-space n . (x - point) <= 0 is solid: the ground (a line in 2-D)."""
+    """The half-space n . (x - point) <= 0 is solid: the ground (a line in 2-D).
+
+    Args:
+        point: a point of the surface, m.
+        normal: the outward normal (normalised here); the side it points away from is solid.
+        dim: 2 or 3 (default: the length of ``point``).
+        **material: the Collider keywords: ``restitution``, ``friction``, ``friction_static``, ``thickness``
+            (m), ``detection``, the motion (``velocity``, ``angular_velocity``, ``keyframes``) and ``name``.
+
+    Example:
+        ```python
+        ground = Plane([0, 0, 0], [0, 1, 0], restitution=0.5, friction=0.3)
+        ```
+    """
 
     type_name = "plane"
 
@@ -91,7 +104,15 @@ class Plane(Collider):
 
 
 class Sphere(Collider):
-    """A solid ball (a disc in 2-D)."""
+    """A solid ball (a disc in 2-D).
+
+    Args:
+        center: its centre, m.
+        radius: its radius (> 0), m.
+        dim: 2 or 3 (default: the length of ``center``).
+        **material: the Collider keywords: ``restitution``, ``friction``, ``friction_static``, ``thickness``
+            (m), ``detection``, the motion (``velocity``, ``angular_velocity``, ``keyframes``) and ``name``.
+    """
 
     type_name = "sphere"
 
@@ -142,7 +163,16 @@ class Sphere(Collider):
 
 
 class Box(Collider):
-    """A solid oriented box: centre, half extents, rotation (axis-angle vector in 3-D, angle in 2-D)."""
+    """A solid oriented box: centre, half extents, rotation (axis-angle vector in 3-D, angle in 2-D).
+
+    Args:
+        center: its centre, m.
+        half_extents: half its size along each of its axes, m.
+        rotation: axis-angle vector (3-D, rad) or angle (2-D, rad) from the world axes; None: aligned.
+        dim: 2 or 3 (default: the length of ``center``).
+        **material: the Collider keywords: ``restitution``, ``friction``, ``friction_static``, ``thickness``
+            (m), ``detection``, the motion (``velocity``, ``angular_velocity``, ``keyframes``) and ``name``.
+    """
 
     type_name = "box"
 
@@ -255,7 +285,16 @@ class Box(Collider):
 
 
 class Capsule(Collider):
-    """All points within ``radius`` of the segment a-b (a stadium in 2-D)."""
+    """All points within ``radius`` of the segment a-b (a stadium in 2-D).
+
+    Args:
+        a: one end of the segment, m.
+        b: the other end, m.
+        radius: the distance from the segment that is solid (> 0), m.
+        dim: 2 or 3 (default: the length of ``a``).
+        **material: the Collider keywords: ``restitution``, ``friction``, ``friction_static``, ``thickness``
+            (m), ``detection``, the motion (``velocity``, ``angular_velocity``, ``keyframes``) and ``name``.
+    """
 
     type_name = "capsule"
 

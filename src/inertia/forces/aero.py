@@ -57,16 +57,26 @@ def area_vector_derivatives(x: np.ndarray, elements: np.ndarray) -> np.ndarray:
 
 
 class AeroDrag(Force):
-    """Drag on the faces of a cloth (3-D) or the segments of a chain (2-D), per element area (see the module
-    docstring for the law). ``normal_drag`` C_n and ``tangent_drag`` C_t in N s/m^3, ``wind`` a constant or
-    keyframed vector.
+    """Drag on the faces of a cloth (3-D) or the segments of a chain (2-D), per element area.
+
+    F = -A (C_n (w . n) n + C_t (w - (w . n) n)) per element, w its velocity relative to the wind, shared by its
+    vertices (the module docstring has the law).
 
     The elements: explicit ``triangles`` (3-D) or ``segments`` (2-D), particle indices local to ``group``
     (global when there is no group); else, in 3-D, the system's faces (a grid's quads, two triangles each)
     whose corners all lie in ``group`` (every face when there is none), and in 2-D the group's consecutive
     particles (a chain's segments). Linear in v; dF/dx is the area and normal's dependence on positions, the
     position derivative of a damping law, so the symmetric and definite Jacobians leave it out. There is no
-    constant Hessian bound (the area grows as the cloth stretches), so local/global iterations refuse it."""
+    constant Hessian bound (the area grows as the cloth stretches), so local/global iterations refuse it.
+
+    Args:
+        normal_drag: C_n, N s/m^3 (Pa per m/s): air pushing on the face.
+        tangent_drag: C_t, N s/m^3: air sliding along it.
+        wind: the wind velocity, m/s: a vector or a Keyframes path; default still air.
+        group: the group whose faces (or, in 2-D, consecutive particles) feel it.
+        triangles: explicit (T, 3) particle indices (3-D).
+        segments: explicit (S, 2) particle indices (2-D; the force is then per metre of depth).
+    """
 
     type_name = "aerodynamic"
     linear_in_v = True

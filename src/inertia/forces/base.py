@@ -42,11 +42,23 @@ class Force:
         self.system = system
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, t: float, out: np.ndarray) -> None:
-        """Add this force into ``out`` (N, dim)."""
+        """Add this force into ``out`` (N, dim), N.
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: the (N, dim) buffer to add into.
+        """
         raise NotImplementedError
 
     def energy(self, x: np.ndarray, t: float) -> float | None:
-        """Potential energy whose negative gradient is the conservative part of the force; None if none."""
+        """Potential energy, J, whose negative gradient is the conservative part of the force; None if none.
+
+        Args:
+            x: positions (N, dim), m.
+            t: time, s.
+        """
         return None
 
     def jacobian_blocks(self, x: np.ndarray, v: np.ndarray, t: float, mode: str = "exact"):

@@ -11,15 +11,26 @@ LAWS = ("penalty", "linear", "inverse")
 
 
 class Repulsion(Force):
-    """F = f(y, v_N) n at signed distance y = phi(x) - thickness from a collider, n its outward normal and
-    v_N = (v - v_surface) . n, with extent y0 (the seed's three laws):
+    """A force repelling particles from a collider near (or inside) its surface: the seed's three laws.
+
+    F = f(y, v_N) n at signed distance y = phi(x) - thickness from the collider, n its outward normal and
+    v_N = (v - v_surface) . n, with extent y0:
 
     - ``penalty``:  f = -K y            for y < 0 (only inside);
     - ``linear``:   f = -K (y - y0) - D v_N       for y < y0;
     - ``inverse``:  f = K (1/y - 1/y0) - D v_N    for 0 < y < y0 (infinite at the surface).
 
     Potential energies: K y^2 / 2, K (y - y0)^2 / 2 and K (ln(y0 / y) - (y0 - y) / y0). Force objects like
-    any other, so implicit methods take them into their Newton solve (dF/dx uses the Hessian of phi)."""
+    any other, so implicit methods take them into their Newton solve (dF/dx uses the Hessian of phi).
+
+    Args:
+        collider: the collider to repel from (``detection = "none"`` leaves only the force).
+        law: ``"penalty"``, ``"linear"`` or ``"inverse"``.
+        K: stiffness: N/m for penalty and linear, N m for inverse.
+        D: damping of the normal velocity, N s/m (linear and inverse).
+        extent: y0, m (> 0 for linear and inverse).
+        group: the group it acts on (default every particle).
+    """
 
     type_name = "repulsion"
     linear_in_v = True

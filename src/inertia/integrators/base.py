@@ -159,21 +159,55 @@ class Integrator(metaclass=_Frozen):
 
     # ---- the method (module docstring, items 3 to 6) ----------------------------------------------------
     def start(self, stepper: "Stepper", state: State) -> State:
+        """The first state, with the keys this method carries (default: t, x and v only).
+
+        Args:
+            stepper: the Stepper running this method (for force evaluations and solves).
+            state: the initial state.
+        """
         return State(state.t, state.x, state.v)
 
     def step(self, stepper: "Stepper", state: State, h: float) -> State:  # pragma: no cover - abstract
+        """The state after one step of length h; implemented by every method. Never mutates ``state``.
+
+        Args:
+            stepper: the Stepper: evaluate forces with ``stepper.acceleration(x, v, t)`` / ``stepper.force``,
+                solve implicit updates with ``stepper.solve(ImplicitProblem(...), guess)``.
+            state: the state at the start of the step (t in s, x in m, v in m/s, and the carried keys).
+            h: the step, s.
+        """
         raise NotImplementedError
 
     def synchronize(self, stepper: "Stepper", state: State) -> State:
+        """The state with v at the whole step, for recording (default: the state itself).
+
+        Args:
+            stepper: the Stepper running this method.
+            state: a state this method returned.
+        """
         return state
 
     def path(self, s0: State, s1: State, h: float) -> StepPath:
+        """The step's two ends as velocities at known times, for the contact stage (default: x and v at both).
+
+        Args:
+            s0: the state before the step.
+            s1: the state after it.
+            h: the step, s.
+        """
         return StepPath(s0.x, s0.v, s1.x, s1.v)
 
     def after_jump(self, stepper: "Stepper", state: State) -> State:
+        """What the method recomputes after the contact stage changed a step's end (default: nothing).
+
+        Args:
+            stepper: the Stepper running this method.
+            state: the state with the impact's velocity change already added to v and ``carried_velocities``.
+        """
         return state
 
     def describe(self) -> dict:
+        """The method as ``inertia integrators --json`` prints it: name, order, family, equations, limits."""
         return {"name": self.name, "order": self.order, "family": self.family, "staggered": self.staggered,
                 "equations": self.equations, **self.properties.as_dict(),
                 "parameters": {k: {"default": p.default, "doc": p.doc} for k, p in self.parameters.items()}}
@@ -181,7 +215,22 @@ class Integrator(metaclass=_Frozen):
 
 class Stepper:
     """An Integrator bound to one System: it steps, owns the implicit solver (implicit and mixed methods),
-    the buffers and the counters, and answers the contact stage's questions for its method."""
+    the buffers and the counters, and answers the contact stage's questions for its method.
+
+    Made by ``integrator.bind(system)``.
+
+    Args:
+        integrator: the method.
+        system: the finalized System it steps.
+
+    Example:
+        ```python
+        stepper = inertia.make_integrator("trapezoidal").bind(system)
+        state = stepper.start(system.initial_state())
+        state = stepper.step(state, 1e-3)
+        stepper.statistics()      # force evaluations, Newton iterations, linear solves, ...
+        ```
+    """
 
     def __init__(self, integrator: Integrator, system: System):
         self.integrator = integrator
@@ -193,23 +242,48 @@ class Stepper:
 
     # ---- what step code uses ------------------------------------------------------------------------------
     def force(self, x, v, t, out=None) -> np.ndarray:
-        """The total force (counted as one force evaluation)."""
+        """The total force on every particle, N (counted as one force evaluation).
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: an (N, dim) array to write into (default: a new one).
+        """
         self.stats.force_evaluations += 1
         return self.system.force(x, v, t, out)
 
     def acceleration(self, x, v, t, out=None) -> np.ndarray:
-        """a = M^-1 F, pinned particles zero (counted as one force evaluation)."""
+        """a = M^-1 F, m/s^2, pinned particles zero (counted as one force evaluation).
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: an (N, dim) array to write into (default: a new one).
+        """
         self.stats.force_evaluations += 1
         return self.system.acceleration(x, v, t, out)
 
     def solve(self, problem: ImplicitProblem, guess: np.ndarray | None = None, output: bool = False) -> np.ndarray:
-        """The implicit update u of ``problem`` (``output``: a solve made only to report a frame's state)."""
+        """The implicit update u of ``problem``, by the stepper's solver (Newton or local/global).
+
+        Args:
+            problem: the ImplicitProblem of the step.
+            guess: the starting iterate (default: the solver's warm start).
+            output: a solve made only to report a frame's state (counted apart).
+        """
         if self.solver is None:
             raise InertiaError(f"{self.integrator.name} is declared explicit: it has no implicit solver")
         return self.solver.solve(problem, guess, output)
 
     def buffer(self, name: str, like: np.ndarray) -> np.ndarray:
-        """A scratch array shaped like ``like``, reused from step to step (its contents are not kept)."""
+        """A scratch array shaped like ``like``, reused from step to step (its contents are not kept).
+
+        Args:
+            name: the buffer's key (one per use).
+            like: an array of the shape and dtype wanted.
+        """
         buf = self._buffers.get(name)
         if buf is None or buf.shape != like.shape:
             buf = self._buffers[name] = np.empty_like(like)
@@ -217,15 +291,38 @@ class Stepper:
 
     # ---- the contract, for the loop ---------------------------------------------------------------------
     def start(self, state: State) -> State:
+        """The first state of a run, with the keys the method carries.
+
+        Args:
+            state: the initial state (``system.initial_state()``).
+        """
         return self.integrator.start(self, state)
 
     def step(self, state: State, h: float) -> State:
+        """The state after one step of length h, s (the method's :meth:`Integrator.step`).
+
+        Args:
+            state: the state at the start of the step.
+            h: the step, s.
+        """
         return self.integrator.step(self, state, h)
 
     def synchronize(self, state: State) -> State:
+        """The state with v at the whole step, for recording (staggered methods carry v at half steps).
+
+        Args:
+            state: a state the stepper returned.
+        """
         return self.integrator.synchronize(self, state)
 
     def path(self, s0: State, s1: State, h: float) -> StepPath:
+        """The step's two ends as velocities at known times, for the contact stage.
+
+        Args:
+            s0: the state before the step.
+            s1: the state after it.
+            h: the step, s.
+        """
         return self.integrator.path(s0, s1, h)
 
     def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
@@ -245,7 +342,12 @@ class Stepper:
         return {} if self.solver is None else self.solver.memory()
 
     def restore(self, memory: dict, stats: dict) -> None:
-        """Take up a checkpoint's :meth:`memory` and counters."""
+        """Take up a checkpoint's :meth:`memory` and counters.
+
+        Args:
+            memory: what :meth:`memory` returned when the checkpoint was written.
+            stats: the counters then, as a dict.
+        """
         if self.solver is not None:
             self.solver.restore(memory)
         self.stats.__dict__.update({k: int(v) for k, v in stats.items()})
@@ -280,8 +382,21 @@ def _unknown(name) -> SceneError:
 
 
 def make_integrator(spec) -> Integrator:
-    """An Integrator from a name (or an alias of one, :data:`ALIASES`), a table ``{name = ..., **parameters}``,
-    or an Integrator instance."""
+    """An Integrator from a name, an alias, a table with parameters, or an Integrator instance.
+
+    Args:
+        spec: a registered name or an alias of one (:data:`ALIASES`: ``leapfrog``, ...), a dict
+            ``{"name": ..., **parameters}`` (``{"name": "newmark", "beta": 0.3, "gamma": 0.6}``), or an
+            Integrator (returned as it is).
+
+    Raises:
+        SceneError: an unknown name (with the closest names) or a bad parameter.
+
+    Example:
+        ```python
+        inertia.make_integrator("leapfrog").name      # 'staggered_symplectic_euler'
+        ```
+    """
     if isinstance(spec, Integrator):
         return spec
     if isinstance(spec, dict):
