@@ -64,12 +64,18 @@ def to_markdown(nb: dict, stem: str, config, files) -> str:
             continue
         if cell["cell_type"] != "code" or not source:
             continue
-        if not source.startswith("%matplotlib"):
-            parts.append(f"```python\n{source}\n```")
+        code = "\n".join(line for line in source.splitlines() if not line.startswith("%")).strip("\n")
+        if code:
+            parts.append(f"```python\n{code}\n```")
+        checked = "results" in cell.get("metadata", {}).get("tags", [])
         for output in cell.get("outputs", []):
             data = output.get("data", {})
             if output["output_type"] == "stream" and output.get("name") == "stdout":
-                parts.append("```text\n" + _text(output["text"]).rstrip() + "\n```")
+                text = "```text\n" + _text(output["text"]).rstrip() + "\n```"
+                if checked:  # the measurements tests/test_notebooks.py checks: folded
+                    text = '??? note "What tests/test_notebooks.py checks"\n\n' + "\n".join(
+                        "    " + line if line else "" for line in text.splitlines())
+                parts.append(text)
             elif "image/png" in data:
                 figure += 1
                 name = f"course/{stem}-{figure}.png"
