@@ -229,7 +229,7 @@ def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, p
     Example:
         ```python
         traj = inertia.run("rope", duration=0.5)
-        traj.x.shape          # (31, 30, 2): frames, particles, dim
+        traj.x.shape          # (16, 30, 2): frames, particles, dim
         ```
     """
     loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps},
