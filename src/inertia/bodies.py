@@ -69,7 +69,7 @@ def add_grid(system: System, name: str, origin, size, resolution, plane: str = "
         damping: D of every spring (default 0): N s per unit strain rate for ``"along"``, N s/m for
             ``"simple"``.
         damping_model: ``"along"`` (along the spring; rigid rotation undamped) or ``"simple"`` (-D (v - v0)).
-        pinned: particles held fixed: grid coordinates [i, j] or flat indices (a chain: indices).
+        pinned: particles held fixed: grid coordinates [i, j] or flat indices.
         damping_ratio: instead of ``damping``: the ratio to each spring's own critical damping (1: critical).
 
     Returns:
@@ -127,11 +127,10 @@ def add_chain(system: System, name: str, start, end, count: int, mass: float = 1
         mass: the total mass, kg, shared equally.
         stiffness: K per unit strain of the springs between neighbours, N.
         bending: K per unit strain of springs between second neighbours, N (0: none).
-        damping: D of every spring (default 0): N s per unit strain rate for ``"along"``, N s/m for
-            ``"simple"``.
-        damping_model: ``"along"`` (along the spring; rigid rotation undamped) or ``"simple"`` (-D (v - v0)).
-        pinned: particles held fixed: grid coordinates [i, j] or flat indices (a chain: indices).
-        damping_ratio: instead of ``damping``: the ratio to each spring's own critical damping (1: critical).
+        damping: D of every spring, as for :func:`add_grid`.
+        damping_model: ``"along"`` or ``"simple"``, as for :func:`add_grid`.
+        pinned: the indices (0 to count - 1) of particles held fixed.
+        damping_ratio: instead of ``damping``, as for :func:`add_grid`.
 
     Returns:
         The indices of its particles.
