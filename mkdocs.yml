@@ -29,6 +29,7 @@ hooks:
 
 plugins:
   - search
+  - offline                      # search works from file:// too (Material's built-in plugin)
   - mkdocstrings:
       handlers:
         python:
