@@ -75,6 +75,7 @@ nav:
   - Implicit solvers: implicit-solvers.md
   - Outputs and exports: outputs.md
   - Command line: cli.md
+  - inertia live: live.md
   - Python:
       - Using inertia from Python: python.md
       - Your own force and integrator: extending.md
