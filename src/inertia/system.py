@@ -9,6 +9,7 @@ import scipy.sparse as sp
 
 from ._checks import per_item
 from .errors import SceneError
+from .forces.fused import FusedForces
 
 if TYPE_CHECKING:  # pragma: no cover
     from .forces.base import Force
@@ -59,6 +60,9 @@ class System:
         self.provenance: dict[int, str] = {}
         self.n = 0
         self.finalized = False
+        #: the forces summed in one compiled pass (:class:`~inertia.forces.fused.FusedForces`), set by
+        #: finalize where every force is of the kinds it fuses; None: summed force by force
+        self.fused: FusedForces | None = None
 
     # ---- building -------------------------------------------------------------------------------------
     def add_particles(self, x, v=None, mass=1.0, pinned=(), name: str | None = None) -> np.ndarray:
@@ -157,6 +161,7 @@ class System:
                 if where is None:
                     raise
                 raise SceneError(exc.message, key=f"{where}.{exc.key}" if exc.key else where) from None
+        self.fused = FusedForces.of(self)
         self.finalized = True
         return self
 
@@ -171,7 +176,10 @@ class System:
         return all(f.linear_in_v for f in self.forces)
 
     def force(self, x, v, t, out=None) -> np.ndarray:
-        """Total force on every particle, summed force by force in a fixed order."""
+        """Total force on every particle, summed force by force in a fixed order (in one compiled pass, to
+        the same bits, where :attr:`fused` is set)."""
+        if self.fused is not None:
+            return self.fused.force(x, v, t, out)
         if out is None:
             out = np.zeros_like(x)
         else:

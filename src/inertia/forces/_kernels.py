@@ -58,12 +58,9 @@ def inverse_length(x, pairs):
     return out
 
 
-def _spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
-    """Pass 1, per spring s: its force on its first particle, f[s] (``constants[s]`` = Kl, invL, Kz, dL of
-    spring_coefficients). Pass 2, per particle: gather over its incident springs in a fixed order, +f[s] as
-    first particle, -f[s] as second (``incident`` holds s, or -1 - s for the second particle).
-
-    Written out for 2-D and 3-D (the z terms vanish in 2-D) with register accumulators, 32-bit indices and
+def _spring_pass(x, v, pairs, constants, simple, f):
+    """Per spring s: its force on its first particle, f[s] (``constants[s]`` = Kl, invL, Kz, dL of
+    spring_coefficients). Written out for 2-D and 3-D (the z terms vanish in 2-D) with 32-bit indices and
     the four constants of a spring side by side, to keep the memory traffic low."""
     m = pairs.shape[0]
     three = x.shape[1] == 3
@@ -83,24 +80,37 @@ def _spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
         f[s, 1] = c_d * d1 + c_v * w1
         if three:
             f[s, 2] = c_d * d2 + c_v * w2
-    n = out.shape[0]
-    for i in prange(n):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for p in range(offsets[i], offsets[i + 1]):
-            q = incident[p]
-            if q >= 0:
-                a0 += f[q, 0]
-                a1 += f[q, 1]
-                if three:
-                    a2 += f[q, 2]
-            else:
-                q = -1 - q
-                a0 -= f[q, 0]
-                a1 -= f[q, 1]
-                if three:
-                    a2 -= f[q, 2]
+
+
+@njit(cache=True, inline="always")
+def spring_gather(i, f, offsets, incident, three):
+    """The spring forces on particle i from the per-spring forces f of :func:`_spring_pass`, summed over
+    its incident springs in a fixed order, +f[s] as first particle, -f[s] as second (``incident`` holds s,
+    or -1 - s for the second particle), in register accumulators."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for p in range(offsets[i], offsets[i + 1]):
+        q = incident[p]
+        if q >= 0:
+            a0 += f[q, 0]
+            a1 += f[q, 1]
+            if three:
+                a2 += f[q, 2]
+        else:
+            q = -1 - q
+            a0 -= f[q, 0]
+            a1 -= f[q, 1]
+            if three:
+                a2 -= f[q, 2]
+    return a0, a1, a2
+
+
+def _spring_add(f, offsets, incident, out):
+    """out[i] += the spring forces on particle i (:func:`spring_gather`), particle by particle."""
+    three = out.shape[1] == 3
+    for i in prange(out.shape[0]):
+        a0, a1, a2 = spring_gather(i, f, offsets, incident, three)
         out[i, 0] += a0
         out[i, 1] += a1
         if three:
@@ -150,16 +160,24 @@ def _mutual_gravity(x, m, idx, G, eps2, out):
             out[i, 2] += c * acc2
 
 
-spring_forces_serial = njit(cache=True, fastmath=FASTMATH)(_spring_forces)
-spring_forces_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(_spring_forces)
+spring_pass_serial = njit(cache=True, fastmath=FASTMATH)(_spring_pass)
+spring_pass_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(_spring_pass)
+_spring_add_serial = njit(cache=True)(_spring_add)
+_spring_add_parallel = njit(cache=True, parallel=True)(_spring_add)
 anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
 mutual_gravity_serial = njit(cache=True)(_mutual_gravity)
 mutual_gravity_parallel = njit(cache=True, parallel=True)(_mutual_gravity)
 
 
+def spring_pass(x, v, pairs, constants, simple, f):
+    variant(pairs.shape[0], spring_pass_serial, spring_pass_parallel)(x, v, pairs, constants, simple, f)
+
+
 def spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
-    variant(pairs.shape[0], spring_forces_serial, spring_forces_parallel)(
-        x, v, pairs, constants, simple, f, offsets, incident, out)
+    """Pass 1 per spring (:func:`_spring_pass`, into the scratch f), pass 2 per particle (:func:`_spring_add`:
+    a gather in a fixed order, no two threads writing one particle)."""
+    spring_pass(x, v, pairs, constants, simple, f)
+    variant(pairs.shape[0], _spring_add_serial, _spring_add_parallel)(f, offsets, incident, out)
 
 
 def mutual_gravity(x, m, idx, G, eps2, out):

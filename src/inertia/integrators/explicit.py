@@ -36,10 +36,15 @@ class SymplecticEuler(Integrator):
                                     stability_Dh=2.0, monotone_Dh=1.0)
 
     def step(self, stepper, state, h):
-        f = stepper.force(state.x, state.v, state.t, out=stepper.buffer("force", state.x))
         x1 = np.empty_like(state.x)
         v1 = np.empty_like(state.v)
-        symplectic_euler_update(state.x, state.v, f, stepper.system.inv_mass, h, x1, v1)
+        system = stepper.system
+        if system.fused is not None:  # forces and update in one compiled pass, the same arithmetic
+            stepper.stats.force_evaluations += 1
+            system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1)
+        else:
+            f = stepper.force(state.x, state.v, state.t, out=stepper.buffer("force", state.x))
+            symplectic_euler_update(state.x, state.v, f, system.inv_mass, h, x1, v1)
         return State(state.t + h, x1, v1)
 
 

@@ -1,0 +1,149 @@
+"""The common explicit case in one pass: pair springs, uniform gravity and drag on every particle, summed per
+particle in the system's force order, and optionally symplectic Euler's update, in one compiled kernel.
+
+:meth:`FusedForces.of` builds the plan when every force of a system is one of these (at most one of each,
+exactly these classes, gravity and drag on all particles); otherwise the system sums its forces one by one.
+The arithmetic is that of the separate kernels, term by term in the same order (the springs' per-spring pass
+is shared), so the sum is the same to the bit; what the fusion saves is the passes over memory in between
+(zeroing, the gravity, drag and update passes) and their thread starts."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .._parallel import variant
+from . import _kernels
+from .drag import Drag
+from .gravity import Gravity
+from .springs import Springs
+
+#: the kernels' codes for the terms, in the system's force order
+SPRINGS, GRAVITY, DRAG = 0, 1, 2
+
+
+@njit(cache=True, inline="always")
+def _particle_force(i, v, terms, f, offsets, incident, mg, coeff, wind, three):
+    """The total force on particle i: starting from zero, each term added in the order of ``terms``."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    for term in terms:
+        if term == SPRINGS:
+            a0, a1, a2 = _kernels.spring_gather(i, f, offsets, incident, three)
+            f0 += a0
+            f1 += a1
+            f2 += a2
+        elif term == GRAVITY:
+            f0 += mg[i, 0]
+            f1 += mg[i, 1]
+            if three:
+                f2 += mg[i, 2]
+        else:
+            c = coeff[i]
+            f0 -= c * (v[i, 0] - wind[0])
+            f1 -= c * (v[i, 1] - wind[1])
+            if three:
+                f2 -= c * (v[i, 2] - wind[2])
+    return f0, f1, f2
+
+
+def _force(v, terms, f, offsets, incident, mg, coeff, wind, out):
+    """out = the total force, particle by particle."""
+    three = out.shape[1] == 3
+    for i in prange(out.shape[0]):
+        f0, f1, f2 = _particle_force(i, v, terms, f, offsets, incident, mg, coeff, wind, three)
+        out[i, 0] = f0
+        out[i, 1] = f1
+        if three:
+            out[i, 2] = f2
+
+
+def _symplectic_euler(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_mass, h, x_out, v_out):
+    """Symplectic Euler with the total force, particle by particle: v1 = v + h M^-1 F; x1 = x + h v1."""
+    n, dim = x.shape
+    three = dim == 3
+    for i in prange(n):
+        f0, f1, f2 = _particle_force(i, v, terms, f, offsets, incident, mg, coeff, wind, three)
+        w = h * inv_mass[i]
+        vk = v[i, 0] + w * f0
+        v_out[i, 0] = vk
+        x_out[i, 0] = x[i, 0] + h * vk
+        vk = v[i, 1] + w * f1
+        v_out[i, 1] = vk
+        x_out[i, 1] = x[i, 1] + h * vk
+        if three:
+            vk = v[i, 2] + w * f2
+            v_out[i, 2] = vk
+            x_out[i, 2] = x[i, 2] + h * vk
+
+
+_force_serial = njit(cache=True)(_force)
+_force_parallel = njit(cache=True, parallel=True)(_force)
+_se_serial = njit(cache=True)(_symplectic_euler)
+_se_parallel = njit(cache=True, parallel=True)(_symplectic_euler)
+
+
+class FusedForces:
+    """The forces of one system summed in one compiled pass per evaluation (module docstring). It reads the
+    bound forces' own arrays at each call, so it sums exactly what their ``add_forces`` would."""
+
+    def __init__(self, system, forces):
+        self.n = system.n
+        self.dim = system.dim
+        self.terms = np.array([SPRINGS if type(f) is Springs else GRAVITY if type(f) is Gravity else DRAG
+                               for f in forces], dtype=np.int64)
+        self.springs = next((f for f in forces if type(f) is Springs), None)
+        self.gravity = next((f for f in forces if type(f) is Gravity), None)
+        self.drag = next((f for f in forces if type(f) is Drag), None)
+        self._none = (np.zeros((0, 3)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32))
+        self._no_mg = np.zeros((0, self.dim))
+        self._no_drag = (np.zeros(0), np.zeros(self.dim))
+        springs = self.springs.count if self.springs is not None else 0
+        #: loop iterations of one evaluation, for the serial/parallel rule
+        self.work = max(self.n, springs)
+
+    @classmethod
+    def of(cls, system) -> "FusedForces | None":
+        """The plan for a finalized ``system``, or None when one of its forces is not of the fused kinds."""
+        kinds = [type(f) for f in system.forces]
+        if not kinds or any(kinds.count(k) > 1 for k in kinds):
+            return None
+        every = np.arange(system.n)
+        for f in system.forces:
+            if type(f) is Gravity and not isinstance(f.sel, slice):
+                return None
+            if type(f) is Drag and not np.array_equal(f.idx, every):
+                return None
+            if type(f) not in (Springs, Gravity, Drag):
+                return None
+        return cls(system, system.forces)
+
+    def _arguments(self, x, v, t):
+        """The kernels' arguments after ``terms``: the springs' per-spring forces (their pass 1, run here),
+        gravity's m g and drag's coefficients and wind at t."""
+        s = self.springs
+        if s is not None:
+            _kernels.spring_pass(x, v, s._pairs, s._constants, s.simple, s._spring_force)
+            springs = (s._spring_force, s._offsets, s._incident)
+        else:
+            springs = self._none
+        mg = self.gravity._mg if self.gravity is not None else self._no_mg
+        drag = (self.drag.coeff, self.drag.wind.value(t)) if self.drag is not None else self._no_drag
+        return (*springs, mg, *drag)
+
+    def force(self, x, v, t, out=None) -> np.ndarray:
+        """The total force at (x, v, t) into ``out`` (allocated when None)."""
+        if out is None:
+            out = np.empty_like(x)
+        kernel = variant(self.work, _force_serial, _force_parallel)
+        kernel(v, self.terms, *self._arguments(x, v, t), out)
+        return out
+
+    def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out) -> None:
+        """Symplectic Euler's step with the total force at (x, v, t): v_out = v + h M^-1 F, x_out = x + h v_out
+        (``inv_mass`` 0 for pinned particles)."""
+        kernel = variant(self.work, _se_serial, _se_parallel)
+        kernel(x, v, self.terms, *self._arguments(x, v, t), inv_mass, h, x_out, v_out)
+
+
+__all__ = ["FusedForces"]
