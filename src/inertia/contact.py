@@ -39,6 +39,7 @@ import numpy as np
 
 from ._vec import dot, norm
 from .colliders import Collider
+from .colliders._kernels import path_bounds
 from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
@@ -190,8 +191,12 @@ class ContactStage:
         half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1)."""
         dim = x0.shape[1]
         near = np.zeros(len(x0), dtype=bool)
+        lo, hi = np.empty(dim), np.empty(dim)
+        reach = path_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
         for col in self.colliders:
-            near |= col.near(x0, x1, v0, v1, h, t, SKIN * max(1.0, col.size))
+            skin = SKIN * max(1.0, col.size)
+            if not col.far_from(lo, hi, reach, h, t, skin):
+                near |= col.near(x0, x1, v0, v1, h, t, skin)
         idx = self.free[near[self.free]]
         if idx.size == 0:
             return x1, v1, Events.empty(dim)

@@ -38,6 +38,42 @@ def near_halfspace(x0, x1, v0, v1, h, p, n, margin, out):
         out[i] = d - margin <= _reach(x0, x1, v0, v1, h, i)
 
 @numba.njit(cache=True)
+def path_bounds(x0, x1, v0, v1, h, lo, hi):
+    """The box [lo, hi] of the x0 rows, and the largest reach of near_ball's test (the square root taken
+    once, of the largest sum); one pass for every collider's whole-step test (Collider.far_from). Written
+    out for 2-D and 3-D with register accumulators."""
+    three = x0.shape[1] == 3
+    lo0 = lo1 = lo2 = math.inf
+    hi0 = hi1 = hi2 = -math.inf
+    s_max = 0.0
+    for i in range(x0.shape[0]):
+        a0 = x0[i, 0]
+        a1 = x0[i, 1]
+        lo0 = min(lo0, a0)
+        hi0 = max(hi0, a0)
+        lo1 = min(lo1, a1)
+        hi1 = max(hi1, a1)
+        dx = x1[i, 0] - a0
+        dv = v1[i, 0] - v0[i, 0]
+        s = 0.0
+        s += dx * dx + h * h * dv * dv
+        dx = x1[i, 1] - a1
+        dv = v1[i, 1] - v0[i, 1]
+        s += dx * dx + h * h * dv * dv
+        if three:
+            a2 = x0[i, 2]
+            lo2 = min(lo2, a2)
+            hi2 = max(hi2, a2)
+            dx = x1[i, 2] - a2
+            dv = v1[i, 2] - v0[i, 2]
+            s += dx * dx + h * h * dv * dv
+        s_max = max(s_max, s)
+    lo[0], lo[1], hi[0], hi[1] = lo0, lo1, hi0, hi1
+    if three:
+        lo[2], hi[2] = lo2, hi2
+    return math.sqrt(2.0 * s_max)
+
+@numba.njit(cache=True)
 def sphere_advance(p, u, a, r, c, R, tol, max_iter, out, split):
     """Collider.first_hit for a fixed sphere of radius R (thickness included), particle by particle."""
     dim = p.shape[1]

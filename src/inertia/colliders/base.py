@@ -13,6 +13,8 @@ from ._kernels import near_ball
 from .motion import Motion
 
 DETECTIONS = ("continuous", "interference", "none")
+#: far_from's relative margin above the rounding of near's arithmetic
+FAR_SLACK = 1.0 + 1e-7
 #: a hit is declared within this distance of the surface (times the collider's size, at least 1 m)
 HIT_TOLERANCE = 1e-12
 #: conservative-advancement iterations per path before the path is split where it got to
@@ -135,9 +137,30 @@ class Collider:
         other particle stays farther than its path's reach (|x1 - x0| + |v1 - v0| h bounds how far the path
         of constant acceleration gets from x0; the test uses a cheaper bound of that) plus the surface's
         motion."""
-        margin = skin + self.thickness + self.motion.max_translation_speed * h
-        c = self.center + self.motion.offset(np.array([t]))[0]
+        c, margin = self._broad_phase(h, t, skin)
         return self._near(x0, x1, v0, v1, h, c, margin)
+
+    def far_from(self, lo, hi, reach: float, h: float, t: float, skin: float) -> bool:
+        """True when :meth:`near` is False for every particle whose step starts in the box [lo, hi] and
+        reaches at most ``reach`` (the largest reach of near's test): the stage then skips the per-particle
+        test. Conservative, with a margin above rounding; False where it cannot tell."""
+        if not math.isfinite(float(np.sum(lo) + np.sum(hi)) + reach):  # any NaN or infinity
+            return False
+        c, margin = self._broad_phase(h, t, skin)
+        return self._far(lo, hi, reach, c, margin)
+
+    def _broad_phase(self, h: float, t: float, skin: float):
+        """The centre at t and the margin (skin, thickness and the surface's motion over h) of near."""
+        margin = skin + self.thickness + self.motion.max_translation_speed * h
+        return self.center + self.motion.offset(np.array([t]))[0], margin
+
+    def _far(self, lo, hi, reach: float, c: np.ndarray, margin: float) -> bool:
+        """far_from for _near's ball: the box's distance from c beyond the ball's radius plus the reach."""
+        R = self.bounding_radius() + margin
+        if not math.isfinite(R):
+            return False
+        gap = np.maximum(np.maximum(lo - c, c - hi), 0.0)
+        return float(gap @ gap) > (R + reach) ** 2 * FAR_SLACK
 
     def _near(self, x0, x1, v0, v1, h: float, c: np.ndarray, margin: float) -> np.ndarray:
         """The broad-phase mask for a shape within ``bounding_radius()`` of its centre c at the step's start."""

@@ -10,7 +10,7 @@ from .._checks import finite_vector, number
 from .._vec import dot, norm
 from ..errors import SceneError
 from ._kernels import near_halfspace, sphere_advance
-from .base import MAX_ADVANCE, Collider
+from .base import FAR_SLACK, MAX_ADVANCE, Collider
 from .motion import rotation_matrix
 
 
@@ -60,6 +60,15 @@ class Plane(Collider):
         ok = (root >= 0.0) & (root <= r)
         tau[ok] = root[ok]
         return tau, np.zeros(len(p), dtype=bool)
+
+    def _far(self, lo, hi, reach, c, margin):
+        """The box's lowest corner above the plane by more than the margin plus the reach."""
+        if self.motion.omega is not None:
+            return False
+        n = self.normal
+        low = float(np.sum(np.minimum((lo - c) * n, (hi - c) * n)))
+        scale = 1.0 + float(np.sum(np.maximum(np.abs(lo), np.abs(hi)) + np.abs(c)))
+        return low - margin > reach * FAR_SLACK + 1e-12 * scale
 
     def _near(self, x0, x1, v0, v1, h, c, margin):
         if self.motion.omega is not None:  # a spinning plane sweeps all of space
