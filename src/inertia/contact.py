@@ -190,14 +190,15 @@ class ContactStage:
         ``lags`` (l0, l1): the velocities given are those at t - l0 and t + h - l1 (a staggered method's
         half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1)."""
         dim = x0.shape[1]
-        near = np.zeros(len(x0), dtype=bool)
+        near = None
         lo, hi = np.empty(dim), np.empty(dim)
         reach = path_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
         for col in self.colliders:
             skin = SKIN * max(1.0, col.size)
             if not col.far_from(lo, hi, reach, h, t, skin):
-                near |= col.near(x0, x1, v0, v1, h, t, skin)
-        idx = self.free[near[self.free]]
+                mask = col.near(x0, x1, v0, v1, h, t, skin)
+                near = mask if near is None else near | mask
+        idx = self.free[near[self.free]] if near is not None else self.free[:0]
         if idx.size == 0:
             return x1, v1, Events.empty(dim)
         a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
