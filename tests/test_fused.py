@@ -1,0 +1,195 @@
+"""The fused explicit pass (inertia.forces.fused) and the contact stage's whole-step broad phase
+(Collider.far_from): each gives exactly what the force-by-force sum and the per-particle test give."""
+import contextlib
+
+import numba
+import numpy as np
+import pytest
+
+import inertia
+from inertia.benchmarks import drape_scene
+from inertia.bodies import add_grid
+from inertia.colliders import Box, Plane, Sphere
+from inertia.colliders._kernels import path_bounds
+from inertia.contact import SKIN
+from inertia.forces.fused import FusedForces
+from inertia.integrators._kernels import symplectic_euler_update
+
+
+def _cloth(dim=3, n=7, forces=("springs", "gravity", "drag"), pinned=(), damping_model="along", rest="initial"):
+    """n x n particles joined by springs (a grid in 3-D, a chain of pairs in 2-D), with the listed forces in
+    that order."""
+    s = inertia.System(dim)
+    rng = np.random.default_rng(5)
+    count = n * n
+    x = rng.uniform(0.0, 1.0, size=(count, dim))
+    s.add_particles(x, mass=rng.uniform(0.5, 2.0, count), pinned=pinned, name="c")
+    pairs = np.array([[i, j] for i in range(count) for j in (i + 1, i + n) if j < count])
+    path = inertia.Keyframes([0.0, 1.0], np.ones((2, dim)) * [[0.0], [2.0]])
+    make = {"springs": lambda: inertia.Springs(pairs, K=rng.uniform(10, 100, len(pairs)), rest_length=rest,
+                                              damping=0.3, damping_model=damping_model),
+            "gravity": lambda: inertia.Gravity(),
+            "drag": lambda: inertia.Drag(0.4, wind=path, cross_section=rng.uniform(0.5, 2.0, count),
+                                         mass_proportional=True)}
+    for name in forces:
+        s.add_force(make[name]())
+    return s.finalize()
+
+
+def _sequential(s, x, v, t):
+    out = np.zeros_like(x)
+    for f in s.forces:
+        f.add_forces(x, v, t, out)
+    return out
+
+
+def _state(s, seed=1):
+    rng = np.random.default_rng(seed)
+    return s.x0 + 1e-2 * rng.normal(size=s.x0.shape), rng.normal(size=s.x0.shape)
+
+
+CASES = {
+    "3-D springs, gravity, drag": {},
+    "2-D": {"dim": 2},
+    "drag first": {"forces": ("drag", "springs", "gravity")},
+    "simple damping, pins": {"damping_model": "simple", "pinned": [0, 3]},
+    "zero rest length": {"rest": 0.0},
+    "gravity alone": {"forces": ("gravity",)},
+    "large (parallel kernels)": {"n": 100},
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_fused_force_is_the_force_by_force_sum_to_the_bit(case):
+    s = _cloth(**CASES[case])
+    assert s.fused is not None
+    x, v = _state(s)
+    for t in (0.0, 0.37):
+        assert np.array_equal(s.force(x, v, t), _sequential(s, x, v, t))
+        out = np.full_like(x, np.nan)
+        assert s.force(x, v, t, out) is out and np.array_equal(out, _sequential(s, x, v, t))
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_fused_symplectic_euler_step_is_the_separate_update_to_the_bit(case):
+    s = _cloth(**CASES[case])
+    x, v = _state(s, seed=2)
+    h = 1e-3
+    stepper = inertia.make_integrator("symplectic_euler").bind(s)
+    new = stepper.step(inertia.State(0.2, x, v), h)
+    x1, v1 = np.empty_like(x), np.empty_like(v)
+    symplectic_euler_update(x, v, _sequential(s, x, v, 0.2), s.inv_mass, h, x1, v1)
+    assert np.array_equal(new.x, x1) and np.array_equal(new.v, v1)
+    assert stepper.stats.force_evaluations == 1
+    assert np.array_equal(new.v[s.pinned], v[s.pinned])  # pinned particles do not move
+
+
+@contextlib.contextmanager
+def _one_thread():
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+def test_fused_pass_does_not_depend_on_thread_count():
+    s = _cloth(n=100)
+    x, v = _state(s)
+    with _one_thread():
+        alone = s.force(x, v, 0.1)
+    assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+    assert np.array_equal(alone, s.force(x, v, 0.1))
+
+
+def _with(extra):
+    s = inertia.System(3)
+    s.add_particles(np.eye(3), mass=1.0, name="a")
+    s.add_particles(np.eye(3) + 2.0, mass=1.0, name="b")
+    s.add_force(inertia.Springs([[0, 1], [1, 2], [3, 4]], K=5.0))
+    for f in extra:
+        s.add_force(f)
+    return s.finalize()
+
+
+@pytest.mark.parametrize("extra", [
+    [inertia.Anchor([0], K=3.0, target=[0.0, 0.0, 0.0])],
+    [inertia.Drag(0.5, group="a")],
+    [inertia.Gravity(group="b")],
+    [inertia.Springs([[2, 3]], K=1.0)],
+    [inertia.PointGravity([0.0, 0.0, 0.0], GM=1.0)],
+], ids=["anchor", "drag on a group", "gravity on a group", "two spring sets", "point gravity"])
+def test_other_forces_are_summed_one_by_one(extra):
+    s = _with(extra)
+    assert s.fused is None and FusedForces.of(s) is None
+    x, v = _state(s)
+    assert np.array_equal(s.force(x, v, 0.0), _sequential(s, x, v, 0.0))
+    assert np.abs(s.force(x, v, 0.0)).max() > 0
+
+
+def test_cloth_scene_takes_the_fused_pass():
+    s = inertia.System(3)
+    add_grid(s, "c", [0, 1, 0], [1, 1], [9, 9], mass=0.5, stiffness={"structural": 2000, "shear": 2000,
+                                                                      "bending": 200}, damping=0.5)
+    s.add_force(inertia.Gravity())
+    s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    s.finalize()
+    assert s.fused is not None and list(s.fused.terms) == [0, 1, 2]
+    # at rest the springs give exactly zero: gravity and drag alone remain
+    f = s.force(s.x0, np.zeros_like(s.x0), 0.0)
+    assert np.array_equal(f, s.mass[:, None] * np.array([0.0, -9.81, 0.0]))
+
+
+# ---- the contact stage's whole-step test --------------------------------------------------------------
+
+COLLIDERS = {
+    "sphere": lambda: Sphere([0.5, 0.3, 0.5], 0.3),
+    "moving sphere": lambda: Sphere([0.5, 0.3, 0.5], 0.3, velocity=[0.0, 2.0, 0.0]),
+    "ground": lambda: Plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+    "thick tilted plane": lambda: Plane([0.0, 0.2, 0.0], [0.3, 1.0, -0.2], thickness=0.05),
+    "spinning plane": lambda: Plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], angular_velocity=[0.0, 0.0, 1.0]),
+    "box": lambda: Box([0.2, 0.1, 0.0], [0.3, 0.2, 0.4]),
+}
+
+
+@pytest.mark.parametrize("name", COLLIDERS)
+def test_far_from_is_true_only_where_no_particle_is_near(name):
+    col = COLLIDERS[name]()
+    rng = np.random.default_rng(7)
+    told_far = 0
+    for trial in range(400):
+        k = int(rng.integers(1, 40))
+        centre = rng.uniform(-1.5, 2.5, 3)
+        x0 = centre + rng.uniform(0, 10.0 ** rng.uniform(-3, 0), (k, 3))
+        v0 = rng.normal(size=(k, 3))
+        h = 10.0 ** rng.uniform(-4, -1)
+        v1 = v0 + h * rng.normal(size=(k, 3)) * 10.0
+        x1 = x0 + h * v1
+        lo, hi = np.empty(3), np.empty(3)
+        reach = path_bounds(x0, x1, v0, v1, h, lo, hi)
+        assert np.array_equal(lo, x0.min(axis=0)) and np.array_equal(hi, x0.max(axis=0))
+        skin = SKIN * max(1.0, col.size)
+        t = float(rng.uniform(0, 1))
+        if col.far_from(lo, hi, reach, h, t, skin):
+            told_far += 1
+            assert not np.any(col.near(x0, x1, v0, v1, h, t, skin))
+    if name == "spinning plane":  # sweeps all of space: never far
+        assert told_far == 0
+    else:
+        assert told_far > 50  # the test decides often enough to matter
+
+
+def test_far_from_on_the_drape_start_and_on_contact():
+    system = drape_scene(16).system
+    x0 = system.x0
+    lo, hi = np.empty(3), np.empty(3)
+    reach = path_bounds(x0, x0, system.v0, system.v0, 1e-3, lo, hi)
+    assert all(c.far_from(lo, hi, reach, 1e-3, 0.0, SKIN) for c in system.colliders)
+    touching = x0.copy()
+    touching[0] = [0.5, 0.6, 0.5]  # on the sphere's top
+    reach = path_bounds(touching, touching, system.v0, system.v0, 1e-3, lo, hi)
+    sphere, ground = system.colliders
+    assert not sphere.far_from(lo, hi, reach, 1e-3, 0.0, SKIN)
+    assert ground.far_from(lo, hi, reach, 1e-3, 0.0, SKIN)
+    assert not ground.far_from(lo, hi, np.nan, 1e-3, 0.0, SKIN)  # undecidable: the per-particle test
