@@ -68,7 +68,8 @@ def hand_step(x, v, x1, v1, start, nbr, K, L, D, drag, g, inv_mass, mass, h):
 @njit(fastmath=True, cache=True)
 def rest_lengths(x, start, nbr):
     """Each CSR entry's rest length, the kernel's own arithmetic: l - L is then exactly 0 at rest (the
-    benchmark step is beyond the along-damping limit, so rounding noise would grow by a factor ~30 a step)."""
+    benchmark's step is beyond symplectic Euler's along-damping limit, so rounding noise would grow step by
+    step, docs/reference/benchmark-scenes.md)."""
     L = np.empty(nbr.shape[0])
     for i in range(x.shape[0]):
         for p in range(start[i], start[i + 1]):
@@ -95,10 +96,11 @@ def hand_scene(system):
     nbr = np.concatenate([pairs[:, 1], pairs[:, 0]])[order].astype(np.int32)
     start = np.zeros(system.n + 1, dtype=np.int64)
     np.cumsum(np.bincount(owner, minlength=system.n), out=start[1:])
-    per = lambda a: np.ascontiguousarray(np.concatenate([a, a])[order])  # noqa: E731
     assert all(s.damping_model == "along" and np.all(s.L > 0) for s in springs)
-    return (start, nbr, per(K), rest_lengths(system.x0, start, nbr), per(D), float(drag[0].D), np.asarray(gravity[0].g, dtype=float),
-            np.ascontiguousarray(system.inv_mass), np.ascontiguousarray(system.mass))
+    K, D = (np.ascontiguousarray(np.concatenate([a, a])[order]) for a in (K, D))  # per CSR entry
+    return (start, nbr, K, rest_lengths(system.x0, start, nbr), D, float(drag[0].D),
+            np.asarray(gravity[0].g, dtype=float), np.ascontiguousarray(system.inv_mass),
+            np.ascontiguousarray(system.mass))
 
 
 def main(argv=None):
