@@ -18,6 +18,19 @@ from .outputs import cmd_export, cmd_plot, cmd_render, cmd_view
 
 
 def cmd_run(args) -> int:
+    """``inertia run [SCENE]``: run a scene and write trajectory.h5, summary.json, preview.png and movie.mp4.
+
+    The output folder is ``-o`` or out/SCENE_NAME; the one-line report gives the particles, the steps, dt (s)
+    and the wall time (s).
+
+    Args:
+        args: the parsed ``run`` arguments (``build_parser``): ``scene``, ``output``, the overrides
+            ``integrator``, ``dt`` (s or "auto"), ``duration`` (s) and ``fps``, ``checkpoint_every``,
+            ``no_preview``, ``no_movie``, ``quiet``, ``allow_python``.
+
+    Returns:
+        The exit code: 0, or 3 when the run diverged (the frames up to the divergence are kept).
+    """
     from ..api import simulate
     from ..scene import DEFAULT_SCENE, load_scene
     integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
@@ -45,6 +58,15 @@ def cmd_run(args) -> int:
 
 
 def cmd_resume(args) -> int:
+    """``inertia resume OUTPUT``: continue a run from its last checkpoint, bit for bit (``inertia.resume``).
+
+    Args:
+        args: the parsed ``resume`` arguments: ``output`` (the run's folder or trajectory file), ``until``
+            (s; default the run's duration), ``no_preview``, ``quiet``, ``allow_python``.
+
+    Returns:
+        The exit code: 0, or 3 when the run diverged.
+    """
     from ..api import resume
     from ..errors import DivergenceError
     try:
@@ -61,6 +83,20 @@ def cmd_resume(args) -> int:
 
 
 def cmd_branch(args) -> int:
+    """``inertia branch TRAJECTORY --at T --set KEY=VALUE -o OUT``: a variation of a run from one of its frames
+    with changed scene keys (``inertia.branch``).
+
+    Args:
+        args: the parsed ``branch`` arguments: ``trajectory``, ``at`` (the frame's time, s), ``set`` (the
+            ``KEY=VALUE`` items, one value each), ``output``, ``until`` (s), ``no_preview``, ``quiet``,
+            ``allow_python``.
+
+    Returns:
+        The exit code: 0, or 3 when the branch diverged.
+
+    Raises:
+        SceneError: a ``--set`` item with other than one value, or a key the scene refuses.
+    """
     from ..api import branch
     from ..errors import DivergenceError
     from ..sweeps.command import parse_set
@@ -85,6 +121,17 @@ def cmd_branch(args) -> int:
 
 
 def cmd_scenes(args) -> int:
+    """``inertia scenes [--show NAME]``: list the built-in scenes with their descriptions, or print one's TOML.
+
+    Args:
+        args: the parsed ``scenes`` arguments: ``show`` (a built-in scene's name, or None to list them all).
+
+    Returns:
+        The exit code, 0.
+
+    Raises:
+        InertiaError: ``--show`` names no built-in scene (the message suggests the closest name).
+    """
     import tomllib
 
     from ..scene import DEFAULT_SCENE, builtin_scenes
@@ -105,12 +152,29 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_schema(args) -> int:
+    """``inertia schema``: print the scene files' JSON Schema.
+
+    Args:
+        args: the parsed ``schema`` arguments (none are read).
+
+    Returns:
+        The exit code, 0.
+    """
     from ..schema import SCENE_SCHEMA
     print(json.dumps(SCENE_SCHEMA, indent=2))
     return EXIT_OK
 
 
 def cmd_check(args) -> int:
+    """``inertia check SCENE``: build a scene without running it, warn of particles that start inside a
+    collider, and print its particles, forces and dimension.
+
+    Args:
+        args: the parsed ``check`` arguments: ``scene``, ``allow_python``.
+
+    Returns:
+        The exit code, 0 (a bad scene raises SceneError, which ``main`` turns into exit code 2).
+    """
     from ..contact import ContactStage
     from ..scene import load_scene
     scene = load_scene(args.scene, allow_python=args.allow_python)
@@ -130,6 +194,13 @@ def _continuation(parser: argparse.ArgumentParser, func) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``inertia`` argument parser: every subcommand (run, scenes, render, plot, view, export, integrators,
+    analyze, advise, schema, resume, branch, check, sweep, compare, live), each with its ``cmd_*`` function as
+    ``func``. A usage error exits with code 2.
+
+    Returns:
+        The parser.
+    """
     from .._version import __version__
     p = _Parser(prog="inertia", description="Particle-based physics animation.")
     p.add_argument("--version", action="version", version=f"inertia {__version__}")
@@ -214,6 +285,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The ``inertia`` command: parse ``argv``, run the subcommand, turn its errors into messages on stderr.
+
+    Warnings are printed as ``inertia: warning: ...``; an InertiaError (bad input, a bad scene) or an OSError
+    prints ``inertia: error: ...``, never a traceback.
+
+    Args:
+        argv: the arguments after the program's name (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit code: 0 success, 2 bad input (or no subcommand: the help is printed), 3 the run diverged,
+        130 interrupted (Ctrl-C), 141 the reader of stdout stopped early.
+
+    Example:
+        ```python
+        from inertia.cli import main
+        code = main(["run", "rope", "--duration", "0.5", "--no-movie", "-q"])    # 0
+        ```
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -10,6 +10,16 @@ from ._common import EXIT_OK, _output, _parse_integrator
 
 
 def cmd_integrators(args) -> int:
+    """``inertia integrators [--json]``: every registered integrator with its declared properties (order,
+    family, exactness for constant acceleration, the stability and monotonicity limits in omega h and D h,
+    damping) and the aliases.
+
+    Args:
+        args: the parsed ``integrators`` arguments: ``json`` (print JSON, limits that do not exist as "inf").
+
+    Returns:
+        The exit code, 0.
+    """
     from ..integrators import INTEGRATORS
     from ..integrators.base import ALIASES
     aliases: dict[str, list[str]] = {}
@@ -64,6 +74,23 @@ def _label(integ, spec) -> str:
 
 
 def cmd_analyze(args) -> int:
+    """``inertia analyze NAME | --all``: measure integrators on the seed's three test equations
+    (``inertia.analysis.measure``): the convergence order, the error at constant acceleration, the
+    stability and monotonicity limits, and the damping and period error per period at omega h = 0.5.
+
+    Writes analysis.json and (unless ``--no-plots``) one plot per integrator into the output folder.
+
+    Args:
+        args: the parsed ``analyze`` arguments: ``name`` (``NAME`` or ``NAME:KEY=VALUE,...``), ``beta`` and
+            ``gamma`` (Newmark's), ``all``, ``output`` (default out/analysis), ``no_plots``.
+
+    Returns:
+        The exit code, 0.
+
+    Raises:
+        SceneError: no integrator named, an unknown one or a bad parameter (blamed on the argument), or
+            ``--beta``/``--gamma`` for a method other than newmark.
+    """
     from .. import analysis
     from ..integrators import INTEGRATORS, make_integrator
     if not args.all and not args.name:
@@ -92,6 +119,16 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_advise(args) -> int:
+    """``inertia advise SCENE``: the scene's time scales (its stiffest omega, rad/s, and largest damping rate,
+    1/s) and, for every integrator, its largest stable and monotone step on the scene and what ``dt = "auto"``
+    takes, s (``inertia.stability.advise``).
+
+    Args:
+        args: the parsed ``advise`` arguments: ``scene``, ``allow_python``.
+
+    Returns:
+        The exit code, 0.
+    """
     from ..scene import load_scene
     from ..stability import advise, explicit_note
     scene = load_scene(args.scene, allow_python=args.allow_python)

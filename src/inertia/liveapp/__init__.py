@@ -19,7 +19,32 @@ def live(scene="cloth", port: int = 8080, host: str = "127.0.0.1", *, allow_pyth
          height: int = 600):
     """Serve ``scene`` (a TOML path, a built-in scene name or a scene dict) as the live app and return its
     :class:`~inertia.liveapp.app.LiveApp`; in a Jupyter cell the app shows itself in the cell (an iframe of the
-    page). Needs the ``live`` extra (``pip install 'inertia[live]'``)."""
+    page). Needs the ``live`` extra (``pip install 'inertia[live]'``).
+
+    The app steps the scene in real time in a thread of its own until ``app.stop()``.
+
+    Args:
+        scene: a TOML path, a built-in scene name or a dict with the TOML keys.
+        port: the TCP port to serve on.
+        host: the address to serve on (``"0.0.0.0"``: every interface).
+        allow_python: let the scene's ``type = "python"`` forces import their module (see load_scene).
+        height: the height of the page's iframe in a Jupyter cell, pixels.
+
+    Returns:
+        The running LiveApp: its ``url``, its ``session`` (the ``inertia.liveapp.session.LiveSession``)
+        and ``stop()``.
+
+    Raises:
+        InertiaError: the ``live`` extra is not installed.
+        SceneError: a bad scene.
+
+    Example:
+        ```python
+        app = inertia.live("cloth")     # in a notebook: the cell's value shows the page
+        app.session.set("forces[0].g", [0.0, -3.0, 0.0])
+        app.stop()
+        ```
+    """
     from .app import LiveApp
     from .session import LiveSession
     return LiveApp(LiveSession(scene, allow_python=allow_python), port=port, host=host, height=height)

@@ -51,7 +51,14 @@ def _xyz(x: np.ndarray) -> np.ndarray:
 
 class LiveApp:
     """Serves ``session`` at http://host:port until :meth:`stop` (Ctrl-C for the command), stepping it in real
-    time in a thread of its own. In a Jupyter cell it shows the page (``_repr_html_``)."""
+    time in a thread of its own. In a Jupyter cell it shows the page (``_repr_html_``).
+
+    Args:
+        session: the LiveSession to show and drive.
+        port: the TCP port to serve on.
+        host: the address to serve on (``"0.0.0.0"``: every interface).
+        height: the height of the page's iframe in a Jupyter cell, pixels.
+    """
 
     def __init__(self, session: LiveSession, port: int = 8080, host: str = "127.0.0.1", height: int = 600):
         viser = _viser()

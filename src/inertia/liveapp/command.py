@@ -6,6 +6,18 @@ import time
 
 
 def cmd_live(args) -> int:
+    """``inertia live [SCENE]``: serve the scene as the live app at the printed URL until Ctrl-C.
+
+    Args:
+        args: the parsed ``live`` arguments: ``scene`` (default the built-in cloth), ``port``, ``host``,
+            ``allow_python``.
+
+    Returns:
+        The exit code, 0.
+
+    Raises:
+        InertiaError: the ``live`` extra (Viser) is not installed; checked before the scene is built.
+    """
     from ..scene import DEFAULT_SCENE
     from . import LiveSession
     from .app import LiveApp, _viser

@@ -37,7 +37,11 @@ def _vector_range(values) -> tuple[float, float, float]:
 
 
 class Controls:
-    """The GUI of one LiveApp (shared by every page)."""
+    """The GUI of one LiveApp (shared by every page).
+
+    Args:
+        app: the LiveApp whose server's GUI the controls fill and whose session they drive.
+    """
 
     def __init__(self, app):
         self.app = app

@@ -46,7 +46,24 @@ _PINNABLE = ("particles", "grid", "chain")
 @dataclass
 class Frame:
     """What the page shows: the state's time and positions, energies, how far the run is behind wall time,
-    and the divergence message (None while it runs)."""
+    and the divergence message (None while it runs).
+
+    Attributes:
+        t: the simulated time, s.
+        x: positions (N, dim), m.
+        kinetic: the kinetic energy of the last recorded frame, J.
+        potential: its potential energy, J.
+        lag_s: how far the simulated time is behind the wall clock now, s.
+        behind_s: the lag given up since the last reset (each lag beyond MAX_LAG), s.
+        speed: simulated seconds per wall-clock second, measured over each second or so of wall time (1 at
+            the start).
+        playing: whether the run is playing.
+        divergence: the divergence message, or None.
+        pinned: (N,) which particles are pinned.
+        grabbed: the particle on the mouse spring, or None.
+        target: the mouse spring's end, m, or None.
+        energy: the last recorded frames' (t (s), kinetic (J), potential (J)) as three tuples.
+    """
 
     t: float
     x: np.ndarray
@@ -68,7 +85,22 @@ class LiveSession:
 
     ``scene``: a TOML path, a built-in scene name or a scene dict. Thread-safe: :meth:`tick` (the stepping
     loop calls it) and the commands take one lock. A run that diverges pauses with ``divergence`` set to the
-    message ``inertia run`` gives; :meth:`reset` recovers."""
+    message ``inertia run`` gives; ``reset`` recovers.
+
+    Args:
+        scene: a TOML path, a built-in scene name or a dict with the TOML keys.
+        allow_python: let the scene's ``type = "python"`` forces import their module (see load_scene).
+        clock: the wall clock, a function returning seconds (tests pass one they move themselves).
+
+    Example:
+        ```python
+        s = LiveSession("rope")
+        s.set("chain[0].stiffness", 600.0)      # N/m; the System is rebuilt, the state kept
+        s.step()                                # one frame, 1 / 30 s
+        s.frame().t                             # 0.0333...
+        s.save("out/tuned")                     # scene.toml + trajectory.h5
+        ```
+    """
 
     def __init__(self, scene="cloth", *, allow_python: bool = False, clock=time.perf_counter):
         raw, name, self.base_dir = read_scene(scene)
@@ -140,19 +172,25 @@ class LiveSession:
     def default_mouse_k(self, i: int | None = None) -> float:
         """The mouse spring's stiffness unless :meth:`set_mouse_k` set one, N/m: m omega^2 with omega a
         quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is particle ``i``'s mass,
-        or the mean mass."""
+        or the mean mass.
+
+        Args:
+            i: the grabbed particle's global index (None: the mean mass).
+        """
         m = float(np.mean(self.system.mass)) if i is None else float(self.system.mass[i])
         omega = MOUSE_OMEGA_SHARE * self.rates[0] if self.rates[0] > 0 else MOUSE_OMEGA
         return m * omega * omega
 
     # ---- commands -----------------------------------------------------------------------------------------
     def play(self) -> None:
+        """Start (or go on) stepping in real time from the current state; nothing while the run is diverged."""
         with self.lock:
             if self.divergence is None:
                 self.playing = True
                 self._origin = (self.clock(), self.state.t)
 
     def pause(self) -> None:
+        """Stop stepping; the state stays where it is."""
         with self.lock:
             self.playing = False
 
@@ -184,7 +222,12 @@ class LiveSession:
 
     def set_integrator(self, name: str, **params) -> None:
         """Switch to the registered method ``name`` (with its parameters: Newmark's beta and gamma) from the
-        current state. A bad name or parameter raises a SceneError and changes nothing."""
+        current state. A bad name or parameter raises a SceneError and changes nothing.
+
+        Args:
+            name: a registered integrator's name or alias (``integrators``).
+            **params: its parameters, such as ``beta=0.25, gamma=0.5``.
+        """
         integrator = make_integrator({"name": name, **params})
         with self.lock:
             state = self._frame_state()
@@ -192,7 +235,15 @@ class LiveSession:
             self._bind(state)
 
     def set_dt(self, dt: float) -> None:
-        """The step length, seconds (a positive finite number)."""
+        """Set the step length.
+
+        Args:
+            dt: the step, s (a positive finite number; the page marks the advisor's limits, nothing refuses a
+                larger one).
+
+        Raises:
+            SceneError: ``dt`` is not a positive finite number.
+        """
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise SceneError(f"must be a positive finite number, got {dt!r}", key="run.dt")
         with self.lock:
@@ -203,7 +254,15 @@ class LiveSession:
     def set(self, key: str, value) -> None:
         """Set the scene key ``key`` (``forces[1].D``, ``colliders[0].friction``, ``grid[0].damping``) and go
         on from the current state on the rebuilt System; the scene as it was where the new one is invalid or
-        changes the particle count."""
+        changes the particle count.
+
+        Args:
+            key: the key path (as ``inertia sweep --set`` takes it).
+            value: its new value, in the scene's units (N/m for a stiffness, N s/m for a damping, ...).
+
+        Raises:
+            SceneError: the value is invalid or would change the number of particles (nothing changes).
+        """
         with self.lock:
             before = self.data
             data = copy.deepcopy(before)
@@ -220,7 +279,11 @@ class LiveSession:
                 raise
 
     def get(self, key: str):
-        """The current value of the scene key ``key`` (None where it is not set)."""
+        """The current value of the scene key ``key`` (None where it is not set).
+
+        Args:
+            key: the key path, such as ``forces[1].D``.
+        """
         from ..sweeps.grid import key_parts
         node = self.data
         for part in key_parts(key):
@@ -232,14 +295,23 @@ class LiveSession:
 
     def grab(self, i: int, target) -> None:
         """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` to the
-        point ``target``."""
+        point ``target``.
+
+        Args:
+            i: the particle's global index.
+            target: the spring's other end, m.
+        """
         with self.lock:
             state = self._frame_state()
             self._grab = (int(i), np.asarray(target, dtype=float))
             self._rebuild(state)
 
     def move(self, target) -> None:
-        """Move the mouse spring's end to ``target`` (nothing while no particle is grabbed)."""
+        """Move the mouse spring's end to ``target`` (nothing while no particle is grabbed).
+
+        Args:
+            target: the new end, m.
+        """
         with self.lock:
             if self._grab is None:
                 return
@@ -256,7 +328,11 @@ class LiveSession:
                 self._rebuild(state)
 
     def set_mouse_k(self, K: float) -> None:
-        """The mouse spring's stiffness, N/m (it applies to the next grab and to one held now)."""
+        """Set the mouse spring's stiffness (it applies to the next grab and to one held now).
+
+        Args:
+            K: the stiffness, N/m.
+        """
         with self.lock:
             self.mouse_k = float(K)
             if self._grab is not None:
@@ -264,7 +340,14 @@ class LiveSession:
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
-        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``)."""
+        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``).
+
+        Args:
+            i: the particle's global index.
+
+        Returns:
+            True when the particle is now pinned, False when it is now free.
+        """
         with self.lock:
             group, local = self._where(int(i))
             found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
@@ -301,7 +384,11 @@ class LiveSession:
     def tick(self, budget_s: float = 1.0 / 30.0) -> None:
         """Step while the simulated time is behind the wall clock, for at most ``budget_s`` seconds of wall
         time; what is left is the lag the page shows (beyond MAX_LAG it is given up and counted in
-        ``behind_s``)."""
+        ``behind_s``).
+
+        Args:
+            budget_s: the most wall time to spend stepping in this call, s.
+        """
         with self.lock:
             if not self.playing:
                 return
@@ -335,7 +422,14 @@ class LiveSession:
 
     # ---- what the page reads ----------------------------------------------------------------------------
     def frame(self, history: int = 300) -> Frame:
-        """The current frame and the last ``history`` recorded energies (t, kinetic, potential)."""
+        """The current frame and the last ``history`` recorded energies (t, kinetic, potential).
+
+        Args:
+            history: how many recorded frames' energies to include.
+
+        Returns:
+            The ``Frame`` (copies: the page may keep it while the session steps on).
+        """
         with self.lock:
             rec = self.recorder
             ke, pe = rec.ke[-1], rec.pe[-1]
@@ -366,7 +460,14 @@ class LiveSession:
 
     def save(self, folder) -> tuple[Path, Path]:
         """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
-        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths."""
+        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths.
+
+        Args:
+            folder: the folder to write into (made if missing; files of the same names are replaced).
+
+        Returns:
+            ``(scene.toml path, trajectory.h5 path)``.
+        """
         from ..api import _settings
         from ..scene import write_scene
         from ..trajectory import H5Recorder

@@ -31,11 +31,26 @@ def agg_figure(size):
 
 
 def z_up(points: np.ndarray) -> np.ndarray:
-    """Scene coordinates (x, y, z) with y up as (x, z, y), for plotting libraries whose vertical axis is z."""
+    """Scene coordinates (x, y, z) with y up as (x, z, y), for plotting libraries whose vertical axis is z.
+
+    Args:
+        points: points (..., 3), m.
+
+    Returns:
+        The same points (..., 3) with their last two coordinates swapped (a copy).
+    """
     return points[..., [0, 2, 1]]
 
 
 def quads_to_triangles(quads: np.ndarray) -> np.ndarray:
+    """Split each quad (a, b, c, d) into the triangles (a, b, c) and (a, c, d).
+
+    Args:
+        quads: (Q, 4) particle indices, each quad's corners in order around it.
+
+    Returns:
+        (2 Q, 3) indices: every quad's first triangle, then every quad's second; (0, 3) for no quads.
+    """
     return np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]) if len(quads) else np.zeros((0, 3), int)
 
 
@@ -157,7 +172,18 @@ def fill_aspect(lo: np.ndarray, hi: np.ndarray, ratio: float, least: float = 1e-
 
 def reach_plane(lo, hi, point, normal, reach: float):
     """Extend the box lo..hi to touch an axis-aligned plane beside it (the ground under a run) when the gap is
-    at most ``reach``; any other plane leaves it as it is."""
+    at most ``reach``; any other plane leaves it as it is.
+
+    Args:
+        lo: the box's lower corner (dim,), m.
+        hi: the box's upper corner (dim,), m.
+        point: a point of the plane, m.
+        normal: the plane's unit normal.
+        reach: the largest gap between the box and the plane that is closed, m.
+
+    Returns:
+        ``(lo, hi)``, extended (new arrays) or as they were.
+    """
     axis = int(np.argmax(np.abs(normal)))
     if abs(normal[axis]) < 1.0 - 1e-9:
         return lo, hi

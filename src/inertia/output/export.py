@@ -72,6 +72,22 @@ def _publish(tmp: Path, target: Path):
 
 
 def export_vtk(traj: Trajectory, folder: Path) -> Path:
+    """Write a VTK series for ParaView: ``folder``/series.pvd and one binary frame_NNNNN.vtu per frame.
+
+    Each .vtu holds the frame's points (m; z = 0 in 2-D) with the cells quad (the cloth), line (the other
+    springs) and vertex (every particle), and the point data ``velocity`` (m/s) and ``mass`` (kg); series.pvd
+    gives each file its time, s. Needs meshio.
+
+    Args:
+        traj: the trajectory to export.
+        folder: the folder to write; an existing one is replaced only if it holds nothing but an earlier export.
+
+    Returns:
+        The path of series.pvd (the file ParaView opens).
+
+    Raises:
+        InertiaError: ``folder`` exists and holds other files (nothing is deleted).
+    """
     import meshio
     scenery = Scenery(traj)
     tmp = _folder(folder)
@@ -95,6 +111,20 @@ def export_vtk(traj: Trajectory, folder: Path) -> Path:
 
 
 def export_ply(traj: Trajectory, folder: Path) -> Path:
+    """Write one binary PLY per frame, ``folder``/frame_00000.ply ... (Blender's and Houdini's sequence import).
+
+    Each file holds the frame's points (m; z = 0 in 2-D) and, for cloth, its quads as faces. Needs meshio.
+
+    Args:
+        traj: the trajectory to export.
+        folder: the folder to write; an existing one is replaced only if it holds nothing but an earlier export.
+
+    Returns:
+        ``folder``.
+
+    Raises:
+        InertiaError: ``folder`` exists and holds other files (nothing is deleted).
+    """
     import meshio
     scenery = Scenery(traj)
     tmp = _folder(folder)
@@ -111,6 +141,18 @@ def export_ply(traj: Trajectory, folder: Path) -> Path:
 
 
 def export_csv(traj: Trajectory, path: Path) -> Path:
+    """Write every frame's particles as rows of a CSV file, written atomically.
+
+    The columns are ``frame, t, particle, x, y[, z], vx, vy[, vz]`` (t in s, positions in m, velocities in
+    m/s), one row per particle per frame; numbers are written at full precision (Python's repr).
+
+    Args:
+        traj: the trajectory to export.
+        path: the CSV file.
+
+    Returns:
+        ``path``.
+    """
     dim = traj.dim
     axes = "xyz"[:dim]
     n = traj.x.shape[1]
@@ -128,7 +170,19 @@ def export_usd(traj: Trajectory, path: Path) -> Path:
     """/Run/particles (UsdGeom.Points; positions and velocities time-sampled, widths by mass), /Run/springs
     (BasisCurves, linear, two points each), /Run/cloth (Mesh of the grid quads); one time code per frame at
     the trajectory's frame rate, time code k = frame k. Positions are also kept in double precision in the
-    primvar ``inertia:positions`` (point3d[])."""
+    primvar ``inertia:positions`` (point3d[]). The stage is y up, one metre per unit (z = 0 in 2-D); the file
+    is written atomically.
+
+    Args:
+        traj: the trajectory to export.
+        path: the USD file: ``.usda`` (text), ``.usdc`` (binary) or ``.usd``.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        InertiaError: usd-core is not installed (``pip install 'inertia[usd]'``).
+    """
     try:
         from pxr import Usd
     except ImportError:
@@ -182,7 +236,28 @@ def _fill_stage(stage, traj: Trajectory) -> None:
 
 
 def export(traj: Trajectory, path, fmt: str) -> Path:
-    """Export a trajectory: ``fmt`` one of usd (path .usd/.usda/.usdc), vtk and ply (path a folder), csv."""
+    """Export a trajectory: ``fmt`` one of usd (path .usd/.usda/.usdc), vtk and ply (path a folder), csv.
+
+    Args:
+        traj: the trajectory to export.
+        path: the file (usd, csv) or folder (vtk, ply) to write.
+        fmt: one of FORMATS: ``"usd"`` (``export_usd``), ``"vtk"`` (``export_vtk``), ``"ply"``
+            (``export_ply``) or ``"csv"`` (``export_csv``).
+
+    Returns:
+        What was written: the USD or CSV file, the VTK series.pvd, or the PLY folder.
+
+    Raises:
+        InertiaError: an unknown format, a USD path without a USD suffix, or a folder that holds other files.
+
+    Example:
+        ```python
+        from inertia.output.export import export
+        traj = inertia.read_trajectory("out/rope/trajectory.h5")
+        export(traj, "rope.csv", "csv")
+        export(traj, "rope_vtk", "vtk")        # rope_vtk/series.pvd for ParaView
+        ```
+    """
     path = Path(path)
     if fmt not in FORMATS:
         raise InertiaError(f"unknown export format {fmt!r}; formats: {', '.join(FORMATS)}")

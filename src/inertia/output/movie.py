@@ -27,7 +27,13 @@ FULL_3D = (-0.05, -0.05, 1.1, 1.05)
 class FrameDrawer:
     """Draws frame k of a trajectory: 3-D with a fixed camera looking at the bounds of the whole run, or
     2-D with equal axes. Cloth is a shaded surface, other springs lines, particles dots sized by mass,
-    colliders translucent grey."""
+    colliders translucent grey.
+
+    Args:
+        traj: the trajectory to draw.
+        size: (width, height) of a frame, pixels.
+        title: the title before each frame's time (default: the scene's name).
+    """
 
     def __init__(self, traj: Trajectory, size=(960, 720), title: str | None = None):
         self.traj, self.size = traj, size
@@ -179,7 +185,33 @@ def _frame_indices(traj: Trajectory, fps: float | None):
 
 
 def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), progress: bool | None = None):
-    """Write an MP4 (H.264, yuv420p) or a GIF of every frame; returns the number of frames written."""
+    """Write an MP4 (H.264, yuv420p) or a GIF of every frame; returns the number of frames written.
+
+    The movie's frame at time t shows the first recorded frame at or after t, so an ``fps`` below the run's
+    skips frames and one above it repeats them. The file is written atomically: a failed render leaves any
+    earlier file in place.
+
+    Args:
+        traj: the trajectory to draw.
+        path: the movie file, ``.mp4`` (H.264 through imageio-ffmpeg's bundled ffmpeg) or ``.gif`` (Pillow,
+            128 colours, looping).
+        fps: the movie's frames per second (default: the run's recorded rate).
+        size: (width, height), pixels; rounded down to even numbers (H.264 needs them), at least 16.
+        progress: a progress bar on stderr (None: when stderr is a terminal).
+
+    Returns:
+        The number of frames written.
+
+    Raises:
+        InertiaError: the suffix is neither .mp4 nor .gif, or the size is under 16 pixels.
+
+    Example:
+        ```python
+        from inertia.output.movie import render
+        traj = inertia.run("rope", duration=0.5)
+        render(traj, "rope.gif", fps=15, size=(480, 360))    # 8 frames
+        ```
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
@@ -226,7 +258,22 @@ def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), pr
 
 
 def animate(traj: Trajectory, size=(640, 480), interval: float | None = None):
-    """A matplotlib FuncAnimation of the run (shows itself in Jupyter with ``.to_jshtml()``)."""
+    """A matplotlib FuncAnimation of the run (shows itself in Jupyter with ``.to_jshtml()``).
+
+    Args:
+        traj: the trajectory to draw, one animation frame per recorded frame.
+        size: (width, height), pixels.
+        interval: the time between animation frames, milliseconds (default: 1000 / the run's fps, real time).
+
+    Returns:
+        The ``matplotlib.animation.FuncAnimation`` (its figure is closed, so pyplot does not show it twice).
+
+    Example:
+        ```python
+        from IPython.display import HTML
+        HTML(animate(traj).to_jshtml())          # or traj.animate()
+        ```
+    """
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation
     drawer = FrameDrawer(traj, size)

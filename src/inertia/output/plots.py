@@ -21,7 +21,20 @@ PLOTS = ("energy", "paths", "contacts")
 
 
 def draw_plot(ax, traj: Trajectory, what: str = "energy", particles=None) -> None:
-    """Draw plot ``what`` (one of PLOTS) of ``traj`` onto the matplotlib axes ``ax``."""
+    """Draw plot ``what`` (one of PLOTS) of ``traj`` onto the matplotlib axes ``ax``.
+
+    Args:
+        ax: the matplotlib Axes to draw on.
+        traj: the trajectory.
+        what: ``"energy"`` (kinetic, potential and total, J, against t), ``"paths"`` (the chosen particles'
+            paths, m: in the plane in 2-D, height y against t in 3-D) or ``"contacts"`` (events per frame of
+            each kind).
+        particles: for ``"paths"``, the particle indices (default: up to 8 spread over the system).
+
+    Raises:
+        InertiaError: an unknown plot, a particle index out of range, or a trajectory without the records the
+            plot needs (energies, contacts).
+    """
     if what not in PLOTS:
         raise InertiaError(f"unknown plot {what!r}; plots: {', '.join(PLOTS)}")
     if what == "energy":
@@ -67,7 +80,24 @@ def draw_plot(ax, traj: Trajectory, what: str = "energy", particles=None) -> Non
 def plot(traj: Trajectory, path, what: str = "energy", particles=None):
     """Write plot ``what`` to the image file ``path``: energy: kinetic, potential and total over time; paths:
     trajectories of chosen particles (default: up to 8 spread over the system); contacts: collisions,
-    contacts and interference push-outs per frame."""
+    contacts and interference push-outs per frame.
+
+    Args:
+        traj: the trajectory.
+        path: the image file (its suffix, such as .png, .svg or .pdf, picks matplotlib's format), 900 x 560
+            pixels in a raster format; written atomically.
+        what: one of PLOTS: ``"energy"``, ``"paths"`` or ``"contacts"`` (see ``draw_plot``).
+        particles: for ``"paths"``, the particle indices.
+
+    Returns:
+        ``path``.
+
+    Example:
+        ```python
+        from inertia.output.plots import plot
+        plot(inertia.run("rope", duration=0.5), "paths.png", what="paths")
+        ```
+    """
     fig = agg_figure((900, 560))
     ax = fig.add_subplot(111)
     draw_plot(ax, traj, what, particles)

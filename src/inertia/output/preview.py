@@ -28,7 +28,14 @@ DIVERGED_RED = "#c0392b"
 
 def key_frames(traj: Trajectory) -> list[tuple[int, str]]:
     """The frames the preview shows, with what each is: the frame of most motion and the last frame; the
-    first frame instead when the motion is greatest in the last tenth of the run (a fall still speeding up)."""
+    first frame instead when the motion is greatest in the last tenth of the run (a fall still speeding up).
+
+    Args:
+        traj: the trajectory.
+
+    Returns:
+        ``[(frame index, label), ...]``: two frames, or one for a run of one frame.
+    """
     last = traj.frames - 1
     end = "last frame before divergence" if traj.summary.get("diverged") else "end"
     if last == 0:
@@ -46,7 +53,16 @@ def trail_particles(traj: Trajectory, few: int = ALL_TRAILS, most: int = TRAILS)
     """The particles whose paths the preview draws: every one that moves when at most ``few`` do, else
     ``most`` spread over the bodies: farthest-point sampling of the start positions of those that travel at
     least a fifth as far as the farthest (not the ones beside a pin), from that one (a cloth's corners come
-    first, a rope's free end)."""
+    first, a rope's free end).
+
+    Args:
+        traj: the trajectory.
+        few: every moving particle's path is drawn when at most this many move.
+        most: else, this many paths.
+
+    Returns:
+        The chosen particle indices.
+    """
     x = traj.x
     finite = np.all(np.isfinite(x), axis=(0, 2))
     reach = np.where(finite, np.ptp(np.where(np.isfinite(x), x, 0.0), axis=0).max(axis=1), 0.0)
@@ -65,13 +81,28 @@ def trail_particles(traj: Trajectory, few: int = ALL_TRAILS, most: int = TRAILS)
 
 
 def divergence_note(summary: dict) -> str:
-    """The first sentence of a diverged run's message (where and how it blew up), wrapped."""
+    """The first sentence of a diverged run's message (where and how it blew up), wrapped.
+
+    Args:
+        summary: the run's summary (``traj.summary``); its ``"divergence"`` holds the message.
+
+    Returns:
+        The sentence wrapped at 150 characters; empty when there is no message.
+    """
     message = str(summary.get("divergence") or "")
     return textwrap.fill(message.split(". ")[0], 150)
 
 
 def preview_figure(traj: Trajectory, title: str = ""):
-    """The preview as a matplotlib Figure of SIZE pixels (on its own Agg canvas)."""
+    """The preview as a matplotlib Figure of SIZE pixels (on its own Agg canvas).
+
+    Args:
+        traj: the trajectory.
+        title: the heading over the panels (none when empty, unless the run diverged).
+
+    Returns:
+        The matplotlib Figure.
+    """
     fig = agg_figure(SIZE)
     drawer = FrameDrawer(traj)
     drawer.sizes, drawer.ticks = drawer.sizes * 0.5, 4  # panels of about half the movie's width
@@ -106,7 +137,22 @@ def preview_figure(traj: Trajectory, title: str = ""):
 
 
 def write_preview(traj: Trajectory, path, title: str = "") -> Path:
-    """Write the preview picture atomically (a failed render leaves any earlier file in place)."""
+    """Write the preview picture atomically (a failed render leaves any earlier file in place).
+
+    Args:
+        traj: the trajectory.
+        path: the PNG file (1200 x 500 pixels, 256 colours).
+        title: the heading over the panels.
+
+    Returns:
+        ``path``.
+
+    Example:
+        ```python
+        from inertia.output.preview import write_preview
+        write_preview(inertia.run("rope", duration=0.5), "rope.png", title="rope")
+        ```
+    """
     path = Path(path)
     from PIL import Image
     fig = preview_figure(traj, title)

@@ -70,7 +70,16 @@ def _surfaces(scenery: Scenery, t: float, moving: bool, dim: int) -> list[dict]:
 def page_data(traj: Trajectory, budget: int = BUDGET) -> dict:
     """What the page draws, as JSON-ready data: the kept frames' times and positions (float32, base64), the
     cloth quads, spring segments and dots (indices into the kept particles), the colliders, the bounds, the
-    camera and the title (with the decimation note, when there is one)."""
+    camera and the title (with the decimation note, when there is one).
+
+    Args:
+        traj: the trajectory.
+        budget: about this many particle coordinates (frames x particles x dim) are kept; a larger run keeps
+            fewer frames, then every few particles.
+
+    Returns:
+        The dict viewer.js reads (positions in m, times in s).
+    """
     scenery = Scenery(traj)
     frames, particles, notes = _decimate(traj, budget)
     full = len(particles) == traj.x.shape[1]
@@ -102,7 +111,15 @@ def page_data(traj: Trajectory, budget: int = BUDGET) -> dict:
 
 
 def equal_ranges(lo, hi):
-    """2-D axis ranges with one scale on both axes for the fixed plot area (WIDTH, HEIGHT less MARGIN)."""
+    """2-D axis ranges with one scale on both axes for the fixed plot area (WIDTH, HEIGHT less MARGIN).
+
+    Args:
+        lo: the lower corner of the bounds to show (2,), m.
+        hi: their upper corner (2,), m.
+
+    Returns:
+        ``([x_min, x_max], [y_min, y_max])``, m, centred on the bounds and holding them.
+    """
     w = WIDTH - MARGIN["l"] - MARGIN["r"]
     h = HEIGHT - MARGIN["t"] - MARGIN["b"]
     c = 0.5 * (lo + hi)
@@ -122,7 +139,16 @@ def to_pixels(points, lo, hi):
 
 
 def html(traj: Trajectory, budget: int = BUDGET, full_html: bool = True) -> str:
-    """The viewer as a page (``full_html``) or as a fragment for a notebook: one element and its script."""
+    """The viewer as a page (``full_html``) or as a fragment for a notebook: one element and its script.
+
+    Args:
+        traj: the trajectory.
+        budget: about this many particle coordinates go into the page (see ``page_data``).
+        full_html: a whole HTML document; False: a fragment (a Trajectory's ``_repr_html_`` in Jupyter).
+
+    Returns:
+        The HTML text, self-contained (the script and the data are inlined).
+    """
     data = page_data(traj, budget)
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     uid = "inertia-view-" + hashlib.sha1(payload.encode()).hexdigest()[:10]
@@ -143,7 +169,22 @@ def html(traj: Trajectory, budget: int = BUDGET, full_html: bool = True) -> str:
 
 
 def write_view(traj: Trajectory, path, budget: int = BUDGET) -> Path:
-    """Write the viewer to ``path`` atomically."""
+    """Write the viewer to ``path`` atomically.
+
+    Args:
+        traj: the trajectory.
+        path: the HTML file; it opens in a browser offline (``view.html#frame=K`` shows frame K).
+        budget: about this many particle coordinates go into the file (see ``page_data``).
+
+    Returns:
+        ``path``.
+
+    Example:
+        ```python
+        from inertia.output.viewer import write_view
+        write_view(inertia.read_trajectory("out/cloth/trajectory.h5"), "cloth.html")
+        ```
+    """
     path = Path(path)
     page = html(traj, budget)
     with atomic_path(path) as tmp:
