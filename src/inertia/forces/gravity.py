@@ -98,7 +98,7 @@ class PointGravity(Force):
     |x - x0|^2 -> |x - x0|^2 + eps^2). ``GM`` is G M0.
 
     Its potential energy is -sum GM m / (|x - x0|^2 + eps^2)^0.5. The stiffness grows without bound near the
-    centre, so it has no constant Hessian bound (the local/global iterations cannot take it).
+    centre, so it has no constant Hessian bound (``nonlinear_solver = "local_global"`` refuses it).
 
     Args:
         center: the fixed centre x0, m, a vector of the scene's dimension.
@@ -246,7 +246,7 @@ class MutualGravity(Force):
         return -0.5 * self.G * float(np.sum(self._m[self.idx] * phi))
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
-        """Dense in the group: N^2 blocks (direct summation only).
+        """Dense in the group: K^2 blocks for its K particles (direct summation only).
 
         Args:
             x: positions (N, dim), m.

@@ -172,11 +172,7 @@ class LiveSession:
     def default_mouse_k(self, i: int | None = None) -> float:
         """The mouse spring's stiffness unless :meth:`set_mouse_k` set one, N/m: m omega^2 with omega a
         quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is particle ``i``'s mass,
-        or the mean mass.
-
-        Args:
-            i: the grabbed particle's global index (None: the mean mass).
-        """
+        or the mean mass (``i`` None)."""
         m = float(np.mean(self.system.mass)) if i is None else float(self.system.mass[i])
         omega = MOUSE_OMEGA_SHARE * self.rates[0] if self.rates[0] > 0 else MOUSE_OMEGA
         return m * omega * omega
@@ -235,15 +231,8 @@ class LiveSession:
             self._bind(state)
 
     def set_dt(self, dt: float) -> None:
-        """Set the step length.
-
-        Args:
-            dt: the step, s (a positive finite number; the page marks the advisor's limits, nothing refuses a
-                larger one).
-
-        Raises:
-            SceneError: ``dt`` is not a positive finite number.
-        """
+        """Set the step length ``dt``, s: a positive finite number (else a SceneError); past the stability
+        limit too (the page marks it)."""
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise SceneError(f"must be a positive finite number, got {dt!r}", key="run.dt")
         with self.lock:
@@ -279,11 +268,7 @@ class LiveSession:
                 raise
 
     def get(self, key: str):
-        """The current value of the scene key ``key`` (None where it is not set).
-
-        Args:
-            key: the key path, such as ``forces[1].D``.
-        """
+        """The current value of the scene key ``key`` (None where it is not set)."""
         from ..sweeps.grid import key_parts
         node = self.data
         for part in key_parts(key):
@@ -294,24 +279,15 @@ class LiveSession:
         return node
 
     def grab(self, i: int, target) -> None:
-        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` to the
-        point ``target``.
-
-        Args:
-            i: the particle's global index.
-            target: the spring's other end, m.
-        """
+        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` (a global
+        index) to the point ``target``, m."""
         with self.lock:
             state = self._frame_state()
             self._grab = (int(i), np.asarray(target, dtype=float))
             self._rebuild(state)
 
     def move(self, target) -> None:
-        """Move the mouse spring's end to ``target`` (nothing while no particle is grabbed).
-
-        Args:
-            target: the new end, m.
-        """
+        """Move the mouse spring's end to ``target``, m (nothing while no particle is grabbed)."""
         with self.lock:
             if self._grab is None:
                 return
@@ -328,11 +304,7 @@ class LiveSession:
                 self._rebuild(state)
 
     def set_mouse_k(self, K: float) -> None:
-        """Set the mouse spring's stiffness (it applies to the next grab and to one held now).
-
-        Args:
-            K: the stiffness, N/m.
-        """
+        """Set the mouse spring's stiffness ``K``, N/m (it applies to the next grab and to one held now)."""
         with self.lock:
             self.mouse_k = float(K)
             if self._grab is not None:
@@ -340,14 +312,7 @@ class LiveSession:
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
-        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``).
-
-        Args:
-            i: the particle's global index.
-
-        Returns:
-            True when the particle is now pinned, False when it is now free.
-        """
+        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``)."""
         with self.lock:
             group, local = self._where(int(i))
             found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
@@ -384,11 +349,7 @@ class LiveSession:
     def tick(self, budget_s: float = 1.0 / 30.0) -> None:
         """Step while the simulated time is behind the wall clock, for at most ``budget_s`` seconds of wall
         time; what is left is the lag the page shows (beyond MAX_LAG it is given up and counted in
-        ``behind_s``).
-
-        Args:
-            budget_s: the most wall time to spend stepping in this call, s.
-        """
+        ``behind_s``)."""
         with self.lock:
             if not self.playing:
                 return
@@ -422,14 +383,7 @@ class LiveSession:
 
     # ---- what the page reads ----------------------------------------------------------------------------
     def frame(self, history: int = 300) -> Frame:
-        """The current frame and the last ``history`` recorded energies (t, kinetic, potential).
-
-        Args:
-            history: how many recorded frames' energies to include.
-
-        Returns:
-            The ``Frame`` (copies: the page may keep it while the session steps on).
-        """
+        """The current ``Frame`` (copies) and the last ``history`` recorded energies (t, kinetic, potential)."""
         with self.lock:
             rec = self.recorder
             ke, pe = rec.ke[-1], rec.pe[-1]
@@ -460,14 +414,7 @@ class LiveSession:
 
     def save(self, folder) -> tuple[Path, Path]:
         """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
-        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths.
-
-        Args:
-            folder: the folder to write into (made if missing; files of the same names are replaced).
-
-        Returns:
-            ``(scene.toml path, trajectory.h5 path)``.
-        """
+        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths."""
         from ..api import _settings
         from ..scene import write_scene
         from ..trajectory import H5Recorder
