@@ -46,7 +46,24 @@ _PINNABLE = ("particles", "grid", "chain")
 @dataclass
 class Frame:
     """What the page shows: the state's time and positions, energies, how far the run is behind wall time,
-    and the divergence message (None while it runs)."""
+    and the divergence message (None while it runs).
+
+    Attributes:
+        t: the simulated time, s.
+        x: positions (N, dim), m.
+        kinetic: the kinetic energy of the last recorded frame, J.
+        potential: its potential energy, J.
+        lag_s: how far the simulated time is behind the wall clock now, s.
+        behind_s: the lag given up since the last reset (each lag beyond MAX_LAG), s.
+        speed: simulated seconds per wall-clock second, measured over each second or so of wall time (1 at
+            the start).
+        playing: whether the run is playing.
+        divergence: the divergence message, or None.
+        pinned: (N,) which particles are pinned.
+        grabbed: the particle on the mouse spring, or None.
+        target: the mouse spring's end, m, or None.
+        energy: the last recorded frames' (t (s), kinetic (J), potential (J)) as three tuples.
+    """
 
     t: float
     x: np.ndarray
@@ -68,7 +85,22 @@ class LiveSession:
 
     ``scene``: a TOML path, a built-in scene name or a scene dict. Thread-safe: :meth:`tick` (the stepping
     loop calls it) and the commands take one lock. A run that diverges pauses with ``divergence`` set to the
-    message ``inertia run`` gives; :meth:`reset` recovers."""
+    message ``inertia run`` gives; ``reset`` recovers.
+
+    Args:
+        scene: a TOML path, a built-in scene name or a dict with the TOML keys.
+        allow_python: let the scene's ``type = "python"`` forces import their module (see load_scene).
+        clock: the wall clock, a function returning seconds (tests pass one they move themselves).
+
+    Example:
+        ```python
+        s = LiveSession("rope")
+        s.set("chain[0].stiffness", 600.0)      # N/m; the System is rebuilt, the state kept
+        s.step()                                # one frame, 1 / 30 s
+        s.frame().t                             # 0.0333...
+        s.save("out/tuned")                     # scene.toml + trajectory.h5
+        ```
+    """
 
     def __init__(self, scene="cloth", *, allow_python: bool = False, clock=time.perf_counter):
         raw, name, self.base_dir = read_scene(scene)
@@ -140,19 +172,21 @@ class LiveSession:
     def default_mouse_k(self, i: int | None = None) -> float:
         """The mouse spring's stiffness unless :meth:`set_mouse_k` set one, N/m: m omega^2 with omega a
         quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is particle ``i``'s mass,
-        or the mean mass."""
+        or the mean mass (``i`` None)."""
         m = float(np.mean(self.system.mass)) if i is None else float(self.system.mass[i])
         omega = MOUSE_OMEGA_SHARE * self.rates[0] if self.rates[0] > 0 else MOUSE_OMEGA
         return m * omega * omega
 
     # ---- commands -----------------------------------------------------------------------------------------
     def play(self) -> None:
+        """Start (or go on) stepping in real time from the current state; nothing while the run is diverged."""
         with self.lock:
             if self.divergence is None:
                 self.playing = True
                 self._origin = (self.clock(), self.state.t)
 
     def pause(self) -> None:
+        """Stop stepping; the state stays where it is."""
         with self.lock:
             self.playing = False
 
@@ -184,7 +218,12 @@ class LiveSession:
 
     def set_integrator(self, name: str, **params) -> None:
         """Switch to the registered method ``name`` (with its parameters: Newmark's beta and gamma) from the
-        current state. A bad name or parameter raises a SceneError and changes nothing."""
+        current state. A bad name or parameter raises a SceneError and changes nothing.
+
+        Args:
+            name: a registered integrator's name or alias (``integrators``).
+            **params: its parameters, such as ``beta=0.25, gamma=0.5``.
+        """
         integrator = make_integrator({"name": name, **params})
         with self.lock:
             state = self._frame_state()
@@ -192,7 +231,8 @@ class LiveSession:
             self._bind(state)
 
     def set_dt(self, dt: float) -> None:
-        """The step length, seconds (a positive finite number)."""
+        """Set the step length ``dt``, s: a positive finite number (else a SceneError); past the stability
+        limit too (the page marks it)."""
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise SceneError(f"must be a positive finite number, got {dt!r}", key="run.dt")
         with self.lock:
@@ -203,7 +243,15 @@ class LiveSession:
     def set(self, key: str, value) -> None:
         """Set the scene key ``key`` (``forces[1].D``, ``colliders[0].friction``, ``grid[0].damping``) and go
         on from the current state on the rebuilt System; the scene as it was where the new one is invalid or
-        changes the particle count."""
+        changes the particle count.
+
+        Args:
+            key: the key path (as ``inertia sweep --set`` takes it).
+            value: its new value, in the scene's units (N/m for a stiffness, N s/m for a damping, ...).
+
+        Raises:
+            SceneError: the value is invalid or would change the number of particles (nothing changes).
+        """
         with self.lock:
             before = self.data
             data = copy.deepcopy(before)
@@ -231,15 +279,15 @@ class LiveSession:
         return node
 
     def grab(self, i: int, target) -> None:
-        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` to the
-        point ``target``."""
+        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` (a global
+        index) to the point ``target``, m."""
         with self.lock:
             state = self._frame_state()
             self._grab = (int(i), np.asarray(target, dtype=float))
             self._rebuild(state)
 
     def move(self, target) -> None:
-        """Move the mouse spring's end to ``target`` (nothing while no particle is grabbed)."""
+        """Move the mouse spring's end to ``target``, m (nothing while no particle is grabbed)."""
         with self.lock:
             if self._grab is None:
                 return
@@ -256,7 +304,7 @@ class LiveSession:
                 self._rebuild(state)
 
     def set_mouse_k(self, K: float) -> None:
-        """The mouse spring's stiffness, N/m (it applies to the next grab and to one held now)."""
+        """Set the mouse spring's stiffness ``K``, N/m (it applies to the next grab and to one held now)."""
         with self.lock:
             self.mouse_k = float(K)
             if self._grab is not None:
@@ -335,7 +383,7 @@ class LiveSession:
 
     # ---- what the page reads ----------------------------------------------------------------------------
     def frame(self, history: int = 300) -> Frame:
-        """The current frame and the last ``history`` recorded energies (t, kinetic, potential)."""
+        """The current ``Frame`` (copies) and the last ``history`` recorded energies (t, kinetic, potential)."""
         with self.lock:
             rec = self.recorder
             ke, pe = rec.ke[-1], rec.pe[-1]
