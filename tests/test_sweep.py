@@ -22,9 +22,9 @@ import inertia  # noqa: E402
 from inertia.cli import main  # noqa: E402
 from inertia.errors import SceneError  # noqa: E402
 from inertia.sweeps import report  # noqa: E402
-from inertia.sweeps.cell import ONE_THREAD  # noqa: E402
+from inertia.sweeps.cell import ONE_THREAD, cell_task  # noqa: E402
 from inertia.sweeps.engine import local_cluster  # noqa: E402
-from inertia.sweeps.grid import set_key  # noqa: E402
+from inertia.sweeps.grid import cells, set_key  # noqa: E402
 
 SCENE = {"name": "tiny", "dim": 2, "run": {"dt": 1e-3, "duration": 0.1, "fps": 20},
          "chain": [{"name": "r", "start": [0.0, 1.0], "end": [0.5, 1.0], "count": 6, "mass": 0.1,
@@ -35,8 +35,10 @@ AXES = {"chain[0].stiffness": [100.0, 400.0], "integrator": ["rk4", "implicit_eu
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    with local_cluster(2) as client:
+def cluster(tmp_path_factory):
+    # warmed up by one frame of the first cell of AXES: the grid test's cells then run on warm workers
+    first = cells(SCENE, "tiny", None, AXES)[0]
+    with local_cluster(2, warm=cell_task(first, "tiny", None, tmp_path_factory.mktemp("warm"))) as client:
         yield client
 
 
@@ -172,14 +174,17 @@ def test_a_sweep_runs_on_a_dask_scheduler_and_workers_started_by_hand(tmp_path):
                 p.kill()
 
 
-def test_a_sweep_file_names_the_scene_axes_and_outputs(tmp_path, capsys):
+def test_a_sweep_file_names_the_scene_axes_and_outputs(tmp_path, capfd):
     _scene_file(tmp_path)
-    (tmp_path / "wedge.toml").write_text('[sweep]\nscene = "tiny.toml"\noutput = "out"\nworkers = 1\n'
+    (tmp_path / "wedge.toml").write_text('[sweep]\nscene = "tiny.toml"\noutput = "out"\nworkers = 2\n'
                                          'outputs = ["csv"]\n[sweep.axes]\n"run.dt" = [1e-3, 5e-4]\n')
     os.chdir(tmp_path)
     assert main(["sweep", "wedge.toml", "-q"]) == 0
     assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 3
     assert not (tmp_path / "out" / "contact-sheet.png").exists()
+    assert len(list((tmp_path / "out" / "runs").iterdir())) == 2  # the workers' warm-up left nothing there
+    # the embedded cluster started, warmed up and closed without a log line (its workers' stderr included)
+    assert capfd.readouterr().err == ""
 
 
 def test_compare_runs_every_integrator_and_solver_variant_and_prints_the_table(tmp_path, capsys):

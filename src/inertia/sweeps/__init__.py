@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from .cell import ROW_FILE
+from .cell import ROW_FILE, cell_task
 from .grid import SHORT_KEYS, Cell, cells, read_scene
 
 __all__ = ["sweep", "SHORT_KEYS", "Cell", "cells"]
@@ -49,9 +49,7 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
         if done.is_file():
             rows[cell.index] = {**json.loads(done.read_text()), **cell.values}
             continue
-        tasks.append({"id": cell.id, "index": cell.index, "values": cell.values, "data": cell.data, "name": name,
-                      "base_dir": None if base_dir is None else str(base_dir), "out": str(out.resolve()),
-                      "keep": keep_trajectories, "frame_time": frame_time, "allow_python": allow_python})
+        tasks.append(cell_task(cell, name, base_dir, out, keep_trajectories, frame_time, allow_python))
     index_of = {task["id"]: task["index"] for task in tasks}
     bar = _Progress(len(grid), len(rows), progress)
 
@@ -61,7 +59,7 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
 
     try:
         if tasks and client is None:
-            with local_cluster(min(workers or physical_cores(), len(tasks))) as own:
+            with local_cluster(min(workers or physical_cores(), len(tasks)), warm=tasks[0]) as own:
                 execute(own, tasks, on_row)
         else:
             execute(client, tasks, on_row)

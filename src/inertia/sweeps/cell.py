@@ -19,6 +19,15 @@ ONE_THREAD = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS
 ROW_FILE, FRAME_FILE = "row.json", "frame.npz"
 
 
+def cell_task(cell, name: str, base_dir: Path | None, out: Path, keep: bool = False,
+              frame_time: float | None = None, allow_python: bool = False) -> dict:
+    """The task run_cell takes for ``cell`` (a grid.Cell) of the scene ``name`` from the folder ``base_dir``,
+    writing into the sweep's folder ``out`` (trajectory.h5 with ``keep``, the thumbnail at ``frame_time``)."""
+    return {"id": cell.id, "index": cell.index, "values": cell.values, "data": cell.data, "name": name,
+            "base_dir": None if base_dir is None else str(base_dir), "out": str(Path(out).resolve()),
+            "keep": keep, "frame_time": frame_time, "allow_python": allow_python}
+
+
 def dask_setup(worker) -> None:
     """Dask's preload hook: a worker that preloads this module imports the simulation as it starts."""
     from .. import api  # noqa: F401
@@ -32,7 +41,7 @@ def run_cell(task: dict) -> dict:
     folder = Path(task["out"]) / "runs" / task["id"]
     folder.mkdir(parents=True, exist_ok=True)
     row = {"cell": task["id"], **task["values"], "status": "failed", "message": ""}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     try:
         with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -42,12 +51,26 @@ def run_cell(task: dict) -> dict:
     except Exception as exc:  # a failed cell is data: the message says why
         row["message"] = f"{type(exc).__name__}: {exc}"
         (folder / "error.txt").write_text(traceback.format_exc())
-    row["wall_s"] = time.perf_counter() - start
+    row["wall_s"], row["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
     row["worker_pid"] = os.getpid()
     if row["status"] != "failed":  # a finished cell is skipped by a rerun; a failed one is tried again
         with atomic_path(folder / ROW_FILE) as tmp:
             tmp.write_text(json.dumps(row, indent=1, default=float) + "\n")
     return row
+
+
+def warm_cell(task: dict) -> None:
+    """Run ``task``'s scene for one frame in a folder thrown away afterwards (a worker's warm-up: the imports,
+    the kernels loaded from Numba's cache, the first calls)."""
+    import copy
+    import tempfile
+
+    from ..scene import resolve
+    from .grid import set_key
+    data = copy.deepcopy(task["data"])
+    set_key(data, "run.duration", 1.0 / resolve(data, task["name"])["run"]["fps"])
+    with tempfile.TemporaryDirectory(prefix="inertia-warm-") as tmp:
+        run_cell({**task, "data": data, "out": tmp})
 
 
 def _run(task: dict, folder: Path) -> dict:

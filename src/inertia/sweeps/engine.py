@@ -3,11 +3,12 @@ Dask cluster (a Client or a scheduler address), or any concurrent.futures.Execut
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sys
 from concurrent.futures import Executor
 
-from .cell import ONE_THREAD, run_cell
+from .cell import ONE_THREAD, run_cell, warm_cell
 
 
 def physical_cores() -> int:
@@ -21,28 +22,31 @@ def physical_cores() -> int:
 
 
 @contextlib.contextmanager
-def local_cluster(workers: int | None = None):
+def local_cluster(workers: int | None = None, warm: dict | None = None):
     """A Dask Client on a LocalCluster of ``workers`` processes (default: the physical cores), one thread
     each, Numba/OpenMP/MKL/OpenBLAS set to one thread in the workers' environment before they start, inertia
-    imported by each worker as it starts. A worker that dies has its cell tried once more, then the cell is
-    marked failed."""
+    imported by each worker as it starts. With ``warm`` (a cell's task), every worker runs that cell for one
+    frame before the client is handed out, so that loading the compiled kernels is part of the start-up. A
+    worker that dies has its cell tried once more, then the cell is marked failed."""
     import dask
     from distributed import Client, LocalCluster
     saved = {k: os.environ.get(k) for k in ONE_THREAD}
     config = {"distributed.nanny.pre-spawn-environ": {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
                                                        **ONE_THREAD},
-              "distributed.scheduler.allowed-failures": 1}
+              "distributed.scheduler.allowed-failures": 1,
+              # the statistical profiler samples the cell's thread for the dashboard, which is off
+              "distributed.worker.profile.enabled": False}
     try:
         with dask.config.set(config):
-            cluster = LocalCluster(n_workers=workers or physical_cores(), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(ONE_THREAD), silence_logs=50,
-                                   preload=["inertia.sweeps.cell"])
-            client = Client(cluster)
-            try:
+            # no dashboard; the scheduler's other HTTP routes (health, metrics) on a free local port, as the
+            # default 8787 may be another cluster's
+            with LocalCluster(n_workers=workers or physical_cores(), threads_per_worker=1, processes=True,
+                              dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                              env=dict(ONE_THREAD), silence_logs=logging.ERROR,
+                              preload=["inertia.sweeps.cell"]) as cluster, Client(cluster) as client:
+                if warm is not None:
+                    warm_up(client, warm)
                 yield client
-            finally:
-                client.close()
-                cluster.close()
     finally:
         # the nannies set the variables in this process before spawning each worker: restore them
         for key, value in saved.items():
@@ -50,6 +54,19 @@ def local_cluster(workers: int | None = None):
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def warm_up(client, task: dict) -> None:
+    """Run ``task`` for one frame on every worker of ``client`` (outputs discarded, failures ignored), so that
+    each worker has imported the simulation and loaded the kernels the sweep's cells call. Not done for a scene
+    with python forces: the user's code runs only in its cells."""
+    from distributed import wait
+    if task.get("allow_python"):
+        return
+    futures = [client.submit(warm_cell, task, workers=[address], allow_other_workers=True, pure=False,
+                             key=f"inertia-warm-{task['id']}-{n}")
+               for n, address in enumerate(client.scheduler_info()["workers"])]
+    wait(futures)
 
 
 @contextlib.contextmanager
