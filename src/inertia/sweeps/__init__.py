@@ -14,9 +14,6 @@ import os
 import sys
 from pathlib import Path
 
-from .cell import ROW_FILE, cell_task
-from .grid import SHORT_KEYS, Cell, cells, read_scene
-
 __all__ = ["sweep", "SHORT_KEYS", "Cell", "cells"]
 
 OUTPUTS = ("csv", "contact-sheet", "html")
@@ -37,6 +34,8 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
     import pandas as pd
 
     from . import report
+    from .cell import ROW_FILE, cell_task
+    from .grid import cells, read_scene
     from .engine import execute, local_cluster, physical_cores
     data, name, base_dir = read_scene(scene)
     grid = cells(data, name, base_dir, axes, zip, allow_python)
@@ -76,15 +75,25 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
     return df
 
 
+def __getattr__(name: str):
+    # the grid's names load the scene machinery (SciPy, Numba) on first use, so that the command line's parser,
+    # which imports this package, stays fast
+    if name in ("SHORT_KEYS", "Cell", "cells"):
+        from . import grid
+        return getattr(grid, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def require_extra() -> None:
-    """An InertiaError naming the pip command when the sweep extra (Dask distributed, pandas) is missing."""
+    """An InertiaError naming the pip command when the sweep extra (Dask distributed, pandas, plotly) is
+    missing."""
     import importlib.util
 
     from ..errors import InertiaError
-    missing = [m for m in ("pandas", "dask", "distributed") if importlib.util.find_spec(m) is None]
+    missing = [m for m in ("pandas", "dask", "distributed", "plotly") if importlib.util.find_spec(m) is None]
     if missing:
-        raise InertiaError(f"sweeps need {', '.join(missing)}: pip install 'inertia[sweep]' (Dask distributed "
-                           f"and pandas)")
+        raise InertiaError(f"sweeps need {', '.join(missing)}: pip install 'inertia[sweep]' (Dask distributed, "
+                           f"pandas and plotly)")
 
 
 class _Progress:
