@@ -5,12 +5,15 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
     python bench/drape.py --n 128 --steps 200 [--integrator symplectic_euler] [--repeat 3] [--no-obstacles]
     python bench/drape.py --n 32 64 --seconds 1                 # the best method: BEST below
     python bench/drape.py --n 32 --seconds 1 --integrator backward_euler --dt 0.0166667 [--solve KEY=VALUE]
+    python bench/drape.py --n 32 64 --seconds 1 --reference     # converged Newton at BEST's step: REFERENCE
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
 compilation excluded (reported as compile_s: the first step, which loads or builds the compiled kernels).
 --seconds S: the whole simulated time through inertia.Simulation, with pass = the quality check (no NaN, no
-particle deeper than 1e-3 m in the sphere or below y = -1e-3, max y <= 1.01) and max strain <= 0.07."""
+particle deeper than 1e-3 m in the sphere or below y = -1e-3, max y <= 1.01) and max strain <= 0.07, and
+the cloth's lowest point and mean height at the end beside those of converged backward Euler at the same
+step (REFERENCE, where measured) and their differences."""
 from __future__ import annotations
 
 import argparse
@@ -31,6 +34,10 @@ from inertia.stability import stiffness_rates
 
 #: drape-1s's best (integrator, dt, solver settings): the largest step tried at which n = 32 and 64 pass
 BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
+#: drape-1s's converged answer, backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step:
+#: (n, dt) -> lowest point and mean height (m) after 1 s, measured by --reference (docs/benchmarks.md)
+REFERENCE: dict[tuple[int, float], dict[str, float]] = {}
+REFERENCE_RTOL = 1e-8
 
 
 def solve_setting(text: str) -> tuple:
@@ -67,27 +74,31 @@ def time_to_solution(n, seconds, integrator, dt, solve=None):
     warm.run(MemoryRecorder(warm.system, {}, {}), progress=False)
     compile_s = time.perf_counter() - t0
     rec = MemoryRecorder(system, {}, {})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     error = None
     try:
         result = sim.run(rec, progress=False)
     except inertia.DivergenceError as exc:
         error, result = str(exc)[:300], exc.result
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = result.statistics()
     contact = stats.pop("contact")
     x = rec.x[-1]
     finite = bool(np.all(np.isfinite(x)))
     depth = float(np.min(np.linalg.norm(x - sphere.center, axis=1)) - sphere.radius) if finite else None
     strain = max_strain(system, x) if finite else None
+    heights = {"lowest_point": float(x[:, 1].min()), "mean_height": float(x[:, 1].mean())} if finite else {}
+    reference = REFERENCE.get((n, dt)) if seconds == 1 and integrator == "backward_euler" else None
+    versus = {f"{k}_difference": heights[k] - reference[k] for k in heights} if reference and heights else {}
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
     return {"tool": "inertia", "scene": f"drape-{seconds:g}s", "n": n, "particles": system.n,
             "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "steps": result.steps,
-            "wall_s": round(wall, 3),
+            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
             "compile_s": round(compile_s, 3), "pass": bool(quality and strain <= 0.07),
             "max_strain": strain, "min_sphere_distance": depth,
             "min_y": float(x[:, 1].min()) if finite else None, "max_y": float(x[:, 1].max()) if finite else None,
+            **heights, "reference": reference, **versus,
             **stats, **contact, "error": error}
 
 
@@ -107,6 +118,8 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, default=None, help="time to solution over S simulated seconds")
     p.add_argument("--dt", type=float, default=None,
                    help="--seconds: step (default BEST's, or 0.9 * 2 / omega_max with --integrator)")
+    p.add_argument("--reference", action="store_true",
+                   help="--seconds: converged backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable); "
@@ -114,7 +127,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.seconds is not None:
         integrator, dt, solve = args.integrator, args.dt, dict(args.solve)
-        if integrator is None:
+        if args.reference:
+            integrator, dt, solve = BEST[0], BEST[1], {"newton_rtol": REFERENCE_RTOL, **solve}
+        elif integrator is None:
             integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
             print(json.dumps(time_to_solution(n, args.seconds, integrator, dt, solve)), flush=True)
