@@ -12,10 +12,10 @@ from inertia.forces.base import blocks_to_csr
 from helpers import _cloth, _hang_cloth, _run, assert_same_method_on_the_test_equations, chain_orders
 
 
-def _local_global(spec, iterations=10, history=5, rtol=1e-8):
+def _local_global(spec, iterations=10, history=5, rtol=1e-8, smoothing=0):
     return inertia.make_integrator(spec).with_solve(SolveSettings(
         nonlinear_solver="local_global", local_global_iterations=iterations, local_global_history=history,
-        newton_rtol=rtol))
+        newton_rtol=rtol, local_global_smoothing=smoothing))
 
 
 def _bound_matrices(force, n, dim):
@@ -174,6 +174,7 @@ def test_the_mixed_methods_keep_their_one_linear_solve():
                                             ("local_global_iterations", True, "positive integer"),
                                             ("local_global_history", -1, "integer >= 0"),
                                             ("local_global_history", "5", "integer >= 0"),
+                                            ("local_global_smoothing", -1, "integer >= 0"),
                                             ("nonlinear_solver", "gauss_seidel", "unknown nonlinear solver")])
 def test_bad_settings_are_clear_errors(key, bad, text):
     with pytest.raises(inertia.SceneError, match=text) as info:
@@ -231,3 +232,53 @@ def test_drape_with_local_global_stays_outside_the_sphere_and_above_the_ground()
     assert depth.min() >= -1e-3 and x[..., 1].min() >= -1e-3
     assert summary["contact"]["contacts"] > 0 and np.abs(depth[-1]).min() < 1e-9
     assert 0 < summary["local_global_iterations"] <= 10 * summary["steps"]
+
+
+def test_smoothing_reaches_newtons_answer_in_fewer_iterations_and_every_sweep_lowers_the_residual():
+    """With block-Jacobi sweeps after each global step the fixed point is still R(u) = 0 (Newton's states on
+    the damped cloth with drag); to the same tolerance it needs under a third of the iterations (measured:
+    660 with one sweep against 3291, 1337 force evaluations against 3312); each kept sweep lowers |R|, and
+    the solve reports |R| after every update."""
+    s = _cloth(6)
+    _, newton = _run(s, "backward_euler", 0.02, 10, rtol=1e-12)
+    counts = {}
+    for smoothing in (0, 1):
+        integ = _local_global("backward_euler", 20000, rtol=1e-12, smoothing=smoothing).bind(s)
+        lg = integ.solver.local_global
+        state, sweeps = integ.start(s.initial_state()), 0
+        for _ in range(10):
+            state = integ.step(state, 0.02)
+            norms, kinds = lg.last_residuals, lg.last_kinds
+            assert len(norms) == len(kinds) and kinds[0] == "start"
+            assert kinds.count("global") <= integ.stats.local_global_iterations
+            for before, after, kind in zip(norms, norms[1:], kinds[1:]):
+                if kind == "sweep":
+                    sweeps += 1
+                    assert after < before
+        np.testing.assert_allclose(state.x, newton.x, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(state.v, newton.v, rtol=0, atol=1e-5)
+        assert (sweeps > 0) == (smoothing > 0)
+        counts[smoothing] = integ.stats.local_global_iterations, integ.stats.force_evaluations
+    assert counts[1][0] < counts[0][0] / 3 and counts[1][1] < counts[0][1] / 2, counts
+
+
+def test_the_smoother_is_the_inverse_of_the_definite_jacobians_diagonal_blocks():
+    """inverse_diagonal_blocks against the assembled definite Jacobian's diagonal blocks, on a cloth (springs
+    stretched and compressed) with drag and anchors."""
+    from inertia.solve.assembly import Assembler
+    from inertia.solve.local_global import inverse_diagonal_blocks
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, 1, 0], [1, 1], [5, 5], mass=0.5, stiffness={"structural": 200, "shear": 200,
+                     "bending": 20}, damping=0.5, pinned=[[0, 0]])
+    s.add_force(inertia.Drag(0.1, mass_proportional=True))
+    s.add_force(inertia.Anchor([3, 7], K=30.0, target=[[0.0, 0.5, 0.0], [1.0, 1.0, 1.0]], damping=0.4))
+    s.finalize()
+    rng = np.random.default_rng(5)
+    x, u = s.x0 + 0.05 * rng.normal(size=s.x0.shape), rng.normal(size=s.x0.shape)
+    h = 0.01
+    p = ImplicitProblem(u_base=u, c=h, x_base=x - h * u, alpha=h, t=0.0)
+    J = Assembler(s).jacobian(x, u, 0.0, h, h, "definite").toarray()
+    free = np.flatnonzero(s.free)
+    blocks = np.array([J[3 * k:3 * k + 3, 3 * k:3 * k + 3] for k in range(len(free))])
+    np.testing.assert_allclose(inverse_diagonal_blocks(s, p, u, free) @ blocks,
+                               np.broadcast_to(np.eye(3), blocks.shape), atol=1e-9)

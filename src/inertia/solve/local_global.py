@@ -6,7 +6,13 @@ factorised once per step length and shared by the three coordinates (Liu et al. 
 symmetric Jacobian from above, so every plain iteration lowers the method's incremental potential (up to
 along-spring damping's dependence on the spring's direction, which the bound leaves out); L-BFGS directions
 on top (Liu, Bouaziz and Kavan 2017) converge far faster. Unconverged, the step is more damped than the
-converged method."""
+converged method.
+
+A only bounds each spring isotropically, so it is far too stiff across the springs (a taut cloth bent over
+a sphere moves across its springs): those errors barely move. ``local_global_smoothing = s`` adds, after
+each global step, s block-Jacobi sweeps u <- u - w D^-1 R(u) with D the diagonal 3 x 3 blocks of the
+definite Jacobian at the solve's first global iterate (each particle's own stiffness, direction by
+direction), a sweep kept only where it lowers |R|. The fixed point is still R(u) = 0."""
 from __future__ import annotations
 
 import collections
@@ -15,11 +21,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SceneError
+from ..forces.springs import Springs, spring_jacobian_blocks
 from .problem import ImplicitProblem
 from .settings import SolverError
 
 #: factorised bounds kept (step halvings make a few step lengths); the oldest goes first
 BOUNDS_KEPT = 8
+#: the block-Jacobi sweeps' weight w: the diagonal blocks overestimate the step where neighbours pull alike
+SMOOTHING_WEIGHT = 0.3
 
 
 class LocalGlobal:
@@ -31,7 +40,10 @@ class LocalGlobal:
         self.system = residual.system
         self._bounds = {}  # (c, alpha) -> the factorised bound A: a cache, a function of the step length
         self._parts = self._bound_terms()  # gathered once: a force without a bound fails here, before the run
+        #: |R| at the start of the last solve and after each of its updates, and what each update was
+        #: ("start", "global", "sweep")
         self.last_residuals: list[float] = []
+        self.last_kinds: list[str] = []
 
     def _bound_terms(self):
         """The forces' Hessian bounds on the free particles: (which, rows, cols, weights) in free numbering."""
@@ -102,8 +114,10 @@ class LocalGlobal:
         R = residual(p, u)
         target = s.newton_rtol * residual.scale(p, u)
         history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
+        smoother = None  # D^-1, made when the first global step has not converged
+        norms, kinds = [float(np.linalg.norm(R))], ["start"]
         for _ in range(s.local_global_iterations):
-            if float(np.linalg.norm(R)) <= target:
+            if norms[-1] <= target:
                 break
             d = lbfgs_direction(R, history, chol)
             slope = float(np.vdot(d, R))
@@ -128,10 +142,26 @@ class LocalGlobal:
                 if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
                     history.append((step, change, 1.0 / curvature))
             u, R = trial, R1
+            norms.append(float(np.linalg.norm(R)))
+            kinds.append("global")
             if not np.all(np.isfinite(R)):
                 raise SolverError(f"local/global iterations diverged (non-finite residual) at t = {p.t:.6g} s; "
                                   f"reduce dt")
-        self.last_residuals = [float(np.linalg.norm(R))]
+            for _ in range(s.local_global_smoothing):
+                if norms[-1] <= target:
+                    break
+                if smoother is None:
+                    smoother = inverse_diagonal_blocks(self.system, p, u, residual.free)
+                trial = u.copy()
+                trial[rows] -= SMOOTHING_WEIGHT * np.einsum("nij,nj->ni", smoother, R)
+                R1 = residual(p, trial)
+                norm = float(np.linalg.norm(R1))
+                if not norm < norms[-1]:  # kept only where it lowers |R| (NaN included)
+                    break
+                u, R = trial, R1
+                norms.append(norm)
+                kinds.append("sweep")
+        self.last_residuals, self.last_kinds = norms, kinds
         return u
 
 
@@ -148,3 +178,34 @@ def lbfgs_direction(R, history, chol):
     for (s_, y_, rho), a in zip(history, reversed(alphas)):
         z += (a - rho * float(np.vdot(y_, z))) * s_
     return z
+
+
+def inverse_diagonal_blocks(system, p: ImplicitProblem, u, free) -> np.ndarray:
+    """(D_ii)^-1 on the free particles, D_ii = m_i I - c dF_i/dv_i - c alpha dF_i/dx_i: the diagonal blocks of
+    the definite Jacobian (compressed springs keep their axial stiffness only, so each is positive definite)."""
+    n, dim = system.n, system.dim
+    x = p.position(u)
+    D = np.zeros((n, dim * dim))
+    D[:, ::dim + 1] = system.mass[:, None]
+    for f in system.forces:
+        if isinstance(f, Springs):  # the (i, i) and (j, j) blocks of each spring are its one block B
+            i, j = f.pairs[:, 0], f.pairs[:, 1]
+            jx, jv = spring_jacobian_blocks(x[i] - x[j], u[i] - u[j], f.K, f.L, f.D, f.simple, "definite")
+            rows = np.concatenate([i, j])
+            block = np.concatenate([-(p.c * p.alpha * jx + p.c * jv)] * 2)
+        else:
+            try:
+                rows, cols, jx, jv = f.jacobian_blocks(x, u, p.t, "definite")
+            except NotImplementedError:
+                continue
+            rows, keep = np.asarray(rows), np.asarray(rows) == np.asarray(cols)
+            block = np.zeros((int(keep.sum()), dim, dim))
+            if jx is not None:
+                block -= p.c * p.alpha * jx[keep]
+            if jv is not None:
+                block -= p.c * jv[keep]
+            rows = rows[keep]
+        block = block.reshape(len(rows), dim * dim)
+        for q in range(dim * dim):
+            D[:, q] += np.bincount(rows, weights=block[:, q], minlength=n)
+    return np.linalg.inv(D[free].reshape(-1, dim, dim))

@@ -45,6 +45,9 @@ class SolveSettings:
     local_global_iterations: int = _scene(_COUNT, 10)
     #: steps L-BFGS remembers in local/global iterations; 0: the plain (projective dynamics) step
     local_global_history: int = _scene({"type": "integer", "minimum": 0}, 5)
+    #: block-Jacobi sweeps after each local/global step (inertia.solve.local_global), each kept only where it
+    #: lowers |R|; 0: none
+    local_global_smoothing: int = _scene({"type": "integer", "minimum": 0}, 0)
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
@@ -60,7 +63,7 @@ class SolveSettings:
             raise SceneError(f"unknown linear solver {self.linear_solver!r}; choose one of "
                              f"{', '.join(LINEAR_SOLVERS)}", key="run.linear_solver")
         for key, least in (("newton_fixed_iterations", 1), ("local_global_iterations", 1),
-                           ("local_global_history", 0)):
+                           ("local_global_history", 0), ("local_global_smoothing", 0)):
             k = getattr(self, key)
             if k is None and key == "newton_fixed_iterations":  # unset: Newton converges to newton_rtol
                 continue
