@@ -6,6 +6,7 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
     python bench/drape.py --n 32 64 --seconds 1                 # the best method: BEST below
     python bench/drape.py --n 32 --seconds 1 --integrator backward_euler --dt 0.0166667 [--solve KEY=VALUE]
     python bench/drape.py --n 32 64 --seconds 1 --reference     # converged Newton at BEST's step: REFERENCE
+    python bench/drape.py --n 32 --seconds 1 --jitter 1e-9 --seed 1   # the flat start moved by 1e-9 m noise
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -58,11 +59,14 @@ def max_strain(system, x) -> float:
     return max(float(np.max(np.abs(f.strain(x)))) for f in system.forces if isinstance(f, inertia.Springs))
 
 
-def time_to_solution(n, seconds, integrator, dt, solve=None):
-    """drape-S: run S simulated seconds; one JSON line."""
+def time_to_solution(n, seconds, integrator, dt, solve=None, jitter=0.0, seed=0):
+    """drape-S: run S simulated seconds; one JSON line. ``jitter``: the start's positions moved by normal
+    noise of that size (m), drawn with ``seed``, which breaks the flat cloth's symmetry."""
     from inertia.simulation import Simulation
     from inertia.trajectory import MemoryRecorder
     system = drape_scene(n).system
+    if jitter:
+        system.x0 = system.x0 + jitter * np.random.default_rng(seed).normal(size=system.x0.shape)
     sphere = next(c for c in system.colliders if isinstance(c, Sphere))
     omega, _ = stiffness_rates(system)
     if dt is None:  # the mixed methods' position limit omega h < 2, with a margin
@@ -88,12 +92,13 @@ def time_to_solution(n, seconds, integrator, dt, solve=None):
     depth = float(np.min(np.linalg.norm(x - sphere.center, axis=1)) - sphere.radius) if finite else None
     strain = max_strain(system, x) if finite else None
     heights = {"lowest_point": float(x[:, 1].min()), "mean_height": float(x[:, 1].mean())} if finite else {}
-    reference = REFERENCE.get((n, dt)) if seconds == 1 and integrator == "backward_euler" else None
+    reference = REFERENCE.get((n, dt)) if seconds == 1 and integrator == "backward_euler" and not jitter else None
     versus = {f"{k}_difference": heights[k] - reference[k] for k in heights} if reference and heights else {}
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
     return {"tool": "inertia", "scene": f"drape-{seconds:g}s", "n": n, "particles": system.n,
-            "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "steps": result.steps,
+            "integrator": sim.integrator.name, "solve": solve or {}, "dt": dt, "jitter": jitter, "seed": seed,
+            "steps": result.steps,
             "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
             "compile_s": round(compile_s, 3), "pass": bool(quality and strain <= 0.07),
             "max_strain": strain, "min_sphere_distance": depth,
@@ -120,6 +125,9 @@ def main(argv=None):
                    help="--seconds: step (default BEST's, or 0.9 * 2 / omega_max with --integrator)")
     p.add_argument("--reference", action="store_true",
                    help="--seconds: converged backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step")
+    p.add_argument("--jitter", type=float, default=0.0, metavar="M",
+                   help="--seconds: move the start's positions by normal noise of M m (the reference is for M = 0)")
+    p.add_argument("--seed", type=int, default=0, help="--jitter's random seed")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable); "
@@ -132,7 +140,8 @@ def main(argv=None):
         elif integrator is None:
             integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
-            print(json.dumps(time_to_solution(n, args.seconds, integrator, dt, solve)), flush=True)
+            print(json.dumps(time_to_solution(n, args.seconds, integrator, dt, solve, args.jitter, args.seed)),
+                  flush=True)
         return
     args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:
