@@ -37,7 +37,9 @@ from inertia.stability import stiffness_rates
 BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
 #: drape-1s's converged answer, backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step:
 #: (n, dt) -> lowest point and mean height (m) after 1 s, measured by --reference (docs/benchmarks.md)
-REFERENCE: dict[tuple[int, float], dict[str, float]] = {}
+REFERENCE: dict[tuple[int, float], dict[str, float]] = {
+    (32, 1 / 240): {"lowest_point": 0.23356811018108561, "mean_height": 0.4626411156376866},
+}
 REFERENCE_RTOL = 1e-8
 
 
