@@ -39,6 +39,7 @@ BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
 #: (n, dt) -> lowest point and mean height (m) after 1 s, measured by --reference (docs/benchmarks.md)
 REFERENCE: dict[tuple[int, float], dict[str, float]] = {
     (32, 1 / 240): {"lowest_point": 0.23356811018108561, "mean_height": 0.4626411156376866},
+    (64, 1 / 240): {"lowest_point": 0.190140450345737, "mean_height": 0.4454703924811682},
 }
 REFERENCE_RTOL = 1e-8
 
