@@ -29,6 +29,7 @@ class State:
     carried: dict = field(default_factory=dict)
 
     def copy(self) -> "State":
+        """A deep copy: new x and v arrays and a new ``carried`` dict (its arrays copied too)."""
         return State(self.t, self.x.copy(), self.v.copy(),
                      {k: (c.copy() if isinstance(c, np.ndarray) else c) for k, c in self.carried.items()})
 
@@ -66,8 +67,29 @@ class System:
 
     # ---- building -------------------------------------------------------------------------------------
     def add_particles(self, x, v=None, mass=1.0, pinned=(), name: str | None = None) -> np.ndarray:
-        """Add particles; returns their global indices. ``mass`` is per particle (scalar or one each);
-        ``pinned`` are local indices given infinite mass (inverse mass 0)."""
+        """Add a group of particles; returns their global indices.
+
+        Args:
+            x: positions, m: (count, dim), or one dim-vector for a single particle.
+            v: velocities, m/s, of the shape of ``x`` (None: at rest).
+            mass: kg per particle, > 0: one number for all or one per particle.
+            pinned: indices into this group (negative from its end) of particles given infinite mass
+                (inverse mass 0): forces do not move them.
+            name: the group's name, for forces and scene references (None: unnamed).
+
+        Returns:
+            The global indices (count,) int64 of the new particles, in order.
+
+        Raises:
+            SceneError: after finalize, or for a wrong shape, non-finite values, a non-positive mass, a pinned
+                index out of range or a group name used twice.
+
+        Example:
+            ```python
+            system = inertia.System(dim=2)
+            rope = system.add_particles([[0.0, 0.0], [0.1, 0.0]], mass=0.01, pinned=[0], name="rope")
+            ```
+        """
         if self.finalized:
             raise SceneError("cannot add particles after finalize()")
         x = np.array(x, dtype=float, ndmin=2)
@@ -167,6 +189,10 @@ class System:
 
     # ---- evaluation -----------------------------------------------------------------------------------
     def initial_state(self) -> State:
+        """The state at t = 0 s: copies of the particles' initial positions (m) and velocities (m/s).
+
+        Finalizes the system first (see [finalize][inertia.system.System.finalize]).
+        """
         self.finalize()
         return State(0.0, self.x0.copy(), self.v0.copy())
 
@@ -176,8 +202,18 @@ class System:
         return all(f.linear_in_v for f in self.forces)
 
     def force(self, x, v, t, out=None) -> np.ndarray:
-        """Total force on every particle, summed force by force in a fixed order (in one compiled pass, to
-        the same bits, where :attr:`fused` is set)."""
+        """Total force on every particle, N, summed force by force in a fixed order (in one compiled pass,
+        to the same bits, where ``fused`` is set).
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: an (N, dim) buffer to write the force into (None: a new array).
+
+        Returns:
+            The forces (N, dim), N: ``out`` when given.
+        """
         if self.fused is not None:
             return self.fused.force(x, v, t, out)
         if out is None:
@@ -189,16 +225,36 @@ class System:
         return out
 
     def acceleration(self, x, v, t, out=None) -> np.ndarray:
-        """a = M^-1 F (pinned particles get zero)."""
+        """Accelerations a = M^-1 F, m/s^2 (pinned particles get zero).
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: an (N, dim) buffer to write into (None: a new array).
+
+        Returns:
+            The accelerations (N, dim), m/s^2: ``out`` when given.
+        """
         out = self.force(x, v, t, out)
         out *= self.inv_mass[:, None]
         return out
 
     def kinetic_energy(self, v) -> float:
+        """Kinetic energy sum 1/2 m |v|^2 of the free particles, J (pinned ones count nothing).
+
+        Args:
+            v: velocities (N, dim), m/s.
+        """
         return 0.5 * float(np.einsum("i,ij,ij->", self.mass * self.free, v, v))
 
     def potential_energy(self, x, t) -> float:
-        """Sum of the potentials of the conservative forces (dissipative ones contribute nothing)."""
+        """Sum of the potentials of the conservative forces, J (dissipative ones contribute nothing).
+
+        Args:
+            x: positions (N, dim), m.
+            t: time, s (a keyframed anchor's target moves with it).
+        """
         total = 0.0
         for f in self.forces:
             e = f.energy(x, t)
@@ -207,6 +263,12 @@ class System:
         return total
 
     def energy(self, state: State) -> tuple[float, float]:
+        """(kinetic, potential) energy of ``state``, J: [kinetic_energy][inertia.system.System.kinetic_energy]
+        and [potential_energy][inertia.system.System.potential_energy].
+
+        Args:
+            state: the state (t in s, x in m, v in m/s).
+        """
         return self.kinetic_energy(state.v), self.potential_energy(state.x, state.t)
 
     def jacobians(self, x, v, t) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -226,6 +288,8 @@ class System:
         return dfdx.tocsr(), dfdv.tocsr()
 
     def describe(self) -> dict:
+        """A JSON-ready summary, as a run's summary lists it: dim, particle and pinned counts, each group's
+        size, and each force's [describe][inertia.forces.base.Force.describe]. Needs a finalized system."""
         return {"dim": self.dim, "particles": self.n, "pinned": int(self.pinned.sum()),
                 "groups": {k: int(len(v)) for k, v in self.groups.items()},
                 "forces": [f.describe() for f in self.forces]}

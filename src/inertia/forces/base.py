@@ -95,7 +95,18 @@ class Force:
     def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
         """Add cx dF/dx + cv dF/dv into BSR block data at the positions ``pos`` of the blocks of
         :meth:`jacobian_blocks` (-1: left out). Forces may override it with a compiled loop; this one is
-        the definition."""
+        the definition.
+
+        Args:
+            data: the BSR matrix's block data (nblocks, dim, dim), added into.
+            pos: for each block of jacobian_blocks, its index in ``data`` (-1: not stored).
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            cx: the weight of dF/dx (its blocks in N/m); 0: dF/dx is not computed.
+            cv: the weight of dF/dv (its blocks in N s/m).
+            mode: the Jacobian's mode, as in jacobian_blocks.
+        """
         _, _, bx, bv = self.jacobian_blocks(x, v, t, mode if cx != 0.0 else "velocity")
         if bv is not None and cv != 0.0:
             scatter_blocks(data, pos, np.ascontiguousarray(bv, dtype=float), cv)
@@ -112,6 +123,8 @@ class Force:
                 None if bv is None else blocks_to_csr(rows, cols, bv, n, dim))
 
     def describe(self) -> dict:
+        """A JSON-ready summary of the force for the run's summary; the base gives ``{"type": type_name}``,
+        built-in forces add their parameters."""
         return {"type": self.type_name}
 
     # ---- helpers shared by the built-in forces ----------------------------------------------------------
@@ -135,7 +148,15 @@ class Force:
 def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     """Assemble (m, dim, dim) blocks at particle (row, col) positions into an (n dim, n dim) CSR matrix;
     duplicate positions are summed. The reference (slow) assembly behind :meth:`Force.jacobians` and the
-    tests; the solvers fill a fixed BSR pattern instead."""
+    tests; the solvers fill a fixed BSR pattern instead.
+
+    Args:
+        rows: the particle row of each block (m,).
+        cols: the particle column of each block (m,).
+        blocks: the (m, dim, dim) blocks.
+        n: the number of particles.
+        dim: the dimension, 2 or 3.
+    """
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
     blocks = np.asarray(blocks, dtype=float)
@@ -164,5 +185,9 @@ def pair_structure(i, j):
 
 
 def pair_blocks(block_ii):
-    """The four blocks at :func:`pair_structure` positions from dF_i/dd: B, -B, B, -B."""
+    """The four blocks at :func:`pair_structure` positions from dF_i/dd: B, -B, B, -B.
+
+    Args:
+        block_ii: dF_i/dd per pair (m, dim, dim), or per-pair scalars (m,); None (zero) gives None.
+    """
     return None if block_ii is None else np.concatenate([block_ii, -block_ii, block_ii, -block_ii])

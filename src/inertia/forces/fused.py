@@ -85,7 +85,15 @@ _se_parallel = njit(cache=True, parallel=True)(_symplectic_euler)
 
 class FusedForces:
     """The forces of one system summed in one compiled pass per evaluation (module docstring). It reads the
-    bound forces' own arrays at each call, so it sums exactly what their ``add_forces`` would."""
+    bound forces' own arrays at each call, so it sums exactly what their ``add_forces`` would.
+
+    Build it with [of][inertia.forces.fused.FusedForces.of], which checks that the forces qualify;
+    ``System.finalize`` does, and sets ``System.fused``.
+
+    Args:
+        system: the finalized system.
+        forces: its bound forces, in the system's order (at most one Springs, Gravity and Drag each).
+    """
 
     def __init__(self, system, forces):
         self.n = system.n
@@ -104,7 +112,11 @@ class FusedForces:
 
     @classmethod
     def of(cls, system) -> "FusedForces | None":
-        """The plan for a finalized ``system``, or None when one of its forces is not of the fused kinds."""
+        """The plan for a finalized ``system``, or None when one of its forces is not of the fused kinds.
+
+        Args:
+            system: a system whose forces are bound (``System.finalize`` calls this).
+        """
         kinds = [type(f) for f in system.forces]
         if not kinds or any(kinds.count(k) > 1 for k in kinds):
             return None
@@ -132,7 +144,17 @@ class FusedForces:
         return (*springs, mg, *drag)
 
     def force(self, x, v, t, out=None) -> np.ndarray:
-        """The total force at (x, v, t) into ``out`` (allocated when None)."""
+        """The total force, N, at (x, v, t), as ``System.force`` sums it.
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            out: an (N, dim) buffer to write into (None: a new array).
+
+        Returns:
+            The forces (N, dim), N: ``out`` when given.
+        """
         if out is None:
             out = np.empty_like(x)
         kernel = variant(self.work, _force_serial, _force_parallel)
@@ -140,8 +162,17 @@ class FusedForces:
         return out
 
     def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out) -> None:
-        """Symplectic Euler's step with the total force at (x, v, t): v_out = v + h M^-1 F, x_out = x + h v_out
-        (``inv_mass`` 0 for pinned particles)."""
+        """Symplectic Euler's step with the total force at (x, v, t): v_out = v + h M^-1 F, x_out = x + h v_out.
+
+        Args:
+            x: positions (N, dim), m.
+            v: velocities (N, dim), m/s.
+            t: time, s.
+            h: the step, s.
+            inv_mass: inverse masses (N,), 1/kg (0 for pinned particles).
+            x_out: the (N, dim) buffer for the new positions, m.
+            v_out: the (N, dim) buffer for the new velocities, m/s.
+        """
         kernel = variant(self.work, _se_serial, _se_parallel)
         kernel(x, v, self.terms, *self._arguments(x, v, t), inv_mass, h, x_out, v_out)
 

@@ -1,7 +1,7 @@
 """Springs between particles and to fixed or moving targets, with simple or along-spring damping.
 
-The law itself (zero and nonzero rest length, both dampings) lives in one place,
-:func:`inertia.forces._kernels.spring_coefficients`; its energy and Jacobian blocks are below.
+The law (zero and nonzero rest length, both dampings) lives in ``_kernels.spring_coefficients``; energy and
+Jacobians below.
 """
 from __future__ import annotations
 
@@ -71,13 +71,23 @@ SCATTER_MODES = {"exact": 0, "symmetric": 1, "definite": 2, "velocity": 3}
 
 
 def critical_damping(K, L, m1, m2=math.inf, damping_model: str = "along"):
-    """The damping D that gives damping ratio 1 to one spring between masses m1 and m2 (m2 = inf: to a fixed
-    point or a target), for its stretching: with reduced mass mu and linear stiffness k = K/L (K for L = 0),
-    the critical coefficient is c = 2 sqrt(k mu) N s/m. Along-spring damping (c = D/L, L taken as 1 for
-    L = 0) takes D = c L; simple damping (c = D, which also damps the sideways motion) takes D = c.
+    """The damping D that gives damping ratio 1 to one spring's stretching between masses m1 and m2.
 
-    Numbers give a float; arrays (one value per spring) give an array. Multiply by a factor (0.1, say) for a
-    good typical damping force, as the seed suggests; scenes say ``damping_ratio``."""
+    With reduced mass mu and linear stiffness k = K/L (K for L = 0), the critical coefficient is
+    c = 2 sqrt(k mu), N s/m; along-spring damping (c = D/L, L taken as 1 for L = 0) takes D = c L, simple
+    damping (c = D, which also damps the sideways motion) D = c. Scale it (0.1, say) for a good typical
+    damping force, as the seed suggests; scenes say ``damping_ratio``.
+
+    Args:
+        K: the stiffness: N per unit strain for L > 0, N/m for L = 0 (> 0).
+        L: the rest length, m (>= 0).
+        m1: the mass of one end, kg.
+        m2: the mass of the other end, kg (inf: a fixed point or an anchor's target).
+        damping_model: "along" or "simple", as the spring's.
+
+    Returns:
+        D, N s for along damping with L > 0, else N s/m: a float for numbers, an array for arrays.
+    """
     if damping_model not in DAMPING_MODELS:
         raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",
                          key="damping_model")
@@ -163,8 +173,7 @@ class _SpringLaw(Force):
         self.count = count
 
     def _resolve_rest(self, d0: np.ndarray, masses: list[np.ndarray]) -> None:
-        """Rest lengths from ``rest_length`` (a number, one per spring, or "initial": |d0|); D from the damping
-        ratios, with each spring's end ``masses`` (one array per end; inf: pinned)."""
+        """Rest lengths (a number, one per spring, or "initial": |d0|); D from the ratios and end ``masses`` (inf)."""
         if isinstance(self._rest, str):
             if self._rest != "initial":
                 raise SceneError(f"rest_length must be a number or \"initial\", got {self._rest!r}",
@@ -191,8 +200,7 @@ class _SpringLaw(Force):
         self._constants = np.ascontiguousarray(np.column_stack([self._Kl, self._invL, self._Kz, self._dL]))
 
     def _critical(self, masses: list[np.ndarray]) -> np.ndarray:
-        """critical_damping of each spring alone: its K and L between its two end masses (an anchor: the
-        particle's mass and the target's, infinite); 0 where it cannot move (K = 0, every end pinned)."""
+        """critical_damping of each spring between its end masses (an anchor's target: inf); 0 if it cannot move."""
         ends = [*masses, np.full(self.count, np.inf)][:2]
         m1, m2 = np.minimum(*ends), np.maximum(*ends)
         moves = (self.K > 0) & np.isfinite(m1)
@@ -211,8 +219,7 @@ class _SpringLaw(Force):
         return k, c
 
     def per_particle_rates(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Sums over each particle's springs of the linear stiffness k = K/L (K for L = 0) and of the linear
-        damping coefficient (linear_coefficients)."""
+        """Per particle, the sums of its springs' linear_coefficients k, N/m, and c, N s/m."""
         k, c = self.linear_coefficients()
         return self._per_particle(k, n), self._per_particle(c, n)
 
@@ -223,23 +230,35 @@ class _SpringLaw(Force):
         return out
 
     def describe(self) -> dict:
+        """``{"type": ..., "count": springs, "damping_model": ...}``, as the run's summary lists the forces."""
         return {"type": self.type_name, "count": int(self.count), "damping_model": self.damping_model}
 
 
 class Springs(_SpringLaw):
-    """Springs between pairs of particles, equal and opposite: F_i = -F_j (see spring_coefficients)."""
+    """Springs between pairs of particles, equal and opposite: F_i = -F_j, d = x_i - x_j, l = |d|, u = d/l.
+
+    L > 0: F_i = -K (l/L - 1) u; L = 0: F_i = -K d. Damping adds -(D/L) ((v_i - v_j) . u) u along the spring
+    (L taken as 1 for L = 0) or, simple, -D (v_i - v_j).
+
+    Args:
+        pairs: (m, 2) global particle indices, or rows [group_a, index_a, group_b, index_b] (resolved at bind).
+        K: stiffness, one number or one per spring: N per unit strain (L > 0), N/m (L = 0).
+        rest_length: L, m: a number, one per spring, or "initial" (each spring's length at t = 0).
+        damping: D (default 0): N s for along damping with L > 0, N s/m otherwise.
+        damping_model: "along" (damps only the stretching) or "simple" (-D (v_i - v_j): damps rotation too).
+        damping_ratio: instead of ``damping``: 1 = critical (critical_damping with each spring's K, L, masses).
+
+    Example: ``inertia.Springs([[0, 1], [1, 2]], K=100.0, damping_ratio=0.1)``, two springs at 0.1 critical.
+    """
 
     type_name = "springs"
 
     def scatter_jacobian(self, data, pos, x, v, t, cx, cv, mode="exact"):
-        """The blocks of jacobian_blocks, computed and added in one compiled pass."""
+        """The blocks of jacobian_blocks, computed and added in one compiled pass (see Force.scatter_jacobian)."""
         _kernels.spring_jacobian_scatter(data, pos, x, v, self._jac_pairs, self.K, self.L, self.D, self.simple,
                                          SCATTER_MODES[mode], cx, cv)
 
     def __init__(self, pairs, K, rest_length="initial", damping=None, damping_model="along", damping_ratio=None):
-        """``pairs``: (m, 2) global particle indices, or rows [group_a, index_a, group_b, index_b] as in scene
-        files (resolved against the system's groups at bind). ``damping`` D (default 0) or ``damping_ratio``
-        (1 = critical: :func:`critical_damping` of each spring with its K, L and end masses)."""
         self._named = _named_pairs(pairs)
         if self._named is not None:
             self.pairs = np.zeros((len(self._named), 2), dtype=np.int64)
@@ -254,7 +273,7 @@ class Springs(_SpringLaw):
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
-        """``pairs`` rows are [group_a, index_a, group_b, index_b]."""
+        """A ``type = "springs"`` table; its ``pairs`` rows are [group_a, index_a, group_b, index_b]."""
         return cls(spec["pairs"], spec["K"], spec.get("rest_length", "initial"), spec.get("damping"),
                    spec.get("damping_model", "along"), spec.get("damping_ratio"))
 
@@ -262,6 +281,7 @@ class Springs(_SpringLaw):
         return self.pairs[:, 0], self.pairs[:, 1]
 
     def bind(self, system):
+        """Resolve named pairs, rest lengths and damping ratios; build the kernels' arrays (see Force.bind)."""
         super().bind(system)
         if self._named is not None:
             for k, (ga, ia, gb, ib) in enumerate(self._named):
@@ -295,20 +315,24 @@ class Springs(_SpringLaw):
         self.K, self.L, self.D = (np.ascontiguousarray(a, dtype=float) for a in (self.K, self.L, self.D))
 
     def add_forces(self, x, v, t, out):
+        """Add every spring's force to its two particles (see Force.add_forces)."""
         _kernels.spring_forces(x, v, self._pairs, self._constants, self.simple, self._spring_force,
                                self._offsets, self._incident, out)
 
     def energy(self, x, t):
+        """sum K/(2L) (l - L)^2 (L > 0), K/2 l^2 (L = 0), J; damping stores none (see Force.energy)."""
         d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
         return spring_energy(np.linalg.norm(d, axis=1), self.K, self.L)
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
+        """Four blocks per spring, at (i,i), (i,j), (j,j), (j,i) (see Force.jacobian_blocks)."""
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         jx, jv = spring_jacobian_blocks(x[i] - x[j], v[i] - v[j], self.K, self.L, self.D, self.simple, mode)
         rows, cols = pair_structure(i, j)
         return rows, cols, pair_blocks(jx), pair_blocks(jv if np.any(self.D) else None)
 
     def hessian_bound(self):
+        """Each spring's linear_coefficients k and c at its four blocks (see Force.hessian_bound)."""
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         rows, cols = pair_structure(i, j)
         k, c = self.linear_coefficients()
@@ -324,19 +348,23 @@ class Springs(_SpringLaw):
 class Anchor(_SpringLaw):
     """Springs from particles to targets: fixed points, or a keyframed path (a character's hand, the mouse).
 
-    ``target`` is one point for every particle or one per particle; ``keyframes`` (a Keyframes path) moves a
-    single target that every listed particle is attached to. The target's velocity enters the damping.
-    Default rest length 0: the seed's F = -K (x - x0), K in N/m.
+    Springs' law, the target as the other end (its velocity in the damping); by default the seed's F = -K (x - x0).
+
+    Args:
+        particles: global indices, or group references (a group name, [group, index] or a list of these).
+        K: stiffness, one number or one per particle: N/m (L = 0), N per unit strain (L > 0).
+        target: the fixed target x0, m: one dim-vector for every particle or one per particle.
+        keyframes: instead of ``target``: a Keyframes path (t in s, m): one moving target for every particle.
+        rest_length: L, m: a number, one per particle, or "initial" (the distance at t = 0).
+        damping: D (default 0): N s/m, or N s for along damping with L > 0.
+        damping_model: "along" (damps only the rate of stretching) or "simple" (-D (v - v_target)).
+        damping_ratio: instead of ``damping``: 1 = critical (critical_damping with each particle's mass).
     """
 
     type_name = "anchor"
 
     def __init__(self, particles, K, target=None, keyframes: Keyframes | None = None, rest_length=0.0,
                  damping=None, damping_model="along", damping_ratio=None):
-        """``particles``: global indices, or group references as in scene files: a group name (all of its
-        particles), [group, index] or a list of these, resolved against the system's groups at bind (K and
-        the other per-particle values are checked then). ``damping`` D (default 0) or ``damping_ratio``
-        (1 = critical: :func:`critical_damping` with each particle's mass)."""
         if (target is None) == (keyframes is None):
             raise SceneError("an anchor needs exactly one of target or keyframes", key="target")
         self._target = target
@@ -352,7 +380,7 @@ class Anchor(_SpringLaw):
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
-        """``particles`` lists group names or [group, index] references; ``keyframes`` rows [t, x, y(, z)]."""
+        """A ``type = "anchor"`` table: ``particles`` group references, ``keyframes`` rows [t, x, y(, z)]."""
         path = None
         if "keyframes" in spec:
             with under_key("keyframes"):
@@ -364,6 +392,7 @@ class Anchor(_SpringLaw):
         return (self.particles,)
 
     def bind(self, system):
+        """Resolve the particles, check the target, set rest lengths and damping (see Force.bind)."""
         super().bind(system)
         dim = system.dim
         if self._named is not None:
@@ -395,21 +424,25 @@ class Anchor(_SpringLaw):
                 np.ascontiguousarray(np.broadcast_to(self.path.rate(t), shape)))
 
     def add_forces(self, x, v, t, out):
+        """Add each particle's spring force toward its target at t (see Force.add_forces)."""
         xt, vt = self.target(t)
         _kernels.anchor_add(x, v, self.particles, xt, vt, self._Kl, self._invL, self._Kz, self._dL,
                             self.simple, out)
 
     def energy(self, x, t):
+        """The springs' potential, J, with the targets at t (see Force.energy)."""
         xt, _ = self.target(t)
         return spring_energy(np.linalg.norm(x[self.particles] - xt, axis=1), self.K, self.L)
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
+        """One diagonal block per particle (see Force.jacobian_blocks)."""
         xt, vt = self.target(t)
         p = self.particles
         jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple, mode)
         return p, p, jx, (jv if np.any(self.D) else None)
 
     def hessian_bound(self):
+        """Each spring's linear_coefficients k and c on its particle (see Force.hessian_bound)."""
         k, c = self.linear_coefficients()
         return self.particles, self.particles, k, c
 

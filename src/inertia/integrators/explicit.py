@@ -14,6 +14,12 @@ RK4_OMEGA_H, RK4_DH = 2.8284271247461903, 2.785293563405282
 
 @register
 class ForwardEuler(Integrator):
+    """Forward (explicit) Euler: x1 = x + h v; v1 = v + h a(x, v). First order, one force evaluation per step.
+
+    Unstable for every step on an undamped oscillator (its energy grows); stable for drag up to D h = 2,
+    monotone up to D h = 1 (D the drag rate, 1/s). Scenes name it ``forward_euler``.
+    """
+
     name = "forward_euler"
     order = 1
     family = "explicit"
@@ -22,12 +28,19 @@ class ForwardEuler(Integrator):
                                     stability_Dh=2.0, monotone_Dh=1.0)
 
     def step(self, stepper, state, h):
+        """Both updates from the state at the start of the step (see Integrator.step)."""
         a = stepper.acceleration(state.x, state.v, state.t)
         return State(state.t + h, state.x + h * state.v, state.v + h * a)
 
 
 @register
 class SymplecticEuler(Integrator):
+    """Symplectic Euler: v1 = v + h a(x, v); x1 = x + h v1. First order, one force evaluation per step.
+
+    Stable on an undamped oscillator up to omega h = 2 (omega in rad/s) with no numerical damping; for drag
+    stable up to D h = 2, monotone up to D h = 1. Scenes name it ``symplectic_euler``.
+    """
+
     name = "symplectic_euler"
     order = 1
     family = "explicit"
@@ -36,6 +49,7 @@ class SymplecticEuler(Integrator):
                                     stability_Dh=2.0, monotone_Dh=1.0)
 
     def step(self, stepper, state, h):
+        """The velocity update, then the position with the new velocity (see Integrator.step)."""
         x1 = np.empty_like(state.x)
         v1 = np.empty_like(state.v)
         system = stepper.system
@@ -72,10 +86,13 @@ class StaggeredSymplecticEuler(Integrator):
                                     stability_Dh=2.0, monotone_Dh=1.0)
 
     def start(self, stepper, state):
+        """Carry v_half = v_0, a_0 and h_prev = 0, so the first step gives v_{1/2} = v_0 + h/2 a_0
+        (see Integrator.start)."""
         a = stepper.acceleration(state.x, state.v, state.t)
         return State(state.t, state.x, state.v, {V_HALF: state.v.copy(), ACCELERATION: a, H_PREV: 0.0})
 
     def step(self, stepper, state, h):
+        """One leapfrog step, reporting the whole-step velocity v_{n+1} (see Integrator.step)."""
         carried = state.carried
         v_half = carried[V_HALF] + 0.5 * (carried[H_PREV] + h) * carried[ACCELERATION]
         x1 = state.x + h * v_half
@@ -85,12 +102,20 @@ class StaggeredSymplecticEuler(Integrator):
         return State(t1, x1, v1, {V_HALF: v_half, ACCELERATION: a1, H_PREV: h})
 
     def after_jump(self, stepper, state):
+        """Re-evaluate the carried a at the corrected (x, v_half) (see Integrator.after_jump)."""
         a = stepper.acceleration(state.x, state.carried[V_HALF], state.t)
         return State(state.t, state.x, state.v, {**state.carried, ACCELERATION: a})
 
 
 @register
 class Midpoint(Integrator):
+    """The explicit midpoint method (RK2): a half forward Euler step to (x_m, v_m), then the whole step with
+    the slopes there. Second order, two force evaluations per step; exact for constant acceleration.
+
+    Unstable for every step on an undamped oscillator (its energy grows slowly); stable and monotone for drag
+    up to D h = 2. Scenes name it ``midpoint``.
+    """
+
     name = "midpoint"
     order = 2
     family = "explicit"
@@ -99,6 +124,7 @@ class Midpoint(Integrator):
                                     stability_Dh=2.0, monotone_Dh=2.0)
 
     def step(self, stepper, state, h):
+        """x_m = x + h/2 v, v_m = v + h/2 a(x, v); x1 = x + h v_m, v1 = v + h a(x_m, v_m) (see Integrator.step)."""
         x, v, t = state.x, state.v, state.t
         a0 = stepper.acceleration(x, v, t)
         xm = x + 0.5 * h * v
@@ -109,6 +135,12 @@ class Midpoint(Integrator):
 
 @register
 class RK4(Integrator):
+    """The classical fourth-order Runge-Kutta method on (x, v): four force evaluations per step.
+
+    Stable on an undamped oscillator up to omega h = 2 sqrt(2) with slight numerical damping; for drag
+    stable and monotone up to D h = 2.785 (RK4_OMEGA_H, RK4_DH). Scenes name it ``rk4``.
+    """
+
     name = "rk4"
     order = 4
     family = "explicit"
@@ -117,6 +149,7 @@ class RK4(Integrator):
                                     damping="slight", stability_Dh=RK4_DH, monotone_Dh=RK4_DH)
 
     def step(self, stepper, state, h):
+        """The four stages at t, t + h/2, t + h/2, t + h, weighted 1, 2, 2, 1 (see Integrator.step)."""
         x, v, t = state.x, state.v, state.t
         acc = stepper.acceleration
         # stage k: position slope is the stage velocity, velocity slope the acceleration there
