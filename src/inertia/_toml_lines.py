@@ -187,7 +187,7 @@ def parse_key(key: str) -> Path:
 
 
 def locate(lines: dict[Path, int], key: str) -> int | None:
-    """The line of ``key`` in ``lines`` (:func:`key_lines`), or of its nearest enclosing key that is written
+    """The line of ``key`` in ``lines`` (``key_lines``), or of its nearest enclosing key that is written
     there (a missing key: its table); None when not even the first part is."""
     path = parse_key(key)
     for k in range(len(path), 0, -1):

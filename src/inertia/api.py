@@ -35,8 +35,9 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
 
     Args:
         scene: the Scene (``inertia.load_scene``).
-        out: output folder: trajectory.h5 (with a checkpoint for :func:`resume` every ``checkpoint_every``
-            frames and at the last; 0: none), summary.json and, with ``preview``, preview.png. None: in memory.
+        out: output folder: trajectory.h5 (with a checkpoint for [``resume``][inertia.api.resume] every
+            ``checkpoint_every`` frames and at the last; 0: none), summary.json and, with ``preview``, preview.png.
+            None: in memory.
         progress: show a progress bar (None: when the output is a terminal).
         preview: write preview.png into ``out``.
         checkpoint_every: frames between checkpoints (0: none).

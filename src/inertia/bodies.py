@@ -127,10 +127,10 @@ def add_chain(system: System, name: str, start, end, count: int, mass: float = 1
         mass: the total mass, kg, shared equally.
         stiffness: K per unit strain of the springs between neighbours, N.
         bending: K per unit strain of springs between second neighbours, N (0: none).
-        damping: D of every spring, as for :func:`add_grid`.
-        damping_model: ``"along"`` or ``"simple"``, as for :func:`add_grid`.
+        damping: D of every spring, as for [``add_grid``][inertia.bodies.add_grid].
+        damping_model: ``"along"`` or ``"simple"``, as for [``add_grid``][inertia.bodies.add_grid].
         pinned: the indices (0 to count - 1) of particles held fixed.
-        damping_ratio: instead of ``damping``, as for :func:`add_grid`.
+        damping_ratio: instead of ``damping``, as for [``add_grid``][inertia.bodies.add_grid].
 
     Returns:
         The indices of its particles.

@@ -1,6 +1,6 @@
 """What a run needs to continue exactly from a recorded frame, as a value, and its HDF5 form.
 
-A :class:`Checkpoint` holds the whole evolving state of the loop at a frame: the State (t, x, v and what the
+A ``Checkpoint`` holds the whole evolving state of the loop at a frame: the State (t, x, v and what the
 method carries), the step controller, the step and counter totals, the contact stage's counts, the divergence
 monitor's reference energy and what the implicit solver carries from step to step (its warm starts). A run
 continued from it repeats the uninterrupted run bit for bit."""

@@ -15,7 +15,8 @@ constant acceleration, staggered ones included). Per particle, in this order:
    from rest, otherwise kinetic, a deceleration mu f_N against the sliding direction that stops the particle
    exactly (the sliding distance is v^2 / (2 mu g) on flat ground).
 2. **Collision** (velocity jumps), for ``detection = "continuous"``: the first time of impact along the path
-   (:meth:`Collider.first_hit`), the seed's response there with velocities relative to the surface point,
+   ([``Collider.first_hit``][inertia.colliders.base.Collider.first_hit]), the seed's response there with velocities
+   relative to the surface point,
 
        v_N' = -eps v_N,    v_T' = max(0, 1 - mu (1 + eps) |v_N| / |v_T|) v_T,
 
@@ -25,9 +26,9 @@ constant acceleration, staggered ones included). Per particle, in this order:
    and as the safety net for every collider: a particle that ends inside is pushed out along the normal and
    gets the same response.
 
-The stage returns the corrected end state and the events (:class:`Events`) of the step. What it does that the
-result may not show is a :class:`ContactWarning`, once per run per kind and collider: particles that start
-inside a collider (:meth:`ContactStage.check_start`, which the run calls first) and particles whose impacts
+The stage returns the corrected end state and the events (``Events``) of the step. What it does that the
+result may not show is a ``ContactWarning``, once per run per kind and collider: particles that start
+inside a collider (``ContactStage.check_start``, which the run calls first) and particles whose impacts
 in one step outnumber ``MAX_PASSES``.
 """
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """The simulation loop: steps of at most dt landing exactly on frame times k / fps, the contact stage after
 each step, a frame recorded at each frame time, divergence detected at each step and frame.
 
-The loop is small parts: the :class:`StepControl` (a failed implicit solve retried in halves, growing back),
-the :class:`DivergenceMonitor`, a recorder (:class:`inertia.trajectory.Recorder`) and the :class:`RunResult`.
-What the next step depends on is the State and the StepControl; the stepper's solver keeps warm starts
-(inertia.integrators.base), the contact stage only counts."""
+The loop is small parts: the ``StepControl`` (a failed implicit solve retried in halves, growing back),
+the ``DivergenceMonitor``, a recorder (``inertia.trajectory.Recorder``) and the
+[``RunResult``][inertia.simulation.RunResult]. What the next step depends on is the State and the StepControl; the
+stepper's solver keeps warm starts (inertia.integrators.base), the contact stage only counts."""
 from __future__ import annotations
 
 import math
@@ -45,7 +45,7 @@ def frame_times(duration: float, fps: float) -> list[float]:
 
 
 def frame_count(duration: float, fps: float) -> int:
-    """How many frames a run of ``duration`` at ``fps`` records (:func:`frame_times`)."""
+    """How many frames a run of ``duration`` at ``fps`` records (``frame_times``)."""
     return len(frame_times(duration, fps))
 
 
@@ -140,7 +140,7 @@ class StabilityWarning(UserWarning):
 class Simulation:
     """Advances a System with an Integrator at step ``dt`` for ``duration`` seconds, recording frames.
 
-    Frames are recorded at t = k / fps and at t = duration (:func:`frame_times`). A step is shortened where
+    Frames are recorded at t = k / fps and at t = duration (``frame_times``). A step is shortened where
     needed to land exactly on a frame time.
 
     A step whose implicit solve fails (Newton or CG gives up) is retried from its start with half the
@@ -153,11 +153,12 @@ class Simulation:
 
     Args:
         system: the System (finalized here if it is not yet).
-        integrator: a name, a table ``{"name": ..., **parameters}`` or an Integrator (:func:`make_integrator`).
+        integrator: a name, a table ``{"name": ..., **parameters}`` or an Integrator
+            ([``make_integrator``][inertia.integrators.base.make_integrator]).
         dt: the step, s, or ``"auto"``.
         duration: the simulated time, s.
         fps: recorded frames per second.
-        solve: the implicit solver's settings, a :class:`~inertia.solve.SolveSettings` or a dict of its scene
+        solve: the implicit solver's settings, a ``SolveSettings`` or a dict of its scene
             keys (``inertia.solve.SOLVE_KEYS``).
         safety: the fraction of the stable step that ``dt = "auto"`` takes.
 

@@ -131,8 +131,9 @@ def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]
         safety: the fraction of the stable step that dt = "auto" takes.
 
     Returns:
-        One dict per integrator: ``integrator``, ``family``, the keys of :func:`step_limits`, ``dt_auto`` and
-        ``resolve_spring`` / ``resolve_damping`` (a tenth of the stiffest time scales, s).
+        One dict per integrator: ``integrator``, ``family``, the keys of
+        [``step_limits``][inertia.stability.step_limits], ``dt_auto`` and ``resolve_spring`` / ``resolve_damping`` (a
+        tenth of the stiffest time scales, s).
     """
     from .integrators import INTEGRATORS
     rates = eigen_rates(system)
@@ -163,7 +164,7 @@ def auto_step(limits: dict, fps: float, safety: float) -> float:
     """What dt = "auto" takes, s: ``safety`` times the stable step of ``limits``, at most a quarter frame.
 
     Args:
-        limits: a dict of :func:`step_limits`.
+        limits: a dict of [``step_limits``][inertia.stability.step_limits].
         fps: frames per second.
         safety: the fraction of the stable step.
     """

@@ -37,12 +37,13 @@ class State:
 class System:
     """What does not change during a run: dimension, masses (inverse mass 0 = pinned), groups, forces.
 
-    Build it with :meth:`add_particles` (or the generators in :mod:`inertia.bodies`) and :meth:`add_force`,
-    then :meth:`finalize` validates it once and lets each force precompute its index arrays.
+    Build it with [``add_particles``][inertia.system.System.add_particles] (or the generators in ``inertia.bodies``) and
+    [``add_force``][inertia.system.System.add_force], then [``finalize``][inertia.system.System.finalize] validates it
+    once and lets each force precompute its index arrays.
 
     ``faces`` is the surface that outputs draw, (F, 4) int64 particle indices of quads with their corners in
-    order round each; :meth:`add_faces` records them (``bodies.add_grid`` its cloth's quads). It takes no part
-    in the dynamics.
+    order round each; [``add_faces``][inertia.system.System.add_faces] records them (``bodies.add_grid`` its cloth's
+    quads). It takes no part in the dynamics.
     """
 
     def __init__(self, dim: int = 3):
@@ -61,7 +62,7 @@ class System:
         self.provenance: dict[int, str] = {}
         self.n = 0
         self.finalized = False
-        #: the forces summed in one compiled pass (:class:`~inertia.forces.fused.FusedForces`), set by
+        #: the forces summed in one compiled pass (``inertia.forces.fused.FusedForces``), set by
         #: finalize where every force is of the kinds it fuses; None: summed force by force
         self.fused: FusedForces | None = None
 
@@ -148,7 +149,7 @@ class System:
         self.faces = np.concatenate([self.faces, quads])
 
     def add_collider(self, collider):
-        """Add a collider (:mod:`inertia.colliders`); returns it."""
+        """Add a collider (``inertia.colliders``); returns it."""
         if self.finalized:
             raise SceneError("cannot add colliders after finalize()")
         if collider.dim != self.dim:

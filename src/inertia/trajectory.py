@@ -218,9 +218,9 @@ def _grid_faces(scene: dict, groups: dict) -> np.ndarray:
 
 
 class Recorder(Protocol):
-    """What a run is recorded through. :meth:`Simulation.run` calls :meth:`append_events` (with colliders)
-    and :meth:`append` once per frame; its caller then calls :meth:`finish` when the run completed or
-    diverged, :meth:`discard` when it was interrupted, and reads the frames with :meth:`trajectory`."""
+    """What a run is recorded through. [``Simulation.run``][inertia.simulation.Simulation.run] calls ``append_events``
+    (with colliders) and ``append`` once per frame; its caller then calls ``finish`` when the run completed or
+    diverged, ``discard`` when it was interrupted, and reads the frames with ``trajectory``."""
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
         """Record a frame: the state and its kinetic and potential energy."""
@@ -301,8 +301,8 @@ class MemoryRecorder:
 
 
 class H5Recorder:
-    """Streams frames to ``path`` through ``path.part``, which :meth:`finish` publishes onto ``path``;
-    :meth:`discard` closes it and leaves it beside an earlier ``path``, untouched, for ``inertia resume``.
+    """Streams frames to ``path`` through ``path.part``, which ``finish`` publishes onto ``path``;
+    ``discard`` closes it and leaves it beside an earlier ``path``, untouched, for ``inertia resume``.
     A checkpoint (inertia.checkpoint) is written every ``checkpoint_every`` frames and at the last, in two
     slots written in turn, so that a run killed while writing one still has the other."""
 

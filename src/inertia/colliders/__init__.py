@@ -1,19 +1,20 @@
 """Colliders: signed-distance objects with an outward normal and a surface velocity, moving over time.
 
 Each collider is defined in world coordinates at t = 0 (its *rest frame*) by a signed distance phi (> 0
-outside, gradient = outward unit normal) and moved by a rigid :class:`Motion` (:mod:`.motion`).
+outside, gradient = outward unit normal) and moved by a rigid [``Motion``][inertia.colliders.motion.Motion]
+(``.motion``).
 
-:mod:`.base` holds what every shape shares (:class:`Collider`: projection, the broad phase and the time of
-impact by conservative advancement, which never steps past a surface); :mod:`.shapes` the analytic shapes
+``.base`` holds what every shape shares ([``Collider``][inertia.colliders.base.Collider]: projection, the broad phase
+and the time of impact by conservative advancement, which never steps past a surface); ``.shapes`` the analytic shapes
 ``Plane`` (a line in 2-D), ``Sphere`` (a circle in 2-D), ``Box`` (oriented) and ``Capsule``, with an exact time
-of impact for planes and (zero-thickness, non-spinning) boxes moving at constant velocity; :mod:`.mesh` the
+of impact for planes and (zero-thickness, non-spinning) boxes moving at constant velocity; ``.mesh`` the
 closed triangle ``Mesh`` (3-D, OBJ / PLY / STL through trimesh; a file with inconsistent winding is repaired
-with a :class:`MeshWarning`, or refused); :mod:`._kernels` the compiled loops. Each shape
+with a ``MeshWarning``, or refused); ``._kernels`` the compiled loops. Each shape
 gives phi, its gradient and its Hessian (the derivative of the normal, for the repulsion forces' Jacobians),
 and its tessellation for drawing.
 
 The material (``restitution``, ``friction``, ``friction_static``, ``thickness``) has one meaning for every
-integrator; see :mod:`inertia.contact`.
+integrator; see ``inertia.contact``.
 """
 from __future__ import annotations
 

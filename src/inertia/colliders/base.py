@@ -159,9 +159,9 @@ class Collider:
         return self._near(x0, x1, v0, v1, h, c, margin)
 
     def far_from(self, lo, hi, reach: float, h: float, t: float, skin: float) -> bool:
-        """True when :meth:`near` is False for every particle whose step starts in the box [lo, hi] and
-        reaches at most ``reach`` (the largest reach of near's test): the stage then skips the per-particle
-        test. Conservative, with a margin above rounding; False where it cannot tell."""
+        """True when [``near``][inertia.colliders.base.Collider.near] is False for every particle whose step starts in
+        the box [lo, hi] and reaches at most ``reach`` (the largest reach of near's test): the stage then skips the
+        per-particle test. Conservative, with a margin above rounding; False where it cannot tell."""
         if not math.isfinite(float(np.sum(lo) + np.sum(hi)) + reach):  # any NaN or infinity
             return False
         c, margin = self._broad_phase(h, t, skin)
@@ -194,7 +194,7 @@ class Collider:
                 "detection": self.detection}
 
     def describe(self) -> dict:
-        """Scene keys that rebuild this collider (:func:`build_collider`), as recorded in trajectory.h5."""
+        """Scene keys that rebuild this collider (``build_collider``), as recorded in trajectory.h5."""
         out = {"type": self.type_name, **self.geometry(), **self.material(), **self.motion.describe()}
         if self.name is not None:
             out["name"] = self.name

@@ -1,7 +1,7 @@
 """Triangle-mesh colliders (3-D): a closed mesh read by trimesh, its signed distance from the nearest triangle
 and the sign from the generalized winding number, which needs every face wound the same way (counter-clockwise
-seen from outside): a closed mesh whose winding disagrees is repaired on loading (:func:`rewound`), with a
-:class:`MeshWarning`."""
+seen from outside): a closed mesh whose winding disagrees is repaired on loading (``rewound``), with a
+``MeshWarning``."""
 from __future__ import annotations
 
 import warnings
@@ -89,7 +89,7 @@ class Mesh(Collider):
 
     Rest-frame vertices = position + R(rotation) (scale * file vertices). Open meshes are refused: inside and
     outside are not defined for them. A mesh turned inside out (every face wound clockwise) is turned back; one
-    whose faces disagree is rewound (:func:`rewound`) with a :class:`MeshWarning`, or refused where no
+    whose faces disagree is rewound (``rewound``) with a ``MeshWarning``, or refused where no
     consistent winding exists.
 
     Args:

@@ -1,4 +1,4 @@
-"""Every force of the seed, one class per law. Subclass :class:`Force` for your own."""
+"""Every force of the seed, one class per law. Subclass [``Force``][inertia.forces.base.Force] for your own."""
 from .aero import AeroDrag
 from .base import Force, blocks_to_csr
 from .drag import Drag

@@ -4,7 +4,7 @@ Targets are taken in tiles of TILE particles; for each source in index order the
 tile's targets, which are independent, so it vectorises without reassociating any sum: every target adds its
 sources one by one in index order, exactly the scalar gather's arithmetic. Tiles are spread over threads and no
 two threads write one particle, so results do not depend on the thread count. Each kernel is compiled serial
-and parallel from one source and picked by :func:`inertia._parallel.variant`."""
+and parallel from one source and picked by ``inertia._parallel.variant``."""
 from __future__ import annotations
 
 import math

@@ -1,6 +1,6 @@
 """Compiled hot loops. Forces are gathered per particle in a fixed order (no atomics), so results are
 independent of the thread count. Each kernel is compiled twice from one source: serial for small systems
-(no thread start-up per call) and parallel for large ones, picked by one rule (:func:`inertia._parallel.variant`)."""
+(no thread start-up per call) and parallel for large ones, picked by one rule (``inertia._parallel.variant``)."""
 from __future__ import annotations
 
 import math
@@ -28,7 +28,7 @@ def spring_coefficients(l2, dvd, Kl, invL, Kz, dL, simple):
 
     with per-spring constants set once: Kl = K, invL = 1/L, Kz = 0 for L > 0; Kl = invL = 0, Kz = K for
     L = 0; dL = D/L (D if L = 0 or simple). One square root, one division; a spring at its rest length gives
-    exactly zero force when invL was computed by :func:`inverse_length` from the same positions. A
+    exactly zero force when invL was computed by ``inverse_length`` from the same positions. A
     zero-length spring takes no square root, except for along damping where l^2 >= TINY (below it, as at
     l = 0, the direction is undefined and that damping term is left out).
     """
@@ -84,7 +84,7 @@ def _spring_pass(x, v, pairs, constants, simple, f):
 
 @njit(cache=True, inline="always")
 def spring_gather(i, f, offsets, incident, three):
-    """The spring forces on particle i from the per-spring forces f of :func:`_spring_pass`, summed over
+    """The spring forces on particle i from the per-spring forces f of ``_spring_pass``, summed over
     its incident springs in a fixed order, +f[s] as first particle, -f[s] as second (``incident`` holds s,
     or -1 - s for the second particle), in register accumulators."""
     a0 = 0.0
@@ -107,7 +107,7 @@ def spring_gather(i, f, offsets, incident, three):
 
 
 def _spring_add(f, offsets, incident, out):
-    """out[i] += the spring forces on particle i (:func:`spring_gather`), particle by particle."""
+    """out[i] += the spring forces on particle i (``spring_gather``), particle by particle."""
     three = out.shape[1] == 3
     for i in prange(out.shape[0]):
         a0, a1, a2 = spring_gather(i, f, offsets, incident, three)
@@ -144,7 +144,7 @@ def spring_pass(x, v, pairs, constants, simple, f):
 
 
 def spring_forces(x, v, pairs, constants, simple, f, offsets, incident, out):
-    """Pass 1 per spring (:func:`_spring_pass`, into the scratch f), pass 2 per particle (:func:`_spring_add`:
+    """Pass 1 per spring (``_spring_pass``, into the scratch f), pass 2 per particle (``_spring_add``:
     a gather in a fixed order, no two threads writing one particle)."""
     spring_pass(x, v, pairs, constants, simple, f)
     variant(pairs.shape[0], _spring_add_serial, _spring_add_parallel)(f, offsets, incident, out)

@@ -17,11 +17,11 @@ if TYPE_CHECKING:  # pragma: no cover
 class Force:
     """One physical law acting on particles.
 
-    Subclasses implement :meth:`add_forces` and, where they can, :meth:`energy` and :meth:`jacobian_blocks`
-    (which the implicit and mixed methods need). ``linear_in_v = True`` declares F = F0(x, t) + C(x, t) v,
-    which lets the mixed implicit/explicit methods do a single linear solve instead of Newton; it is False
-    unless a force says so, since a wrong True silently gives another method. A user force is a subclass:
-    no change to the core is needed.
+    Subclasses implement [``add_forces``][inertia.forces.base.Force.add_forces] and, where they can,
+    [``energy``][inertia.forces.base.Force.energy] and [``jacobian_blocks``][inertia.forces.base.Force.jacobian_blocks]
+    (which the implicit and mixed methods need). ``linear_in_v = True`` declares F = F0(x, t) + C(x, t) v, which lets
+    the mixed implicit/explicit methods do a single linear solve instead of Newton; it is False unless a force says so,
+    since a wrong True silently gives another method. A user force is a subclass: no change to the core is needed.
     """
 
     #: type name used in scene files (``[[forces]] type = ...``)
@@ -29,8 +29,8 @@ class Force:
     #: F = F0(x, t) + C(x, t) v (declared by each force; the safe default is Newton)
     linear_in_v: bool = False
     #: True: the implicit and mixed methods hold this force at its value at the step's predictor
-    #: x_b + alpha u_b (:class:`inertia.solve.ImplicitProblem`) instead of differentiating it, and it needs no
-    #: Jacobian or Hessian bound (a force may set it in :meth:`bind`, as tree gravity does)
+    #: x_b + alpha u_b (``inertia.solve.ImplicitProblem``) instead of differentiating it, and it needs no
+    #: Jacobian or Hessian bound (a force may set it in ``bind``, as tree gravity does)
     treated_explicitly: bool = False
 
     @classmethod
@@ -42,7 +42,8 @@ class Force:
 
     def bind(self, system: "System") -> None:
         """Called once by ``System.finalize``: resolve groups and precompute index arrays. Keeps ``system``
-        as ``self.system``, which user forces may read (masses, groups) in :meth:`add_forces`."""
+        as ``self.system``, which user forces may read (masses, groups) in
+        [``add_forces``][inertia.forces.base.Force.add_forces]."""
         self.system = system
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, t: float, out: np.ndarray) -> None:
@@ -78,7 +79,7 @@ class Force:
 
     def hessian_bound(self):
         """A constant bound on this force's stiffness and damping for local/global iterations
-        (:class:`inertia.solve.ImplicitSolver` with ``nonlinear_solver = "local_global"``): ``(rows, cols,
+        (``inertia.solve.ImplicitSolver`` with ``nonlinear_solver = "local_global"``): ``(rows, cols,
         wx, wv)``, scalar entries of particle matrices W_x, W_v (wx or wv None: zero) such that at every state
         -dF/dx <= W_x (x) I and -dF/dv <= W_v (x) I in the Loewner order, one weight for every coordinate,
         for the Jacobian of jacobian_blocks' "symmetric" mode (damping's position derivative left out). A
@@ -94,8 +95,8 @@ class Force:
 
     def scatter_jacobian(self, data, pos, x, v, t, cx: float, cv: float, mode: str = "exact") -> None:
         """Add cx dF/dx + cv dF/dv into BSR block data at the positions ``pos`` of the blocks of
-        :meth:`jacobian_blocks` (-1: left out). Forces may override it with a compiled loop; this one is
-        the definition.
+        [``jacobian_blocks``][inertia.forces.base.Force.jacobian_blocks] (-1: left out). Forces may override it with a
+        compiled loop; this one is the definition.
 
         Args:
             data: the BSR matrix's block data (nblocks, dim, dim), added into.
@@ -116,7 +117,7 @@ class Force:
     def jacobians(self, x: np.ndarray, v: np.ndarray, t: float):
         """(dF/dx, dF/dv) as sparse (N dim, N dim) CSR matrices; None stands for zero. The reference
         (slow) assembly, a new matrix per call: only the tests use it, to check jacobian_blocks against finite
-        differences; the solvers use :meth:`scatter_jacobian`."""
+        differences; the solvers use [``scatter_jacobian``][inertia.forces.base.Force.scatter_jacobian]."""
         rows, cols, bx, bv = self.jacobian_blocks(x, v, t)
         n, dim = x.shape
         return (None if bx is None else blocks_to_csr(rows, cols, bx, n, dim),
@@ -147,8 +148,9 @@ class Force:
 
 def blocks_to_csr(rows, cols, blocks, n: int, dim: int) -> sp.csr_matrix:
     """Assemble (m, dim, dim) blocks at particle (row, col) positions into an (n dim, n dim) CSR matrix;
-    duplicate positions are summed. The reference (slow) assembly behind :meth:`Force.jacobians` and the
-    tests; the solvers fill a fixed BSR pattern instead.
+    duplicate positions are summed. The reference (slow) assembly behind
+    [``Force.jacobians``][inertia.forces.base.Force.jacobians] and the tests; the solvers fill a fixed BSR pattern
+    instead.
 
     Args:
         rows: the particle row of each block (m,).
@@ -185,7 +187,7 @@ def pair_structure(i, j):
 
 
 def pair_blocks(block_ii):
-    """The four blocks at :func:`pair_structure` positions from dF_i/dd: B, -B, B, -B.
+    """The four blocks at ``pair_structure`` positions from dF_i/dd: B, -B, B, -B.
 
     Args:
         block_ii: dF_i/dd per pair (m, dim, dim), or per-pair scalars (m,); None (zero) gives None.

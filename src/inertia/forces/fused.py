@@ -1,9 +1,9 @@
 """The common explicit case in one pass: pair springs, uniform gravity and drag on every particle, summed per
 particle in the system's force order, and optionally symplectic Euler's update, in one compiled kernel.
 
-:meth:`FusedForces.of` builds the plan when every force of a system is one of these (at most one of each,
-exactly these classes, gravity and drag on all particles); otherwise the system sums its forces one by one.
-The arithmetic is that of the separate kernels, term by term in the same order (the springs' per-spring pass
+[``FusedForces.of``][inertia.forces.fused.FusedForces.of] builds the plan when every force of a system is one of these
+(at most one of each, exactly these classes, gravity and drag on all particles); otherwise the system sums its forces
+one by one. The arithmetic is that of the separate kernels, term by term in the same order (the springs' per-spring pass
 is shared), so the sum is the same to the bit; what the fusion saves is the passes over memory in between
 (zeroing, the gravity, drag and update passes) and their thread starts."""
 from __future__ import annotations

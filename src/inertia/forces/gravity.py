@@ -170,7 +170,7 @@ class MutualGravity(Force):
     ``method`` = "direct" sums every pair (compiled, exact to rounding, with analytic Jacobians); "tree" takes
     a Barnes-Hut octree with monopole and quadrupole moments and opening angle ``theta`` (0 < theta <= 1;
     smaller is more accurate and slower): O(N log N), its energy the tree's potential, no Jacobian, so the
-    implicit and mixed methods treat it explicitly (:attr:`Force.treated_explicitly`); "auto" takes the tree
+    implicit and mixed methods treat it explicitly (``Force.treated_explicitly``); "auto" takes the tree
     from TREE_FROM particles of the group on, direct summation below. A 2-D scene's tree is built in the plane
     z = 0 of the 3-D law.
 

@@ -86,7 +86,7 @@ def critical_damping(K, L, m1, m2=math.inf, damping_model: str = "along"):
         damping_model: "along" or "simple", as the spring's.
 
     Returns:
-        D, N s for along damping with L > 0, else N s/m: a float for numbers, an array for arrays.
+        The damping D (N s for along damping with L > 0, else N s/m), a float for numbers, else an array.
     """
     if damping_model not in DAMPING_MODELS:
         raise SceneError(f"damping_model must be one of {DAMPING_MODELS}, got {damping_model!r}",

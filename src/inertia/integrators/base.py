@@ -2,17 +2,19 @@
 
 Writing an integrator (everything the loop, the contact stage and the lab rely on; nothing else is probed):
 
-1. Subclass :class:`Integrator` and set the class attributes ``name`` (the public name), ``family``
-   ("explicit", "implicit" or "mixed": implicit and mixed methods get an implicit solver), ``order``,
-   ``properties`` (a :class:`ModelProblemLimits`: what the method does on the three model problems; the
-   lab, :mod:`inertia.analysis`, measures the same quantities from your step code and the tests compare),
-   ``equations`` (one line), and ``parameters`` (name -> :class:`Parameter`) if it takes any. ``order``,
-   ``family`` and ``properties`` may be properties computed from the parameters (Newmark's are).
+1. Subclass [``Integrator``][inertia.integrators.base.Integrator] and set the class attributes ``name`` (the public
+   name), ``family`` ("explicit", "implicit" or "mixed": implicit and mixed methods get an implicit solver), ``order``,
+   ``properties`` (a [``ModelProblemLimits``][inertia.integrators.base.ModelProblemLimits]: what the method does on the
+   three model problems; the lab, [``inertia.analysis``][inertia.analysis], measures the same quantities from your step
+   code and the tests compare), ``equations`` (one line), and ``parameters`` (name ->
+   [``Parameter``][inertia.integrators.base.Parameter]) if it takes any. ``order``, ``family`` and ``properties`` may be
+   properties computed from the parameters (Newmark's are).
 2. An Integrator is immutable: a description of a method (its parameters and, for implicit and mixed
-   methods, ``solve_settings``: how its implicit updates are solved; :meth:`Integrator.with_solve` gives a
-   copy with others), safe to share between runs and processes. Binding it to a system,
-   :meth:`Integrator.bind`, gives the :class:`Stepper`, which owns everything a run accumulates: the
-   implicit solver with its warm starts, buffers and the counters (:class:`~inertia.stats.StepStats`).
+   methods, ``solve_settings``: how its implicit updates are solved;
+   [``Integrator.with_solve``][inertia.integrators.base.Integrator.with_solve] gives a copy with others), safe to share
+   between runs and processes. Binding it to a system, [``Integrator.bind``][inertia.integrators.base.Integrator.bind],
+   gives the [``Stepper``][inertia.integrators.base.Stepper], which owns everything a run accumulates: the implicit
+   solver with its warm starts, buffers and the counters (``StepStats``).
 3. Implement ``step(self, stepper, state, h) -> State``: the state after one step of length h. Evaluate
    forces only through ``stepper.acceleration(x, v, t)`` / ``stepper.force(x, v, t)`` (they are counted) and
    solve implicit updates with ``stepper.solve(ImplicitProblem(...), guess)``. Never mutate ``state``.
@@ -23,13 +25,14 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    state itself). A method whose State.v at frames is an estimate from the forces alone (not what it steps)
    sets ``frame_velocity_estimated = True``; the contact stage then corrects that estimate at frames.
 6. What the contact stage needs. ``path(s0, s1, h)``: the step's two ends as velocities at known times
-   (:class:`StepPath`; default: State.x and State.v at both ends). After the stage changed a step's end (an
-   impact, a resting contact), the velocity change dv is added to State.v and to every carried key listed
-   in ``carried_velocities``, and then ``after_jump(self, stepper, state)`` recomputes what the method
+   ([``StepPath``][inertia.integrators.base.StepPath]; default: State.x and State.v at both ends). After the stage
+   changed a step's end (an impact, a resting contact), the velocity change dv is added to State.v and to every carried
+   key listed in ``carried_velocities``, and then ``after_jump(self, stepper, state)`` recomputes what the method
    carries that is a function of the state (default: nothing; Newmark and central differencing re-evaluate
    their carried acceleration a(x, v), staggered symplectic Euler its a(x, v_half)). Carried data that only
    warm-start a solve are left as they are.
-7. Register it with ``@register`` to reach it by name from scenes, the CLI and :func:`make_integrator`.
+7. Register it with ``@register`` to reach it by name from scenes, the CLI and
+   [``make_integrator``][inertia.integrators.base.make_integrator].
 """
 from __future__ import annotations
 
@@ -299,7 +302,8 @@ class Stepper:
         return self.integrator.start(self, state)
 
     def step(self, state: State, h: float) -> State:
-        """The state after one step of length h, s (the method's :meth:`Integrator.step`).
+        """The state after one step of length h, s (the method's
+        [``Integrator.step``][inertia.integrators.base.Integrator.step]).
 
         Args:
             state: the state at the start of the step.
@@ -342,10 +346,10 @@ class Stepper:
         return {} if self.solver is None else self.solver.memory()
 
     def restore(self, memory: dict, stats: dict) -> None:
-        """Take up a checkpoint's :meth:`memory` and counters.
+        """Take up a checkpoint's [``memory``][inertia.integrators.base.Stepper.memory] and counters.
 
         Args:
-            memory: what :meth:`memory` returned when the checkpoint was written.
+            memory: what [``memory``][inertia.integrators.base.Stepper.memory] returned when the checkpoint was written.
             stats: the counters then, as a dict.
         """
         if self.solver is not None:
@@ -385,7 +389,7 @@ def make_integrator(spec) -> Integrator:
     """An Integrator from a name, an alias, a table with parameters, or an Integrator instance.
 
     Args:
-        spec: a registered name or an alias of one (:data:`ALIASES`: ``leapfrog``, ...), a dict
+        spec: a registered name or an alias of one (``ALIASES``: ``leapfrog``, ...), a dict
             ``{"name": ..., **parameters}`` (``{"name": "newmark", "beta": 0.3, "gamma": 0.6}``), or an
             Integrator (returned as it is).
 

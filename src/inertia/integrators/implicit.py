@@ -1,4 +1,4 @@
-"""Implicit and mixed implicit/explicit methods. Every implicit update is an :class:`ImplicitProblem`,
+"""Implicit and mixed implicit/explicit methods. Every implicit update is an ``ImplicitProblem``,
 R(u) = M (u - u_b) - c F(x_b + alpha u, u) = 0, solved by the stepper's one shared implicit solver."""
 from __future__ import annotations
 
@@ -192,7 +192,7 @@ class StaggeredImplicitExplicit(Integrator):
     started with h_prev = 0, v_{-1/2} = v_0. Carried: v_half, h_prev, h (the step just taken) and a (the last
     velocity change per time, only a warm start). One linear solve per step when the forces are linear in v.
     The whole-step velocity v_{n+1} = v_{n+1/2} + h/2 a(x_{n+1}, v_{n+1}) (a backward Euler half step: second
-    order, stable for any damping) is computed only when a frame is recorded (:meth:`synchronize`), so
+    order, stable for any damping) is computed only when a frame is recorded (``synchronize``), so
     stepping costs exactly one solve."""
 
     name = "staggered_implicit_explicit"

@@ -1,7 +1,8 @@
 """``inertia live``: a scene simulated in real time in this process and shown in the browser (Viser), with
 controls for everything, the mouse spring, and a button that keeps what was found (docs/live.md).
 
-:class:`LiveSession` is the stepping side, usable and tested without a browser; :func:`live` serves it."""
+[``LiveSession``][inertia.liveapp.session.LiveSession] is the stepping side, usable and tested without a browser;
+[``live``][inertia.liveapp.live] serves it."""
 from __future__ import annotations
 
 __all__ = ["LiveSession", "Frame", "live"]
@@ -18,7 +19,7 @@ def __getattr__(name: str):
 def live(scene="cloth", port: int = 8080, host: str = "127.0.0.1", *, allow_python: bool = False,
          height: int = 600):
     """Serve ``scene`` (a TOML path, a built-in scene name or a scene dict) as the live app and return its
-    :class:`~inertia.liveapp.app.LiveApp`; in a Jupyter cell the app shows itself in the cell (an iframe of the
+    ``LiveApp``; in a Jupyter cell the app shows itself in the cell (an iframe of the
     page). Needs the ``live`` extra (``pip install 'inertia[live]'``).
 
     The app steps the scene in real time in a thread of its own until ``app.stop()``.

@@ -1,5 +1,6 @@
-"""The Viser side of ``inertia live``: the page's scene and controls, bound to a :class:`LiveSession`, and the
-loop that steps the session in real time and sends every page the new frame.
+"""The Viser side of ``inertia live``: the page's scene and controls, bound to a
+[``LiveSession``][inertia.liveapp.session.LiveSession], and the loop that steps the session in real time and sends every
+page the new frame.
 
 Every control is shared by every page (Viser's GUI state is the server's): two pages see and drive the same
 simulation, and a page opened again gets the running one."""
@@ -50,7 +51,7 @@ def _xyz(x: np.ndarray) -> np.ndarray:
 
 
 class LiveApp:
-    """Serves ``session`` at http://host:port until :meth:`stop` (Ctrl-C for the command), stepping it in real
+    """Serves ``session`` at http://host:port until ``stop`` (Ctrl-C for the command), stepping it in real
     time in a thread of its own. In a Jupyter cell it shows the page (``_repr_html_``).
 
     Args:

@@ -1,12 +1,12 @@
-"""The server side of ``inertia live``: a :class:`LiveSession` owns a scene's System, the stepper and the
-State, steps them in real time and applies the page's commands. It knows nothing of Viser, so it is tested
-without a browser.
+"""The server side of ``inertia live``: a [``LiveSession``][inertia.liveapp.session.LiveSession] owns a scene's System,
+the stepper and the State, steps them in real time and applies the page's commands. It knows nothing of Viser, so it is
+tested without a browser.
 
 Every parameter the page changes is a key of the scene dict (the key paths of ``inertia sweep --set``): the
 session sets it, rebuilds the System from the scene (forces bind afresh, so their index arrays, rest lengths
 and Jacobians follow) and binds the integrator to it again from the current state. The mouse spring is an
 ``anchor`` force of zero rest length to a one-key path moved with the pointer; it is not part of the scene and
-is left out of what :meth:`LiveSession.save` writes."""
+is left out of what [``LiveSession.save``][inertia.liveapp.session.LiveSession.save] writes."""
 from __future__ import annotations
 
 import copy
@@ -83,9 +83,9 @@ class Frame:
 class LiveSession:
     """A scene stepping in real time (simulated time follows the wall clock ``clock``, in seconds).
 
-    ``scene``: a TOML path, a built-in scene name or a scene dict. Thread-safe: :meth:`tick` (the stepping
-    loop calls it) and the commands take one lock. A run that diverges pauses with ``divergence`` set to the
-    message ``inertia run`` gives; ``reset`` recovers.
+    ``scene``: a TOML path, a built-in scene name or a scene dict. Thread-safe:
+    [``tick``][inertia.liveapp.session.LiveSession.tick] (the stepping loop calls it) and the commands take one lock. A
+    run that diverges pauses with ``divergence`` set to the message ``inertia run`` gives; ``reset`` recovers.
 
     Args:
         scene: a TOML path, a built-in scene name or a dict with the TOML keys.
@@ -170,9 +170,9 @@ class LiveSession:
         return self.mouse_k if self.mouse_k is not None else self.default_mouse_k(i)
 
     def default_mouse_k(self, i: int | None = None) -> float:
-        """The mouse spring's stiffness unless :meth:`set_mouse_k` set one, N/m: m omega^2 with omega a
-        quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is particle ``i``'s mass,
-        or the mean mass (``i`` None)."""
+        """The mouse spring's stiffness unless [``set_mouse_k``][inertia.liveapp.session.LiveSession.set_mouse_k] set
+        one, N/m: m omega^2 with omega a quarter of the scene's stiffest (MOUSE_OMEGA where it has no springs); m is
+        particle ``i``'s mass, or the mean mass (``i`` None)."""
         m = float(np.mean(self.system.mass)) if i is None else float(self.system.mass[i])
         omega = MOUSE_OMEGA_SHARE * self.rates[0] if self.rates[0] > 0 else MOUSE_OMEGA
         return m * omega * omega
@@ -279,7 +279,7 @@ class LiveSession:
         return node
 
     def grab(self, i: int, target) -> None:
-        """Attach the mouse spring (zero rest length, stiffness :attr:`mouse_k`) from particle ``i`` (a global
+        """Attach the mouse spring (zero rest length, stiffness ``mouse_k``) from particle ``i`` (a global
         index) to the point ``target``, m."""
         with self.lock:
             state = self._frame_state()

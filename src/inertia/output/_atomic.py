@@ -16,7 +16,7 @@ class atomic_path:  # noqa: N801 (a context manager, named like contextlib's)
 
     ``with atomic_path(path) as tmp:`` yields ``tmp``; it replaces ``path`` when the block succeeds and is
     removed on any exception (KeyboardInterrupt included). A writer that outlives one block (a recorder)
-    calls :meth:`commit` or :meth:`discard` itself."""
+    calls ``commit`` or ``discard`` itself."""
 
     def __init__(self, path, keep_suffix: bool = False):
         self.path = Path(path)

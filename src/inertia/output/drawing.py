@@ -135,7 +135,7 @@ class Scenery:
         return {0: (15.0, -20.0), 1: (65.0, -60.0), 2: (15.0, -75.0)}[int(np.argmax(flat))]
 
     def collider_surfaces(self, t: float, moving: bool | None = None):
-        """3-D: a list of (vertices (V, 3), triangles (T, 3)), cut to :meth:`bounds` (3-D axes draw past their
+        """3-D: a list of (vertices (V, 3), triangles (T, 3)), cut to ``bounds`` (3-D axes draw past their
         limits; a plane is then the part of it inside them); 2-D: a list of closed or open polylines; at time t.
         ``moving`` True or False: only the colliders that move, or only those that stand still."""
         lo, hi = self.bounds()

@@ -6,7 +6,7 @@ sequences (meshio), CSV.
     export(traj, "ply/", "ply")          # frame_00000.ply ... (Blender / Houdini sequence import)
     export(traj, "run.csv", "csv")       # frame, t, particle, x, y, z, vx, vy, vz
 
-A file export is written atomically (:mod:`._atomic`); a folder export writes into a fresh temporary folder
+A file export is written atomically (``._atomic``); a folder export writes into a fresh temporary folder
 that replaces nothing the user had until it is complete."""
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Animations of a trajectory: MP4 through imageio-ffmpeg's bundled encoder, GIF through Pillow, and a
-matplotlib animation for notebooks; every frame drawn by :class:`FrameDrawer`.
+matplotlib animation for notebooks; every frame drawn by ``FrameDrawer``.
 
     render(traj, "movie.mp4", fps=30, size=(960, 720))
 """
@@ -55,7 +55,7 @@ class FrameDrawer:
         return fig.add_axes(FULL_3D, **kw) if self.traj.dim == 3 else fig.add_subplot(111)
 
     def draw_into(self, ax, k: int, trails=()) -> None:
-        """Draw frame k onto ``ax`` (made by :meth:`axes`), with the paths of the particles ``trails`` (indices):
+        """Draw frame k onto ``ax`` (made by ``axes``), with the paths of the particles ``trails`` (indices):
         solid up to frame k, faint after it."""
         self._add(ax, k, trails)
         self._frame(ax)

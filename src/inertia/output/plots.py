@@ -16,7 +16,7 @@ from .drawing import agg_figure
 if TYPE_CHECKING:  # pragma: no cover
     from ..trajectory import Trajectory
 
-#: what :func:`plot` draws (the CLI's ``plot --what`` choices)
+#: what ``plot`` draws (the CLI's ``plot --what`` choices)
 PLOTS = ("energy", "paths", "contacts")
 
 
