@@ -40,7 +40,7 @@ class Drag(Force):
     particle (paper and leaves catch more air), w a constant or keyframed wind. ``mass_proportional``
     multiplies c_i by the particle's mass, so D is a rate in 1/s (F = -D m v, as in the benchmark scenes).
 
-    Linear in v, so the mixed implicit/explicit methods need one linear solve; it has no potential energy.
+    It is linear in v (``linear_in_v``) and has no potential energy.
 
     Args:
         D: the drag coefficient, N s/m (1/s with ``mass_proportional``).

@@ -144,17 +144,9 @@ class FusedForces:
         return (*springs, mg, *drag)
 
     def force(self, x, v, t, out=None) -> np.ndarray:
-        """The total force, N, at (x, v, t), as ``System.force`` sums it.
-
-        Args:
-            x: positions (N, dim), m.
-            v: velocities (N, dim), m/s.
-            t: time, s.
-            out: an (N, dim) buffer to write into (None: a new array).
-
-        Returns:
-            The forces (N, dim), N: ``out`` when given.
-        """
+        """The total force (N, dim), N, at positions x (m), velocities v (m/s) and time t (s), written into
+        ``out`` (a new array when None) and returned: what [System.force][inertia.system.System.force] returns,
+        which calls it where ``System.fused`` is set."""
         if out is None:
             out = np.empty_like(x)
         kernel = variant(self.work, _force_serial, _force_parallel)
