@@ -60,3 +60,23 @@ def test_a_fresh_process_repeats_this_one(reference):
     exec(compile(CODE.replace("print(json.dumps(out))", "here.update(out)"), "determinism", "exec"),
          {"here": here})
     assert here == reference
+
+
+def test_every_parallel_kernel_has_a_cache_entry_of_its_own():
+    """Numba's disk cache keys a function by module, name and line, not by its options (numba#6845): a
+    serial and a parallel build of one function would share one entry, and a process would run the build
+    it loaded, not the one it asked for. Every (serial, parallel) pair is compiled from distinct names."""
+    import importlib
+
+    pairs = 0
+    for module in ("inertia.forces._kernels", "inertia.forces.fused", "inertia.forces._tree",
+                   "inertia.forces._gravity_kernels", "inertia.integrators._kernels"):
+        mod = importlib.import_module(module)
+        for name, parallel in vars(mod).items():
+            if not name.endswith("_parallel") or not hasattr(parallel, "py_func"):
+                continue
+            serial = getattr(mod, name[: -len("_parallel")] + "_serial")
+            assert parallel.targetoptions.get("parallel") and not serial.targetoptions.get("parallel"), name
+            assert parallel.py_func.__qualname__ != serial.py_func.__qualname__, name
+            pairs += 1
+    assert pairs >= 9

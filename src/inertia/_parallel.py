@@ -10,3 +10,19 @@ def variant(work: int, serial, parallel):
     """The parallel build of a kernel for a call of at least PARALLEL_MIN_WORK iterations, else the serial
     one (both sum in the same order, so the choice never changes a result)."""
     return parallel if work >= PARALLEL_MIN_WORK else serial
+
+
+def builds(fn, **options):
+    """(serial, parallel): the two compiled builds of the loop function ``fn`` with Numba options ``options``.
+
+    The parallel build compiles a copy of ``fn`` under another qualified name: Numba's disk cache keys a
+    function by its module, name and line but not by its options (numba#6845), so two builds of one function
+    would share one cache entry and a process would load the other build's machine code."""
+    import types
+
+    from numba import njit
+
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = f"{fn.__qualname__}__parallel"
+    twin.__module__ = fn.__module__
+    return njit(**options)(fn), njit(parallel=True, **options)(twin)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .._parallel import variant
+from .._parallel import builds, variant
 
 #: targets per tile: their coordinates and sums stay in L1 while every source streams past them
 TILE = 64
@@ -114,8 +114,7 @@ def _direct(x, m, idx, G, eps2, potential, out, phi):
 #: error_model "numpy": a division by zero gives inf (no Python exception check), so the loops vectorise
 COMPILE = {"cache": True, "error_model": "numpy"}
 direct_sums = njit(inline="always", **COMPILE)(_direct_sums)
-direct_serial = njit(**COMPILE)(_direct)
-direct_parallel = njit(parallel=True, **COMPILE)(_direct)
+direct_serial, direct_parallel = builds(_direct, **COMPILE)
 
 
 def direct_forces(x, m, idx, G, eps2, out):

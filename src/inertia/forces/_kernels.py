@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .._parallel import variant
+from .._parallel import builds, variant
 
 #: the smallest normal float64: a zero-length spring's direction d/l is used only where l^2 >= TINY
 #: (below, 1/l^2 overflows)
@@ -132,10 +132,8 @@ def _anchor_add(x, v, idx, xt, vt, Kl, invL, Kz, dL, simple, out):
             out[i, k] += c_d * (x[i, k] - xt[a, k]) + c_v * (v[i, k] - vt[a, k])
 
 
-spring_pass_serial = njit(cache=True, fastmath=FASTMATH)(_spring_pass)
-spring_pass_parallel = njit(cache=True, parallel=True, fastmath=FASTMATH)(_spring_pass)
-_spring_add_serial = njit(cache=True)(_spring_add)
-_spring_add_parallel = njit(cache=True, parallel=True)(_spring_add)
+spring_pass_serial, spring_pass_parallel = builds(_spring_pass, cache=True, fastmath=FASTMATH)
+_spring_add_serial, _spring_add_parallel = builds(_spring_add, cache=True)
 anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
 
 
@@ -159,8 +157,7 @@ def _drag_add(v, idx, coeff, wind, out):
             out[i, k] -= coeff[a] * (v[i, k] - wind[k])
 
 
-_drag_serial = njit(cache=True)(_drag_add)
-_drag_parallel = njit(cache=True, parallel=True)(_drag_add)
+_drag_serial, _drag_parallel = builds(_drag_add, cache=True)
 
 
 def drag_add(v, idx, coeff, wind, out):

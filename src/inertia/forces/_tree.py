@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .._parallel import variant
+from .._parallel import builds, variant
 from ._gravity_kernels import separation
 
 #: particles a leaf holds at most
@@ -281,10 +281,8 @@ def _walk(px, py, pz, pm, ints, nodes, groups, eps2, potential, acc, phi):
                 phi[s + t] = buf[6 * GROUP + t]
 
 
-moments_serial = njit(**COMPILE)(_moments)
-moments_parallel = njit(parallel=True, **COMPILE)(_moments)
-walk_serial = njit(**COMPILE)(_walk)
-walk_parallel = njit(parallel=True, **COMPILE)(_walk)
+moments_serial, moments_parallel = builds(_moments, **COMPILE)
+walk_serial, walk_parallel = builds(_walk, **COMPILE)
 
 
 class Octree:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .._parallel import variant
+from .._parallel import builds, variant
 from . import _kernels
 from .drag import Drag
 from .gravity import Gravity
@@ -77,10 +77,8 @@ def _symplectic_euler(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_ma
             x_out[i, 2] = x[i, 2] + h * vk
 
 
-_force_serial = njit(cache=True)(_force)
-_force_parallel = njit(cache=True, parallel=True)(_force)
-_se_serial = njit(cache=True)(_symplectic_euler)
-_se_parallel = njit(cache=True, parallel=True)(_symplectic_euler)
+_force_serial, _force_parallel = builds(_force, cache=True)
+_se_serial, _se_parallel = builds(_symplectic_euler, cache=True)
 
 
 class FusedForces:

@@ -1,9 +1,9 @@
 """Compiled updates of the explicit methods (serial or parallel by the one rule of inertia._parallel)."""
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import prange
 
-from .._parallel import variant
+from .._parallel import builds, variant
 
 
 def _symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
@@ -17,8 +17,7 @@ def _symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
             x_out[i, k] = x[i, k] + h * vk
 
 
-_se_serial = njit(cache=True)(_symplectic_euler_update)
-_se_parallel = njit(cache=True, parallel=True)(_symplectic_euler_update)
+_se_serial, _se_parallel = builds(_symplectic_euler_update, cache=True)
 
 
 def symplectic_euler_update(x, v, f, inv_mass, h, x_out, v_out):
