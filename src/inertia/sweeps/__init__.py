@@ -22,14 +22,30 @@ OUTPUTS = ("csv", "contact-sheet", "html")
 def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, zip: bool = False,
           keep_trajectories: bool = False, workers: int | None = None, frame_time: float | None = None,
           outputs=OUTPUTS, progress: bool | None = None, allow_python: bool = False):
-    """Run ``scene`` (a TOML path, a built-in scene name or a dict) at every cell of ``axes`` ({key path:
-    values}: ``"forces[1].K"``, ``"run.dt"``, or the short ``"integrator"``, ``"dt"``), every combination, or
-    paired with ``zip=True``. Returns a pandas DataFrame, one row per cell (also DIR/sweep.csv).
+    """Run one scene at every cell of a grid of scene values; returns the table, one row per cell.
 
-    ``client``: a Dask Client or any concurrent.futures.Executor; None starts a LocalCluster of ``workers``
-    processes (default: the physical cores) for the call. Cells already done in ``out`` (same resolved scene)
-    are not run again. Raises SceneError, before anything runs, if any cell's scene is invalid.
-    ``allow_python=True`` lets the scene's ``type = "python"`` forces import their module."""
+    Cells already done in ``out`` (same resolved scene) are not run again.
+
+    Args:
+        scene: A TOML path, a built-in scene name or a scene dict.
+        axes: ``{key path: values}``: ``"forces[1].K"``, ``"run.dt"`` (s), or the short ``"integrator"``, ``"dt"``.
+        out: The sweep's folder: DIR/runs/CELL/ per cell and DIR/sweep.csv.
+        client: A Dask Client or any concurrent.futures.Executor; None starts a LocalCluster of ``workers``
+            processes for the call.
+        zip: Pair the axes' values element by element instead of taking every combination.
+        keep_trajectories: Keep each cell's trajectory.h5.
+        workers: The LocalCluster's processes (default: the physical cores); unused with ``client``.
+        frame_time: The simulated time (s) of each cell's frame in the contact sheet (None: the last frame).
+        outputs: Which of ``"contact-sheet"`` and ``"html"`` to write (the table, sweep.csv, always is).
+        progress: Show a progress bar over cells (None: when stderr is a terminal).
+        allow_python: Let the scene's ``type = "python"`` forces import their module.
+
+    Returns:
+        A pandas DataFrame, one row per cell (also written to DIR/sweep.csv).
+
+    Raises:
+        SceneError: Before anything runs, if any cell's scene is invalid.
+    """
     require_extra()
     import pandas as pd
 
