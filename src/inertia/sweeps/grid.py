@@ -30,7 +30,17 @@ class Cell:
 
 
 def key_parts(key: str) -> list[str | int]:
-    """``forces[1].K`` as ["forces", 1, "K"]; a SceneError for anything else."""
+    """The parts of a key path: ``forces[1].K`` as ["forces", 1, "K"].
+
+    Args:
+        key: A key path (table names, ``[index]`` list items, dots between).
+
+    Returns:
+        The path's table keys (str) and list indices (int), in order.
+
+    Raises:
+        SceneError: For anything that is not a key path.
+    """
     parts, pos = [], 0
     while pos < len(key):
         m = _PART.match(key, pos)
@@ -45,9 +55,16 @@ def key_parts(key: str) -> list[str | int]:
 
 
 def set_key(data: dict, key: str, value) -> None:
-    """Set ``key`` (a key path) in the scene dict ``data``: its tables and list items must exist, its last
-    key may be new (the scene's validation then says whether it is known). ``None`` removes the key (the
-    scene's default then applies)."""
+    """Set ``key`` (a key path) in the scene dict ``data``.
+
+    Its tables and list items must exist; its last key may be new (the scene's validation then says whether it is
+    known).
+
+    Args:
+        data: The scene dict, changed in place.
+        key: A key path such as ``forces[1].K`` or a short key (``"integrator"``, ``"dt"``).
+        value: The new value; ``None`` removes the key (the scene's default then applies).
+    """
     parts = key_parts(SHORT_KEYS.get(key, key))
     node = data
     for depth, part in enumerate(parts[:-1]):
@@ -86,8 +103,17 @@ def _spell(parts) -> str:
 
 
 def read_scene(source) -> tuple[dict, str, Path | None]:
-    """A scene's raw data, its name and its folder (python forces and mesh files are found there), from a
-    dict, a TOML path or a built-in scene name."""
+    """A scene's raw data, its name and its folder (python forces and mesh files are found there).
+
+    Args:
+        source: A scene dict, a TOML path or a built-in scene name.
+
+    Returns:
+        (data, name, folder): a copy of the raw dict, the scene's name and its file's folder (None for a dict).
+
+    Raises:
+        SceneError: For an unknown file or scene name, or a TOML syntax error.
+    """
     if isinstance(source, dict):
         return copy.deepcopy(source), source.get("name", "scene"), None
     path = Path(source)
@@ -105,8 +131,17 @@ def read_scene(source) -> tuple[dict, str, Path | None]:
 
 
 def build_scene(data: dict, name: str, base_dir: Path | None, allow_python: bool = False) -> Scene:
-    """The validated Scene of a cell's data (with the scene file's folder, like inertia.load_scene; python
-    forces only with ``allow_python``)."""
+    """The validated Scene of a cell's data.
+
+    Args:
+        data: The cell's raw scene dict.
+        name: The scene's name when the data names none.
+        base_dir: The scene file's folder (as for ``inertia.load_scene``), or None.
+        allow_python: Let ``type = "python"`` forces import their module.
+
+    Returns:
+        The built ``Scene``.
+    """
     resolved = resolve(data, name)
     return Scene(resolved["name"], resolved, build_system(resolved, base_dir, allow_python=allow_python),
                  resolved["run"])
@@ -114,10 +149,25 @@ def build_scene(data: dict, name: str, base_dir: Path | None, allow_python: bool
 
 def cells(data: dict, name: str, base_dir: Path | None, axes: dict, zip_axes: bool = False,
           allow_python: bool = False) -> list[Cell]:
-    """Every cell of the sweep, each validated: a bad one raises a SceneError naming its key and value.
+    """Every cell of the sweep, each validated.
 
     The grid is ordered with the second axis innermost, so that cells in rows of len(axes[1]) lay out the
-    first two axes as rows and columns."""
+    first two axes as rows and columns.
+
+    Args:
+        data: The scene's raw dict (not changed).
+        name: The scene's name.
+        base_dir: The scene file's folder, or None.
+        axes: ``{key path: values}``.
+        zip_axes: Pair the axes' values element by element (all the same length) instead of every combination.
+        allow_python: Let ``type = "python"`` forces import their module.
+
+    Returns:
+        The cells, in grid order.
+
+    Raises:
+        SceneError: For a bad cell, naming its key and value.
+    """
     keys = [str(k) for k in axes]
     values = [list(v) for v in axes.values()]
     for key, vals in zip(keys, values):
