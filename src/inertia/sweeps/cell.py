@@ -21,8 +21,20 @@ ROW_FILE, FRAME_FILE = "row.json", "frame.npz"
 
 def cell_task(cell, name: str, base_dir: Path | None, out: Path, keep: bool = False,
               frame_time: float | None = None, allow_python: bool = False) -> dict:
-    """The task run_cell takes for ``cell`` (a grid.Cell) of the scene ``name`` from the folder ``base_dir``,
-    writing into the sweep's folder ``out`` (trajectory.h5 with ``keep``, the thumbnail at ``frame_time``)."""
+    """The task ``run_cell`` takes for one cell.
+
+    Args:
+        cell: The ``grid.Cell``.
+        name: The scene's name.
+        base_dir: The scene file's folder, or None.
+        out: The sweep's folder.
+        keep: Keep the cell's trajectory.h5.
+        frame_time: The simulated time (s) of the contact sheet's frame (None: the last).
+        allow_python: Let ``type = "python"`` forces import their module.
+
+    Returns:
+        A plain dict (picklable, JSON-able) describing the cell's run.
+    """
     return {"id": cell.id, "index": cell.index, "values": cell.values, "data": cell.data, "name": name,
             "base_dir": None if base_dir is None else str(base_dir), "out": str(Path(out).resolve()),
             "keep": keep, "frame_time": frame_time, "allow_python": allow_python}
@@ -112,7 +124,15 @@ def _frame_index(t: np.ndarray, at: float | None) -> int:
 
 
 def max_strain(system, x: np.ndarray) -> float:
-    """The largest |length / rest length - 1| of any spring over every finite frame (nan with no springs)."""
+    """The largest |length / rest length - 1| of any spring over every finite frame.
+
+    Args:
+        system: The run's system (its ``Springs`` forces are measured; zero rest lengths are skipped).
+        x: Positions (m), shape (frames, N, dim).
+
+    Returns:
+        The largest strain (dimensionless), nan with no springs.
+    """
     from ..forces import Springs
     worst = float("nan")
     for force in system.forces:
@@ -129,7 +149,16 @@ def max_strain(system, x: np.ndarray) -> float:
 
 
 def min_distance(collider, x: np.ndarray, t: np.ndarray) -> float:
-    """The smallest signed distance of any particle to ``collider`` over every finite frame."""
+    """The smallest signed distance of any particle to ``collider`` over every finite frame.
+
+    Args:
+        collider: The collider, its distance taken at each frame's time.
+        x: Positions (m), shape (frames, N, dim).
+        t: The frames' times (s), shape (frames,).
+
+    Returns:
+        The smallest distance (m; negative inside), inf when no frame is finite.
+    """
     best = float("inf")
     for k in range(len(t)):
         xk = x[k]
