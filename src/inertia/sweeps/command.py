@@ -1,5 +1,5 @@
 """``inertia sweep``: the axes from --set / --integrator / --dt, or a sweep TOML file ([sweep] with the scene,
-the axes and the outputs), run by :func:`inertia.sweeps.sweep`."""
+the axes and the outputs), run by ``inertia.sweeps.sweep``."""
 from __future__ import annotations
 
 import tomllib
@@ -9,7 +9,18 @@ from ..errors import InertiaError, SceneError
 
 
 def parse_set(item: str, read_value) -> tuple[str, list]:
-    """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...]), each value read by ``read_value`` (the command line's)."""
+    """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...]).
+
+    Args:
+        item: One ``--set`` argument.
+        read_value: The command line's reader of one value string.
+
+    Returns:
+        The key path and its values.
+
+    Raises:
+        SceneError: When ``item`` is not ``KEY=V1,V2,...``.
+    """
     key, eq, values = item.partition("=")
     if not (key.strip() and eq and values.strip()):
         raise SceneError(f"expected KEY=V1,V2,..., got {item!r}", key="--set")
@@ -46,6 +57,14 @@ def sweep_file(path: Path) -> dict | None:
 
 
 def cmd_sweep(args) -> int:
+    """Run ``inertia sweep``: build the axes from the arguments (or the sweep file), run them, print the counts.
+
+    Args:
+        args: The parsed command line (argparse namespace of the ``sweep`` subcommand).
+
+    Returns:
+        The exit status, 0.
+    """
     from . import OUTPUTS, require_extra, sweep
     require_extra()
     spec = sweep_file(Path(args.scene)) or {"scene": args.scene, "axes": {}}

@@ -12,7 +12,14 @@ AXES = ("run.integrator", "run.dt", "run.newton_fixed_iterations", "run.nonlinea
 
 
 def compare_axes(scene) -> dict:
-    """The zipped axes of the comparison: one cell per (integrator or variant, step), steps deduplicated."""
+    """The zipped axes of the comparison: one cell per (integrator or variant, step), steps deduplicated.
+
+    Args:
+        scene: A TOML path, a built-in scene name or a scene dict.
+
+    Returns:
+        ``{key path: values}``, every axis of the same length, for ``sweep(..., zip=True)``.
+    """
     from ..integrators import INTEGRATORS
     from ..stability import advise
     from .grid import build_scene, read_scene
@@ -34,7 +41,14 @@ def compare_axes(scene) -> dict:
 
 
 def variant(row: dict) -> str:
-    """The run's name in the table: the integrator, with its solver variant."""
+    """The run's name in the table: the integrator, with its solver variant.
+
+    Args:
+        row: One row of the sweep's table, as a dict.
+
+    Returns:
+        The name.
+    """
     given = [None if v is None or (isinstance(v, float) and math.isnan(v)) else v
              for v in (row.get("run.newton_fixed_iterations"), row.get("run.nonlinear_solver"))]
     for label, iterations, solver in VARIANTS:
@@ -44,8 +58,17 @@ def variant(row: dict) -> str:
 
 
 def add_comparison(df):
-    """The table with ``variant``, ``stable`` and ``damping_vs_reference``: (E_final of the reference - E_final)
-    / |E_initial|, the reference being the stable run of the highest order (then the smallest step)."""
+    """The table with the columns ``variant``, ``stable`` and ``damping_vs_reference``.
+
+    ``damping_vs_reference`` is (E_final of the reference - E_final) / |E_initial|, the reference being the stable
+    run of the highest order (then the smallest step).
+
+    Args:
+        df: The sweep's table (a pandas DataFrame).
+
+    Returns:
+        The table with the added columns (the reference's name in ``attrs["reference"]`` when there is one).
+    """
     from ..integrators import make_integrator
     df = df.copy()
     df.insert(1, "variant", [variant(r) for r in df.to_dict("records")])
@@ -61,6 +84,14 @@ def add_comparison(df):
 
 
 def cmd_compare(args) -> int:
+    """Run ``inertia compare``: the comparison sweep, then its table printed and written to compare.csv.
+
+    Args:
+        args: The parsed command line (argparse namespace of the ``compare`` subcommand).
+
+    Returns:
+        The exit status, 0.
+    """
     from contextlib import nullcontext
 
     from . import require_extra, sweep
@@ -93,6 +124,11 @@ def cmd_compare(args) -> int:
 
 
 def add_parser(sub) -> None:
+    """Add the ``compare`` subcommand's arguments.
+
+    Args:
+        sub: The argparse subparsers object to add it to.
+    """
     c = sub.add_parser("compare", help="every integrator and solver variant on a scene, as a sweep")
     c.add_argument("scene", help="a scene file or a built-in scene name")
     c.add_argument("-o", "--output", help="output folder (default out/compare-SCENE)")
