@@ -85,12 +85,27 @@ def remote_client(address: str):
 
 
 def is_dask_client(client) -> bool:
+    """Whether ``client`` is a Dask distributed Client (rather than a concurrent.futures.Executor).
+
+    Args:
+        client: The sweep's client or executor.
+
+    Returns:
+        True for a Dask Client.
+    """
     return type(client).__module__.startswith("distributed") and hasattr(client, "scheduler")
 
 
 def execute(client, tasks: list[dict], on_row) -> None:
-    """Run every task on ``client`` (a Dask Client or an Executor), calling ``on_row(row)`` as each finishes.
-    A task whose worker died (twice, with Dask) gives a failed row. Ctrl-C cancels what has not finished."""
+    """Run every task on ``client``, calling ``on_row(row)`` as each finishes.
+
+    A task whose worker died (twice, with Dask) gives a failed row. Ctrl-C cancels what has not finished.
+
+    Args:
+        client: A Dask Client or a concurrent.futures.Executor.
+        tasks: The cells' tasks (``cell.cell_task``).
+        on_row: Called with each finished cell's row (a dict).
+    """
     if not tasks:
         return
     if is_dask_client(client):

@@ -19,7 +19,15 @@ DIVERGED_RED, FAILED_GREY = "#c0392b", "#7f7f7f"
 
 
 def write_table(df, out: Path) -> list[Path]:
-    """sweep.csv, and sweep.parquet when pyarrow is installed."""
+    """Write sweep.csv, and sweep.parquet when pyarrow is installed.
+
+    Args:
+        df: The sweep's table (a pandas DataFrame).
+        out: The sweep's folder.
+
+    Returns:
+        The files written.
+    """
     written = [out / "sweep.csv"]
     with atomic_path(written[0], keep_suffix=True) as tmp:
         df.to_csv(tmp, index=False)
@@ -34,7 +42,16 @@ def write_table(df, out: Path) -> list[Path]:
 
 
 def sheet_shape(count: int, axes: dict, zip_axes: bool) -> tuple[int, int]:
-    """(rows, columns) of the contact sheet: the second axis across, the rest down (zip: nearly square)."""
+    """(rows, columns) of the contact sheet: the second axis across, the rest down (zip: nearly square).
+
+    Args:
+        count: The number of cells.
+        axes: ``{key path: values}``.
+        zip_axes: Whether the axes were zipped.
+
+    Returns:
+        The sheet's rows and columns of tiles.
+    """
     if len(axes) >= 2 and not zip_axes:
         cols = len(list(axes.values())[1])
     else:
@@ -53,6 +70,15 @@ def _frame(path: Path):
 
 
 def label(row: dict, keys: list[str]) -> str:
+    """A tile's label: ``key=value`` for each of ``keys`` the row gives (the last part of each key path).
+
+    Args:
+        row: One row of the sweep's table, as a dict.
+        keys: The axes' key paths.
+
+    Returns:
+        The label, comma-separated.
+    """
     def fmt(v):
         return f"{v:g}" if isinstance(v, float) else str(v)
     return ", ".join(f"{k.split('.')[-1]}={fmt(row[k])}" for k in keys if _given(row.get(k)))
@@ -64,8 +90,19 @@ def _given(value) -> bool:
 
 
 def contact_sheet(rows: list[dict], axes: dict, zip_axes: bool, out: Path) -> Path:
-    """DIR/contact-sheet.png: each cell's kept frame as a tile of TILE pixels, labelled with its axis
-    values, the title red for a diverged cell; a failed cell is a grey tile saying so."""
+    """Write DIR/contact-sheet.png: each cell's kept frame as a tile of TILE pixels, labelled with its axis values.
+
+    A diverged cell's title is red; a failed cell is a grey tile saying so.
+
+    Args:
+        rows: The cells' rows, in grid order.
+        axes: ``{key path: values}``.
+        zip_axes: Whether the axes were zipped.
+        out: The sweep's folder.
+
+    Returns:
+        The image's path.
+    """
     from PIL import Image
     from ..output.drawing import agg_figure
     from ..output.movie import FrameDrawer
@@ -102,13 +139,32 @@ def contact_sheet(rows: list[dict], axes: dict, zip_axes: bool, out: Path) -> Pa
 
 
 def metric_columns(df, axes: dict) -> list[str]:
+    """The table's numeric columns other than the axes, ``cell`` and ``worker_pid``: the metrics the HTML plot offers.
+
+    Args:
+        df: The sweep's table (a pandas DataFrame).
+        axes: ``{key path: values}``.
+
+    Returns:
+        The column names.
+    """
     skip = set(axes) | {"cell", "worker_pid"}
     return [c for c in df.columns if c not in skip and df[c].dtype.kind in "fiu"]
 
 
 def write_html(df, axes: dict, out: Path) -> Path:
-    """DIR/sweep.html: a plot of a metric (chosen in a menu) against the first axis, one line per value of
-    the other axes, and the table; plotly's JavaScript embedded (no network needed)."""
+    """Write DIR/sweep.html: a metric (chosen in a menu) against the first axis, one line per value of the others.
+
+    The table follows the plot; plotly's JavaScript is embedded (no network needed).
+
+    Args:
+        df: The sweep's table (a pandas DataFrame).
+        axes: ``{key path: values}``.
+        out: The sweep's folder.
+
+    Returns:
+        The page's path.
+    """
     import plotly.graph_objects as go
     keys = list(axes)
     metrics = metric_columns(df, axes) or ["wall_s"]
