@@ -8,9 +8,15 @@ from ..errors import SceneError
 
 
 class Assembler:
-    """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix whose
-    pattern (the union of every force's block positions and the diagonal) is computed once. Forces that are
-    ``treated_explicitly`` are constant in the solve and add nothing."""
+    """Builds dR/du = M - c dF/dv - c alpha dF/dx on the free particles as a block-sparse (BSR) matrix.
+
+    Its pattern (the union of every force's block positions and the diagonal) is computed once. Forces that are
+    ``treated_explicitly`` are constant in the solve and add nothing.
+
+    Args:
+        system: The particle system; its forces give the block pattern (a SceneError names one without
+            ``jacobian_blocks``).
+    """
 
     def __init__(self, system):
         self.system = system
@@ -48,6 +54,19 @@ class Assembler:
         self.nnzb = len(unique)
 
     def jacobian(self, x, v, t, c, alpha, mode) -> sp.bsr_matrix:
+        """The Jacobian dR/du (kg) at one state, on the free particles.
+
+        Args:
+            x: Positions (m), shape (N, dim).
+            v: Velocities (m/s), shape (N, dim).
+            t: Time (s).
+            c: The problem's force weight (s).
+            alpha: The problem's position weight (s); 0 takes each force's velocity Jacobian alone.
+            mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"``.
+
+        Returns:
+            The BSR matrix of (dim, dim) blocks, (free * dim) square.
+        """
         data = np.zeros((self.nnzb, self.dim, self.dim))
         data[self.diag_pos] += self.mass_blocks
         for f, pos in zip(self.system.forces, self.pos):

@@ -29,7 +29,12 @@ class ImplicitProblem:
 
 
 class Residual:
-    """R(u) and its scale on the free particles of a system, each call counted as a force evaluation."""
+    """R(u) and its scale on the free particles of a system, each call counted as a force evaluation.
+
+    Args:
+        system: The particle system.
+        stats: The step statistics (``force_evaluations`` counted).
+    """
 
     def __init__(self, system, stats):
         self.system, self.stats = system, stats
@@ -51,7 +56,7 @@ class Residual:
         return self._held[1]
 
     def forces(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
-        """F(x_b + alpha u, u, t), the explicitly treated forces held at :meth:`held`."""
+        """F(x_b + alpha u, u, t) (N), the explicitly treated forces held at ``held``."""
         if not self.explicit:
             return self.system.force(p.position(u), u, p.t)
         F = self.held(p).copy()

@@ -14,11 +14,17 @@ from .settings import SolveSettings
 
 
 class ImplicitSolver:
-    """Solves R(u) = 0 (:class:`ImplicitProblem`) for one system, counting into ``stats``.
+    """Solves R(u) = 0 (an ``ImplicitProblem``) for one system, counting into ``stats``.
 
     ``linear_solver = "auto"`` takes PARDISO when installed, else SuperLU; ``jacobian = "auto"`` the exact
     Jacobian for the factorisations (true Newton, quadratic), the symmetric one for CG, and the definite one
-    when Newton stops after a fixed count (its step then always descends the incremental potential)."""
+    when Newton stops after a fixed count (its step then always descends the incremental potential).
+
+    Args:
+        system: The particle system.
+        settings: The solve's settings (default ``SolveSettings()``).
+        stats: The step statistics counted into (default a new ``StepStats``).
+    """
 
     def __init__(self, system, settings: SolveSettings | None = None, stats: StepStats | None = None):
         self.system = system
@@ -48,7 +54,7 @@ class ImplicitSolver:
         return out
 
     def restore(self, memory: dict) -> None:
-        """Take up :meth:`memory`'s warm starts again (counted in no statistic)."""
+        """Take up ``memory``'s warm starts again (counted in no statistic)."""
         counts = self.stats.copy()
         self.newton.restore(memory)
         if self.local_global is not None:
@@ -56,8 +62,16 @@ class ImplicitSolver:
         self.stats.__dict__.update(counts.__dict__)
 
     def solve(self, problem: ImplicitProblem, guess: np.ndarray | None = None, output: bool = False) -> np.ndarray:
-        """The u with R(u) = 0, iterating from ``guess`` (default u_b). ``output``: a solve made only to report
-        a state, counted as output_linear_solves."""
+        """The u with R(u) = 0.
+
+        Args:
+            problem: The implicit problem.
+            guess: The first iterate, new velocities (m/s), shape (N, dim) (default u_b).
+            output: A solve made only to report a state, counted as ``output_linear_solves``.
+
+        Returns:
+            The new velocities u (m/s), shape (N, dim).
+        """
         with self.linear.context():
             if self.local_global is not None and not self.newton.affine(problem):
                 return self.local_global.solve(problem, guess, output)

@@ -35,7 +35,7 @@ class LinearSolver:
         return {}
 
     def restore(self, memory: dict) -> None:
-        """Take up :meth:`memory`'s state again."""
+        """Take up ``memory``'s state again."""
 
 
 def _cg_failed(name: str, iterations: int) -> SolverError:
