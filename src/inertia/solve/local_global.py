@@ -32,8 +32,14 @@ SMOOTHING_WEIGHT = 0.3
 
 
 class LocalGlobal:
-    """local_global_iterations iterations per solve (module docstring), fewer once |R| <= newton_rtol times
-    the residual's scale."""
+    """``local_global_iterations`` iterations per solve (module docstring), fewer once |R| <= newton_rtol times the
+    residual's scale.
+
+    Args:
+        residual: The problem's ``Residual``.
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics counted into.
+    """
 
     def __init__(self, residual, settings, stats):
         self.residual, self.settings, self.stats = residual, settings, stats
@@ -99,14 +105,26 @@ class LocalGlobal:
         return {"bound_c": np.array([c for c, _ in keys]), "bound_alpha": np.array([a for _, a in keys])}
 
     def restore(self, memory: dict) -> None:
+        """Factorise again the bounds of ``memory``'s step lengths, in their order."""
         for c, alpha in zip(memory.get("bound_c", ()), memory.get("bound_alpha", ())):
             self.bound_solver(float(c), float(alpha))
 
     def solve(self, p: ImplicitProblem, guess, output: bool = False) -> np.ndarray:
-        """With local_global_history = 0 each iteration is the plain step u <- u - A^-1 R(u); with m > 0 the
+        """The u with R(u) = 0, by local/global iterations.
+
+        With local_global_history = 0 each iteration is the plain step u <- u - A^-1 R(u); with m > 0 the
         direction is L-BFGS's over the last m steps with A^-1 as its initial inverse Hessian, the same cost
         per iteration: a direction that overshoots the minimum along it (the slope d . R at its end above half
-        the start's, so the potential may not fall) is cut back to the secant estimate of that minimum."""
+        the start's, so the potential may not fall) is cut back to the secant estimate of that minimum.
+
+        Args:
+            p: The implicit problem.
+            guess: The first iterate, velocities (m/s), shape (N, dim) (None: u_b).
+            output: A solve made only to report a state, counted as ``output_linear_solves``.
+
+        Returns:
+            The new velocities u (m/s), shape (N, dim).
+        """
         residual, s = self.residual, self.settings
         u = residual.start(p, guess)
         if len(residual.free) == 0:
@@ -183,8 +201,20 @@ def lbfgs_direction(R, history, chol):
 
 
 def inverse_diagonal_blocks(system, p: ImplicitProblem, u, free) -> np.ndarray:
-    """(D_ii)^-1 on the free particles, D_ii = m_i I - c dF_i/dv_i - c alpha dF_i/dx_i: the diagonal blocks of
-    the definite Jacobian (compressed springs keep their axial stiffness only, so each is positive definite)."""
+    """(D_ii)^-1 on the free particles, D_ii = m_i I - c dF_i/dv_i - c alpha dF_i/dx_i.
+
+    These are the diagonal blocks of the definite Jacobian (compressed springs keep their axial stiffness only,
+    so each is positive definite).
+
+    Args:
+        system: The particle system.
+        p: The implicit problem (its c, alpha, x_b and t).
+        u: Velocities (m/s), shape (N, dim), at which the blocks are taken.
+        free: The free particles' indices.
+
+    Returns:
+        The inverse blocks (1/kg), shape (free, dim, dim).
+    """
     n, dim = system.n, system.dim
     x = p.position(u)
     D = np.zeros((n, dim * dim))

@@ -24,7 +24,17 @@ CURVATURE = 0.1
 
 
 class Newton:
-    """Newton iterations u <- u + s du, J du = -R (see the module docstring)."""
+    """Newton iterations u <- u + s du, J du = -R (see the module docstring).
+
+    Args:
+        residual: The problem's ``Residual``.
+        assembler: The ``Assembler`` of J.
+        linear: The main linear-solver strategy.
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics counted into.
+        mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"``.
+        linear_in_v: Every force is linear in the velocities (R is then affine in u when alpha = 0).
+    """
 
     def __init__(self, residual, assembler, linear, settings, stats, mode: str, linear_in_v: bool):
         self.residual, self.assembler, self.linear = residual, assembler, linear
@@ -40,15 +50,33 @@ class Newton:
         return {"affine_factorises": self.affine_linear is self.linear, **self.linear.memory()}
 
     def restore(self, memory: dict) -> None:
+        """Take up ``memory``'s state again (and the linear strategy's)."""
         if memory.get("affine_factorises"):
             self.affine_linear = self.linear
         self.linear.restore(memory)
 
     def affine(self, p: ImplicitProblem) -> bool:
-        """R is affine in u (the mixed methods' solves): one linear solve is the exact answer."""
+        """Whether R is affine in u (the mixed methods' solves): one linear solve is then the exact answer.
+
+        Args:
+            p: The implicit problem.
+
+        Returns:
+            True when alpha = 0 and every force is linear in the velocities.
+        """
         return p.alpha == 0.0 and self.linear_in_v
 
     def solve(self, p: ImplicitProblem, guess, output: bool = False) -> np.ndarray:
+        """The u with R(u) = 0, by Newton iterations with a line search.
+
+        Args:
+            p: The implicit problem.
+            guess: The first iterate, velocities (m/s), shape (N, dim) (None: u_b).
+            output: A solve made only to report a state, counted as ``output_linear_solves``.
+
+        Returns:
+            The new velocities u (m/s), shape (N, dim).
+        """
         residual, s, stats = self.residual, self.settings, self.stats
         u = residual.start(p, guess)
         if self.assembler.nf == 0:
