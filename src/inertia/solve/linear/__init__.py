@@ -17,7 +17,13 @@ from .pardiso import PardisoFactor, has_pardiso, serial_openblas
 
 
 class LinearSolver:
-    """A linear-solver strategy (module docstring)."""
+    """A linear-solver strategy (module docstring).
+
+    Args:
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics its work is counted into.
+        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
+    """
 
     name = ""
 
@@ -25,9 +31,20 @@ class LinearSolver:
         self.settings, self.stats, self.assembler = settings, stats, assembler
 
     def solve(self, J: sp.bsr_matrix, b: np.ndarray, rtol: float) -> np.ndarray:  # pragma: no cover
+        """Solve J u = b, counting the work into ``stats``.
+
+        Args:
+            J: The Jacobian (kg), block-sparse.
+            b: The right-hand side (kg m/s), flat (free * dim).
+            rtol: The relative residual an iterative solve stops at.
+
+        Returns:
+            u (m/s) with J u = b, flat.
+        """
         raise NotImplementedError
 
     def context(self):
+        """The context entered around each implicit solve (default: none)."""
         return contextlib.nullcontext()
 
     def memory(self) -> dict:
@@ -44,9 +61,19 @@ def _cg_failed(name: str, iterations: int) -> SolverError:
 
 
 class Factored(LinearSolver):
-    """A factorisation (SuperLU, or PARDISO for ``name = "pardiso"``), reused while it preconditions GMRES on
-    later Jacobians within ``reuse_max_iterations`` iterations (the Jacobian changes slowly); past that the
-    current J is factorised. The kept factorisation is a warm start: it changes the answer by round-off."""
+    """A factorisation (SuperLU, or PARDISO for ``name = "pardiso"``), reused as a GMRES preconditioner.
+
+    It preconditions GMRES on later Jacobians within ``reuse_max_iterations`` iterations (the Jacobian changes
+    slowly); past that the current J is factorised. The kept factorisation is a warm start: it changes the answer
+    by round-off.
+
+    Args:
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics its work is counted into.
+        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
+        name: ``"lu"`` (SuperLU) or ``"pardiso"``.
+        mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"`` (PARDISO's matrix type).
+    """
 
     def __init__(self, settings, stats, assembler, name: str, mode: str):
         super().__init__(settings, stats, assembler)
@@ -58,9 +85,20 @@ class Factored(LinearSolver):
         self.reuse_limit = (0 if name == "pardiso" else 8) if limit is None else limit
 
     def context(self):
+        """PARDISO's context: OpenBLAS on one thread (none for SuperLU)."""
         return serial_openblas()() if self.name == "pardiso" else contextlib.nullcontext()
 
     def solve(self, J, b, rtol):
+        """J u = b by GMRES preconditioned with the kept factorisation, or a new one (see Factored).
+
+        Args:
+            J: The Jacobian (kg), block-sparse.
+            b: The right-hand side (kg m/s), flat (free * dim).
+            rtol: The relative residual an iterative solve stops at.
+
+        Returns:
+            u (m/s) with J u = b, flat.
+        """
         A = J.tocsr()
         if self.factor is not None and self.reuse_limit > 0:
             iterations = 0
@@ -89,6 +127,7 @@ class Factored(LinearSolver):
         self.factored = A if self.reuse_limit > 0 else None
 
     def memory(self) -> dict:
+        """The kept matrices (PARDISO's analysed one, the factorised one) as flat CSR arrays."""
         out = {}
         if self.pardiso is not None:
             out["pardiso_mtype"] = self.pardiso.mtype
@@ -99,6 +138,7 @@ class Factored(LinearSolver):
         return out
 
     def restore(self, memory: dict) -> None:
+        """Analyse and factorise ``memory``'s matrices again."""
         if "pardiso_mtype" in memory:
             self.pardiso = PardisoFactor(self.mode)
             if self.pardiso.mtype != memory["pardiso_mtype"]:
@@ -134,6 +174,16 @@ class Cholesky(LinearSolver):
     name = "cholesky"
 
     def solve(self, J, b, rtol):
+        """J u = b by a fresh sparse Cholesky factorisation (a NotPositiveDefinite error if J is not).
+
+        Args:
+            J: The Jacobian (kg), block-sparse.
+            b: The right-hand side (kg m/s), flat (free * dim).
+            rtol: The relative residual an iterative solve stops at.
+
+        Returns:
+            u (m/s) with J u = b, flat.
+        """
         from cholespy import CholeskySolverD, MatrixType
         A = J.tocsr()
         A.sort_indices()
@@ -153,6 +203,16 @@ class JacobiCG(LinearSolver):
     name = "cg_jacobi"
 
     def solve(self, J, b, rtol):
+        """J u = b by compiled Jacobi-preconditioned CG (a NotPositiveDefinite or SolverError on failure).
+
+        Args:
+            J: The Jacobian (kg), block-sparse.
+            b: The right-hand side (kg m/s), flat (free * dim).
+            rtol: The relative residual an iterative solve stops at.
+
+        Returns:
+            u (m/s) with J u = b, flat.
+        """
         s = self.settings
         u, iterations, status = jacobi_cg(J.indptr, J.indices, J.data, b, max(rtol, s.cg_rtol), s.cg_max_iterations)
         self.stats.linear_iterations += iterations
@@ -164,14 +224,30 @@ class JacobiCG(LinearSolver):
 
 
 class PreconditionedCG(LinearSolver):
-    """SciPy's conjugate gradients with a Jacobi ("cg"), block-Jacobi or smoothed-aggregation AMG
-    preconditioner."""
+    """SciPy's conjugate gradients with a Jacobi ("cg"), block-Jacobi or smoothed-aggregation AMG preconditioner.
+
+    Args:
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics its work is counted into.
+        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
+        name: ``"cg"``, ``"cg_block_jacobi"`` or ``"cg_amg"``.
+    """
 
     def __init__(self, settings, stats, assembler, name: str):
         super().__init__(settings, stats, assembler)
         self.name = name
 
     def solve(self, J, b, rtol):
+        """J u = b by preconditioned CG (a SolverError if it does not converge).
+
+        Args:
+            J: The Jacobian (kg), block-sparse.
+            b: The right-hand side (kg m/s), flat (free * dim).
+            rtol: The relative residual an iterative solve stops at.
+
+        Returns:
+            u (m/s) with J u = b, flat.
+        """
         A = J.tocsr()
         iterations = 0
 
@@ -202,14 +278,32 @@ class PreconditionedCG(LinearSolver):
 
 
 def resolve_linear_solver(name: str) -> str:
-    """The linear solver "auto" means: PARDISO when installed, else SuperLU."""
+    """The linear solver ``name`` means: ``"auto"`` is PARDISO when installed, else SuperLU (``"lu"``).
+
+    Args:
+        name: A linear-solver name from the settings.
+
+    Returns:
+        The resolved name (``name`` itself unless ``"auto"``).
+    """
     if name == "auto":
         return "pardiso" if has_pardiso() else "lu"
     return name
 
 
 def make_linear_solver(name: str, mode: str, settings, stats, assembler) -> LinearSolver:
-    """The strategy for a resolved linear-solver name (not "auto")."""
+    """The strategy for a resolved linear-solver name (not ``"auto"``).
+
+    Args:
+        name: The resolved name (``resolve_linear_solver``).
+        mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"``.
+        settings: The solve's ``SolveSettings``.
+        stats: The step statistics its work is counted into.
+        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
+
+    Returns:
+        The ``LinearSolver``.
+    """
     if name in ("lu", "pardiso"):
         return Factored(settings, stats, assembler, name, mode)
     if name == "cholesky":

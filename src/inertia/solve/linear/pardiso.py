@@ -46,11 +46,16 @@ def serial_openblas():
 
 
 class PardisoFactor:
-    """PARDISO with the symbolic analysis (phase 11: METIS ordering, the factor's pattern) done once per
-    sparsity pattern and per matrix only the numeric factorisation (phase 22). The exact Jacobian takes the
-    general factorisation (matrix type 11), a symmetric one LDL^T (-2, upper triangle), the definite one
-    Cholesky (2). A matrix that Cholesky finds not positive definite after all (forces other than springs,
-    such as mutual gravity, are not made definite) switches the factor to -2 for good."""
+    """PARDISO with the symbolic analysis done once per sparsity pattern, per matrix only the numeric factorisation.
+
+    The analysis is phase 11 (METIS ordering, the factor's pattern), the factorisation phase 22. The exact
+    Jacobian takes the general factorisation (matrix type 11), a symmetric one LDL^T (-2, upper triangle), the
+    definite one Cholesky (2). A matrix that Cholesky finds not positive definite after all (forces other than
+    springs, such as mutual gravity, are not made definite) switches the factor to -2 for good.
+
+    Args:
+        mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"`` (a key of ``TYPES``).
+    """
 
     TYPES = {"exact": 11, "symmetric": -2, "definite": 2}
 
@@ -102,5 +107,13 @@ class PardisoFactor:
         self.analyses += 1
 
     def solve(self, r: np.ndarray) -> np.ndarray:
+        """Solve with the last factorisation (phase 33).
+
+        Args:
+            r: The right-hand side, flat.
+
+        Returns:
+            The solution, flat.
+        """
         self.solver.set_phase(33)
         return self.solver._call_pardiso(self.A, np.ascontiguousarray(r, dtype=float))
