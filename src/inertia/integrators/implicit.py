@@ -35,10 +35,12 @@ class BackwardEuler(Integrator):
                                     stability_Dh=ALWAYS, monotone_Dh=ALWAYS)
 
     def start(self, stepper, state):
+        """``state`` carrying its acceleration a(x, v), from ``stepper`` (see Integrator.start)."""
         return _with_acceleration(stepper, state)
 
     def step(self, stepper, state, h):
         # u = v1, x1 = x + h u:  M (v1 - v) - h F(x + h v1, v1) = 0
+        """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
         problem = ImplicitProblem(u_base=state.v, c=h, x_base=state.x, alpha=h, t=state.t + h)
         v1 = stepper.solve(problem, guess=state.v + 0.5 * h * state.carried[ACCELERATION])
         return State(state.t + h, state.x + h * v1, v1, {ACCELERATION: (v1 - state.v) / h})
@@ -90,20 +92,25 @@ class Newmark(Integrator):
 
     @property
     def order(self) -> int:
+        """2 for gamma = 1/2, else 1."""
         return 2 if self.gamma == 0.5 else 1
 
     @property
     def family(self) -> str:
+        """``"mixed"`` for beta = 0 (explicit in position), else ``"implicit"``."""
         return "mixed" if self.beta == 0.0 else "implicit"
 
     @property
     def properties(self) -> ModelProblemLimits:
+        """The model-problem limits of these beta and gamma (``newmark_properties``)."""
         return newmark_properties(self.beta, self.gamma)
 
     def start(self, stepper, state):
+        """``state`` carrying its acceleration a(x, v), from ``stepper`` (see Integrator.start)."""
         return _with_acceleration(stepper, state)
 
     def step(self, stepper, state, h):
+        """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
         b, g = self.beta, self.gamma
         x, v, a0 = state.x, state.v, state.carried[ACCELERATION]
         vt = v + h * (1.0 - g) * a0
@@ -115,6 +122,7 @@ class Newmark(Integrator):
         return State(state.t + h, xt + b * h * h * a1, v1, {ACCELERATION: a1})
 
     def after_jump(self, stepper, state):
+        """``state`` carrying a(x, v) again, from ``stepper`` (see Integrator.after_jump)."""
         return _with_acceleration(stepper, state)
 
 
@@ -169,9 +177,11 @@ class CentralDifferencing(Integrator):
                                     stability_Dh=ALWAYS, monotone_Dh=2.0)
 
     def start(self, stepper, state):
+        """``state`` carrying its acceleration a(x, v), from ``stepper`` (see Integrator.start)."""
         return _with_acceleration(stepper, state)
 
     def step(self, stepper, state, h):
+        """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
         a0 = state.carried[ACCELERATION]
         v_half = state.v + 0.5 * h * a0
         x1 = state.x + h * v_half
@@ -180,6 +190,7 @@ class CentralDifferencing(Integrator):
         return State(state.t + h, x1, v1, {ACCELERATION: (v1 - v_half) / (0.5 * h)})
 
     def after_jump(self, stepper, state):
+        """``state`` carrying a(x, v) again, from ``stepper`` (see Integrator.after_jump)."""
         return _with_acceleration(stepper, state)
 
 
@@ -208,10 +219,12 @@ class StaggeredImplicitExplicit(Integrator):
                                     stability_Dh=ALWAYS, monotone_Dh=ALWAYS)
 
     def start(self, stepper, state):
+        """``state`` carrying v_half = v, h_prev = h = 0, a = 0 (see Integrator.start; ``stepper`` unused)."""
         return State(state.t, state.x, state.v, {V_HALF: state.v.copy(), H_PREV: 0.0, H_LAST: 0.0,
                                                  ACCELERATION: np.zeros_like(state.v)})
 
     def step(self, stepper, state, h):
+        """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
         carried = state.carried
         k = 0.5 * (carried[H_PREV] + h)
         problem = ImplicitProblem(u_base=carried[V_HALF], c=k, x_base=state.x, alpha=0.0, t=state.t)
@@ -221,10 +234,20 @@ class StaggeredImplicitExplicit(Integrator):
                                                          ACCELERATION: (vh - carried[V_HALF]) / k})
 
     def path(self, s0, s1, h):
-        """v_half of a step's start and end are the velocities at t_n - h_prev/2 and t_{n+1} - h/2."""
+        """The step's ends as v_half at t_n - h_prev/2 and t_{n+1} - h/2 (see Integrator.path).
+
+        Args:
+            s0: The state before the step.
+            s1: The state after it.
+            h: The step (s).
+
+        Returns:
+            The ``StepPath``.
+        """
         return StepPath(s0.x, s0.carried[V_HALF], s1.x, s1.carried[V_HALF], 0.5 * s0.carried[H_PREV], 0.5 * h)
 
     def synchronize(self, stepper, state):
+        """``state`` with v at the whole step, a half step by ``stepper`` (see Integrator.synchronize)."""
         carried = state.carried
         if carried[H_LAST] == 0.0:
             return state
@@ -249,9 +272,11 @@ class ImplicitCompromise(Integrator):
                                     stability_Dh=ALWAYS, monotone_Dh=ALWAYS)
 
     def start(self, stepper, state):
+        """``state`` carrying its acceleration a(x, v), from ``stepper`` (see Integrator.start)."""
         return _with_acceleration(stepper, state)
 
     def step(self, stepper, state, h):
+        """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
         x, v = state.x, state.v
         problem = ImplicitProblem(u_base=v, c=h, x_base=x + 0.25 * h * v, alpha=0.25 * h, t=state.t + 0.5 * h)
         v1 = stepper.solve(problem, guess=v + 0.5 * h * state.carried[ACCELERATION])
