@@ -232,7 +232,7 @@ class Recorder(Protocol):
     checkpoint_every: int
 
     def checkpoint(self, checkpoint: Checkpoint) -> None:
-        """Keep what the run needs to continue from the frame appended last."""
+        """Keep ``checkpoint``, what the run needs to continue from the frame appended last."""
 
     def finish(self) -> None:
         """The run ended (completed or diverged): keep what was recorded."""
@@ -265,9 +265,11 @@ class MemoryRecorder:
         self.checkpoints: dict[int, Checkpoint] = {}
 
     def checkpoint(self, checkpoint: Checkpoint) -> None:
+        """Keep ``checkpoint`` under its frame (see Recorder.checkpoint)."""
         self.checkpoints[checkpoint.frame] = checkpoint
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
+        """Keep ``state`` (copied), ``kinetic`` and ``potential`` (J) (see Recorder.append)."""
         self.t.append(state.t)
         self.x.append(state.x.copy())
         self.v.append(state.v.copy())
@@ -275,12 +277,15 @@ class MemoryRecorder:
         self.pe.append(potential)
 
     def append_events(self, events: Events) -> None:
+        """Keep ``events`` for the next frame (see Recorder.append_events)."""
         self.events.append(events)
 
     def finish(self) -> None:
+        """Nothing to do (see Recorder.finish)."""
         pass
 
     def discard(self) -> None:
+        """Nothing to do (see Recorder.discard)."""
         pass
 
     def _contacts(self) -> dict:
@@ -373,11 +378,13 @@ class H5Recorder:
         f.flush()
 
     def checkpoint(self, checkpoint: Checkpoint) -> None:
+        """Write ``checkpoint`` into the slot not written last (see Recorder.checkpoint)."""
         checkpoint.write(self.file.require_group(f"checkpoint/{'ab'[self._slot]}"))
         self.file.flush()
         self._slot = 1 - self._slot
 
     def append(self, state: State, kinetic: float, potential: float) -> None:
+        """Write ``state``, ``kinetic`` and ``potential`` (J) as the next frame (see Recorder.append)."""
         k = self.frames
         for ds, value in ((self.dt, state.t), (self.dke, kinetic), (self.dpe, potential)):
             ds.resize((k + 1,))
@@ -410,6 +417,7 @@ class H5Recorder:
         fs[-1] = self.contact_rows
 
     def finish(self) -> None:
+        """Close the file and publish ``path.part`` onto ``path`` (see Recorder.finish)."""
         if self.file:
             self.file.close()
             self.file = None
