@@ -76,6 +76,7 @@ class StepControl:
         return self.step
 
     def succeeded(self) -> None:
+        """Count a successful step; every GROW_AFTER of them a halved step doubles back towards dt."""
         self.successes += 1
         if self.step < self.dt and self.successes % GROW_AFTER == 0:
             self.step = min(self.dt, 2.0 * self.step)
@@ -83,7 +84,13 @@ class StepControl:
 
 class DivergenceMonitor:
     """Says when a run has blown up: non-finite velocities at a step, or at a frame an energy that is not
-    finite or has moved by ENERGY_GROWTH times the initial energy scale."""
+    finite or has moved by ENERGY_GROWTH times the initial energy scale.
+
+    Args:
+        system: The system run (its energy scale: KE + each force's |potential|, floored at 1 J/kg of moving mass).
+        state: The initial state.
+        energy: The initial energy (J).
+    """
 
     def __init__(self, system: System, state: State, energy: float):
         self.e0 = energy
@@ -92,11 +99,13 @@ class DivergenceMonitor:
     @staticmethod
     def after_step(state: State) -> str | None:
         # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
+        """The reason a step diverged: ``state``'s velocities non-finite (None when they are finite)."""
         if not math.isfinite(float(np.sum(state.v))):
             return "positions or velocities became non-finite (NaN or infinity)"
         return None
 
     def at_frame(self, ke: float, pe: float) -> str | None:
+        """The reason a frame diverged: its energy ``ke + pe`` (J) non-finite or moved too far (None otherwise)."""
         if not math.isfinite(ke + pe):
             return "the energy became non-finite"
         if abs(ke + pe - self.e0) > ENERGY_GROWTH * self.scale:
@@ -203,10 +212,13 @@ class Simulation:
 
     def run(self, recorder, progress: bool | None = None, state: State | None = None,
             resume: Checkpoint | None = None) -> RunResult:
-        """Run from ``state`` (default the system's initial state), or continue from the checkpoint
-        ``resume`` (bit for bit the run that wrote it), recording every frame after it into ``recorder`` and
-        a checkpoint every ``recorder.checkpoint_every`` frames and at the last. Raises DivergenceError (with
-        the RunResult so far) when the run blows up."""
+        """Run from ``state`` (default the system's initial state), or continue from the checkpoint ``resume``.
+
+        A resumed run is bit for bit the run that wrote the checkpoint. Every frame after it is recorded into
+        ``recorder``, and a checkpoint every ``recorder.checkpoint_every`` frames and at the last. ``progress``: a
+        bar on stderr (None: when stderr is a terminal). Raises DivergenceError (with the RunResult so far) when the
+        run blows up.
+        """
         system, stepper, stage = self.system, self.stepper, self.contact_stage
         if progress is None:
             progress = sys.stderr.isatty()
@@ -259,7 +271,9 @@ class Simulation:
 
     def divergence(self, state: State, steps: int, message: str, control: StepControl) -> DivergenceError:
         """The error of a run that diverged at ``state`` after ``steps`` steps for the reason ``message``: it
-        names the stiffest spring's stability limit and the step (the text ``inertia run`` prints)."""
+        names the stiffest spring's stability limit and the step (the text ``inertia run`` prints). ``control``, the
+        step controller, gives the result's halvings.
+        """
         return DivergenceError(
             f"diverged at step {steps} (t = {state.t:.6g} s) with {self.integrator.name}: {message}. "
             + _capitalized(explain_limits(self.system, self.integrator, self.dt))
@@ -285,9 +299,12 @@ class Simulation:
         return cp.frame, cp.steps, StepControl(**cp.control), cp.state.copy(), monitor
 
     def advance(self, state: State, target: float, control: StepControl):
-        """Steps from ``state`` to the frame time ``target``, each followed by the contact stage: (the state
-        there, the steps taken, the frame's events (the collisions and interference since the last frame and
-        the contacts of its last step), None), or with the reason instead of None where it failed."""
+        """Steps from ``state`` to the frame time ``target`` (s), each followed by the contact stage.
+
+        ``control`` (the step controller) is updated as steps halve and grow back. Returns (the state there, the
+        steps taken, the frame's events (the collisions and interference since the last frame and the contacts of
+        its last step), None), or with the reason instead of None where it failed.
+        """
         stage = self.contact_stage
         impacts: list[Events] = []
         touching = None
