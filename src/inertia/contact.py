@@ -135,7 +135,14 @@ class ContactStage:
     def check_start(self, state: State) -> list[str]:
         """At the start of a run: a ContactWarning for the free particles inside a collider (or within its
         thickness of the surface), which the first step moves onto the surface; the warnings of the run start
-        afresh. Returns the messages."""
+        afresh.
+
+        Args:
+            state: The run's first state.
+
+        Returns:
+            The warnings' messages.
+        """
         self.warned = set()
         out = []
         idx = self.free
@@ -156,10 +163,21 @@ class ContactStage:
         return bool(self.colliders)
 
     def apply(self, stepper, s0: State, s1: State, h: float) -> tuple[State, Events]:
-        """The end state of one step corrected for the colliders, and the step's events. The step is seen
-        through the method's declared path (``stepper.path``: a staggered method's half-step velocities and
-        their lags); a change is handed back through ``stepper.with_velocity_change``, which applies the
-        velocity change to what the method carries."""
+        """The end state of one step corrected for the colliders, and the step's events.
+
+        The step is seen through the method's declared path (``stepper.path``: a staggered method's half-step
+        velocities and their lags); a change is handed back through ``stepper.with_velocity_change``, which applies
+        the velocity change to what the method carries.
+
+        Args:
+            stepper: The run's stepper.
+            s0: The state before the step.
+            s1: The state after it, from the method.
+            h: The step (s).
+
+        Returns:
+            (the corrected end state, the step's events).
+        """
         p = stepper.path(s0, s1, h)
         x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1))
         if x is p.x1:
@@ -167,8 +185,10 @@ class ContactStage:
         return stepper.with_velocity_change(s1, x, v - p.v1), events
 
     def at_frame(self, state: State) -> State:
-        """The recorded velocity of a particle held on a surface has no component into it. (A staggered
-        method estimates its whole-step velocity from the forces alone, which do not include contact.)"""
+        """``state`` with no velocity component into a surface for a particle held on it.
+
+        A staggered method estimates its whole-step velocity from the forces alone, which do not include contact.
+        """
         v = None
         idx = self.free
         for col in self.colliders:
@@ -188,8 +208,16 @@ class ContactStage:
     def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0)):
         """(x, v, events) at the end of the step [t, t + h]; x is x1 itself when nothing touched anything.
 
-        ``lags`` (l0, l1): the velocities given are those at t - l0 and t + h - l1 (a staggered method's
-        half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1)."""
+        Args:
+            t: The step's start (s).
+            h: The step (s).
+            x0: Positions at t (m), shape (N, dim).
+            v0: Velocities (m/s) at t - l0.
+            x1: Positions at t + h (m), from the method.
+            v1: Velocities (m/s) at t + h - l1.
+            lags: (l0, l1) in s: the velocities given are those at t - l0 and t + h - l1 (a staggered method's
+                half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1).
+        """
         dim = x0.shape[1]
         near = None
         lo, hi = np.empty(dim), np.empty(dim)
