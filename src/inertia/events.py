@@ -24,11 +24,13 @@ class Events:
 
     @classmethod
     def empty(cls, dim: int) -> "Events":
+        """No events, in ``dim`` dimensions."""
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
                    np.zeros((0, dim)), np.zeros(0, np.int8))
 
     @classmethod
     def concat(cls, items: list["Events"], dim: int) -> "Events":
+        """The rows of ``items``, in order (empty, in ``dim`` dimensions, when there are none)."""
         if not items:
             return cls.empty(dim)
         return cls(*(np.concatenate([getattr(e, f) for e in items]) for f in
@@ -38,15 +40,19 @@ class Events:
         return len(self.particle)
 
     def select(self, mask) -> "Events":
+        """The rows where ``mask`` (a boolean array or indices) selects."""
         return Events(*(getattr(self, f)[mask] for f in
                         ("particle", "collider", "time", "normal", "impulse", "kind")))
 
     def only(self, kind: int) -> "Events":
+        """The rows of one ``kind`` (0 collision, 1 contact, 2 interference push-out)."""
         return self.select(self.kind == kind)
 
     def without(self, kind: int) -> "Events":
+        """The rows of every kind but ``kind``."""
         return self.select(self.kind != kind)
 
     def as_dict(self) -> dict:
+        """The six columns by name: particle, collider, time (s), normal, impulse (kg m/s), kind."""
         return {"particle": self.particle, "collider": self.collider, "time": self.time, "normal": self.normal,
                 "impulse": self.impulse, "kind": self.kind}

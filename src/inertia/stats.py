@@ -20,13 +20,16 @@ class StepStats:
     output_linear_solves: int = 0
 
     def count_linear_solve(self, output: bool = False) -> None:
+        """Count one linear solve: into ``output_linear_solves`` with ``output``, else ``linear_solves``."""
         if output:
             self.output_linear_solves += 1
         else:
             self.linear_solves += 1
 
     def copy(self) -> "StepStats":
+        """An independent copy of the counters."""
         return replace(self)
 
     def as_dict(self) -> dict:
+        """The counters by name."""
         return asdict(self)
