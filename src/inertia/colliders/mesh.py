@@ -177,13 +177,15 @@ class Mesh(Collider):
         return 0.5 * (H + H.transpose(0, 2, 1))
 
     def bounding_radius(self):
+        """The radius about ``center`` that holds the shape, m (see Collider.bounding_radius)."""
         return self.size
 
     def geometry(self):
+        """The shape's own scene keys (see Collider.geometry)."""
         return {"path": self.path, "scale": self.scale.tolist(), "position": self.position.tolist(),
                 "rotation": self.rotation.tolist()}
 
     def tessellate(self, lo, hi):
-        """The mesh's own triangles."""
+        """The mesh's own triangles. ``lo``, ``hi``: the drawing's bounds (m), see Collider.tessellate."""
         return self.vertices, self.faces
 

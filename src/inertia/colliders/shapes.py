@@ -51,7 +51,10 @@ class Plane(Collider):
 
     def first_hit(self, p, u, a, t0, r):
         """Exact: for a plane moving at constant velocity V, psi(tau) = psi0 + w tau + alpha tau^2 / 2 with
-        w = n . (u - V), alpha = n . a; the first root where psi decreases."""
+        w = n . (u - V), alpha = n . a; the first root where psi decreases.
+
+        ``p``, ``u``, ``a``, ``t0``, ``r``: see Collider.first_hit.
+        """
         if not self.motion.translating_uniformly:
             return super().first_hit(p, u, a, t0, r)
         n = self.normal
@@ -91,10 +94,14 @@ class Plane(Collider):
         return out
 
     def geometry(self):
+        """The shape's own scene keys (see Collider.geometry)."""
         return {"point": self.point.tolist(), "normal": self.normal.tolist()}
 
     def tessellate(self, lo, hi):
-        """A segment (2-D) or a square (3-D) through the point nearest the bounds' centre, spanning them."""
+        """A segment (2-D) or a square (3-D) through the point nearest the bounds' centre, spanning them.
+
+        ``lo``, ``hi``: the drawing's bounds (m), see Collider.tessellate.
+        """
         n = self.normal
         if self.dim == 2:
             tang = np.array([-n[1], n[0]])
@@ -145,10 +152,14 @@ class Sphere(Collider):
         return (eye - g[:, :, None] * g[:, None, :]) / np.maximum(r, 1e-300)[:, None, None]
 
     def bounding_radius(self):
+        """The radius about ``center`` that holds the shape, m (see Collider.bounding_radius)."""
         return self.radius
 
     def first_hit(self, p, u, a, t0, r):
-        """A fixed sphere: the same conservative advancement as Collider.first_hit, in one compiled loop."""
+        """A fixed sphere: the same conservative advancement as Collider.first_hit, in one compiled loop.
+
+        ``p``, ``u``, ``a``, ``t0``, ``r``: see Collider.first_hit.
+        """
         if not self.motion.static:
             return super().first_hit(p, u, a, t0, r)
         out = np.full(len(p), np.inf)
@@ -159,10 +170,14 @@ class Sphere(Collider):
         return out, split
 
     def geometry(self):
+        """The shape's own scene keys (see Collider.geometry)."""
         return {"center": self.center.tolist(), "radius": self.radius}
 
     def tessellate(self, lo, hi):
-        """A 64-gon (2-D) or an icosphere of three subdivisions (3-D)."""
+        """A 64-gon (2-D) or an icosphere of three subdivisions (3-D).
+
+        ``lo``, ``hi``: the drawing's bounds (m), see Collider.tessellate.
+        """
         if self.dim == 2:
             a = np.linspace(0, 2 * np.pi, 65)
             return self.center + self.radius * np.column_stack([np.cos(a), np.sin(a)])
@@ -232,13 +247,17 @@ class Box(Collider):
         return np.einsum("ia,kab,jb->kij", self.R0, H, self.R0)
 
     def bounding_radius(self):
+        """The radius about ``center`` that holds the shape, m (see Collider.bounding_radius)."""
         return float(np.linalg.norm(self.half))
 
     def first_hit(self, p, u, a, t0, r):
         """Exact for a box of zero thickness moving at constant velocity (no spin): in the box's frame the
         path is quadratic in each coordinate, q(tau) = q0 + w tau + alpha tau^2 / 2; the time of impact is
         the earliest inward crossing of a face plane, q_k = +-h_k with q_k moving inward, at which the
-        other coordinates lie on the face. Other boxes: conservative advancement."""
+        other coordinates lie on the face. Other boxes: conservative advancement.
+
+        ``p``, ``u``, ``a``, ``t0``, ``r``: see Collider.first_hit.
+        """
         if self.thickness != 0.0 or not self.motion.translating_uniformly or len(p) == 0:
             return super().first_hit(p, u, a, t0, r)
         V = np.zeros(self.dim) if self.motion.velocity is None else self.motion.velocity
@@ -280,11 +299,15 @@ class Box(Collider):
         return out, split
 
     def geometry(self):
+        """The shape's own scene keys (see Collider.geometry)."""
         rot = self.rotation if self.dim == 2 else np.asarray(self.rotation).tolist()
         return {"center": self.center.tolist(), "half_extents": self.half.tolist(), "rotation": rot}
 
     def tessellate(self, lo, hi):
-        """The outline (2-D) or the twelve triangles of the faces (3-D)."""
+        """The outline (2-D) or the twelve triangles of the faces (3-D).
+
+        ``lo``, ``hi``: the drawing's bounds (m), see Collider.tessellate.
+        """
         if self.dim == 2:
             corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * self.half
             return self.center + corners @ self.R0.T
@@ -345,13 +368,18 @@ class Capsule(Collider):
         return H / r[:, None, None]
 
     def bounding_radius(self):
+        """The radius about ``center`` that holds the shape, m (see Collider.bounding_radius)."""
         return self.size
 
     def geometry(self):
+        """The shape's own scene keys (see Collider.geometry)."""
         return {"a": self.a.tolist(), "b": self.b.tolist(), "radius": self.radius}
 
     def tessellate(self, lo, hi):
-        """The stadium (2-D: the convex hull of the end circles) or trimesh's capsule turned onto a-b (3-D)."""
+        """The stadium (2-D: the convex hull of the end circles) or trimesh's capsule turned onto a-b (3-D).
+
+        ``lo``, ``hi``: the drawing's bounds (m), see Collider.tessellate.
+        """
         if self.dim == 2:
             from scipy.spatial import ConvexHull
             ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
