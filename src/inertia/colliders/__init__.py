@@ -35,9 +35,18 @@ COLLIDER_ALIASES = {"ground": "plane", "line": "plane", "circle": "sphere"}
 
 
 def build_collider(spec: dict, dim: int, base_dir: Path | None = None) -> Collider:
-    """A collider from a scene table: ``type`` (plane/ground/line, sphere/circle, box, capsule, mesh), the
-    shape's keys, the material (restitution, friction, friction_static, thickness), ``detection`` and the
-    motion (velocity, angular_velocity, keyframes)."""
+    """A collider from a scene table.
+
+    Args:
+        spec: The table: ``type`` (plane/ground/line, sphere/circle, box, capsule, mesh), the shape's keys, the
+            material (restitution, friction, friction_static, thickness), ``detection`` and the motion
+            (velocity, angular_velocity, keyframes).
+        dim: The scene's dimension, 2 or 3.
+        base_dir: The scene file's folder (a mesh's path is relative to it), or None.
+
+    Returns:
+        The ``Collider``.
+    """
     spec = dict(spec)
     kind = spec.pop("type")
     kind = COLLIDER_ALIASES.get(kind, kind)

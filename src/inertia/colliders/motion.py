@@ -20,7 +20,15 @@ def _cross(w, r):
 
 
 def rotation_matrix(dim: int, rotvec) -> np.ndarray:
-    """The rotation matrix of an angle (2-D) or an axis-angle vector (3-D)."""
+    """The rotation matrix of an angle (2-D) or an axis-angle vector (3-D).
+
+    Args:
+        dim: 2 or 3.
+        rotvec: The angle (rad) in 2-D, the axis-angle vector (rad) in 3-D.
+
+    Returns:
+        The (dim, dim) matrix.
+    """
     if dim == 2:
         c, s = math.cos(float(rotvec)), math.sin(float(rotvec))
         return np.array([[c, -s], [s, c]])
@@ -41,9 +49,11 @@ def rotations(dim: int, omega, t: np.ndarray) -> np.ndarray:
 class Motion:
     """Rigid motion of a collider: translation d(t) and rotation R(t) = exp(t [omega]) about ``center``.
 
-    ``velocity``: constant translation velocity from t = 0; ``keyframes``: rows [t, dx, dy(, dz)] of the
-    translation (piecewise linear, held outside the keyed times); ``angular_velocity``: rad/s, a 3-vector in
-    3-D, a number in 2-D. At most one of ``velocity`` and ``keyframes``."""
+    ``velocity``: constant translation velocity (m/s) from t = 0; ``keyframes``: rows [t, dx, dy(, dz)] (s, m)
+    of the translation (piecewise linear, held outside the keyed times); ``angular_velocity``: rad/s, a
+    3-vector in 3-D, a number in 2-D. At most one of ``velocity`` and ``keyframes``. ``dim``: 2 or 3;
+    ``center``: the rotation's centre (m).
+    """
 
     def __init__(self, dim: int, center, velocity=None, angular_velocity=None, keyframes=None):
         self.dim = dim
@@ -87,6 +97,7 @@ class Motion:
         return np.zeros((len(t), self.dim))
 
     def translation_rate(self, t: np.ndarray) -> np.ndarray:
+        """The translation's velocity d'(t) (m/s) at each time of ``t`` (s), shape (k, dim)."""
         t = np.asarray(t, dtype=float)
         if self.velocity is not None:
             return np.broadcast_to(self.velocity, (len(t), self.dim))
