@@ -88,7 +88,16 @@ class Collider:
 
     def project(self, x: np.ndarray, t, snap: bool = False) -> np.ndarray:
         """Points moved along the normal onto the offset surface phi = thickness: those inside it, or with
-        ``snap`` (a particle held in contact) all of them."""
+        ``snap`` (a particle held in contact) all of them.
+
+        Args:
+            x: World points (m), shape (k, dim).
+            t: Time (s), one or one per point.
+            snap: Move every point, not only those inside.
+
+        Returns:
+            The moved points (a copy), shape (k, dim).
+        """
         out = x.copy()
         for _ in range(3):  # exact for planes in one pass; curved surfaces converge in two or three
             phi, n = self.distance(out, t)
@@ -154,14 +163,18 @@ class Collider:
         """A boolean mask of the particles that may touch the collider during the step [t, t + h]: every
         other particle stays farther than its path's reach (|x1 - x0| + |v1 - v0| h bounds how far the path
         of constant acceleration gets from x0; the test uses a cheaper bound of that) plus the surface's
-        motion."""
+        motion. ``x0``, ``x1`` (m) and ``v0``, ``v1`` (m/s) are the step's ends, shape (k, dim); ``skin`` (m) is
+        the contact skin added to the margin.
+        """
         c, margin = self._broad_phase(h, t, skin)
         return self._near(x0, x1, v0, v1, h, c, margin)
 
     def far_from(self, lo, hi, reach: float, h: float, t: float, skin: float) -> bool:
         """True when [``near``][inertia.colliders.base.Collider.near] is False for every particle whose step starts in
         the box [lo, hi] and reaches at most ``reach`` (the largest reach of near's test): the stage then skips the
-        per-particle test. Conservative, with a margin above rounding; False where it cannot tell."""
+        per-particle test. Conservative, with a margin above rounding; False where it cannot tell. ``h``, ``t``
+        and ``skin`` are as for ``near``; lengths in m.
+        """
         if not math.isfinite(float(np.sum(lo) + np.sum(hi)) + reach):  # any NaN or infinity
             return False
         c, margin = self._broad_phase(h, t, skin)
