@@ -38,7 +38,15 @@ def _cross_matrices(e: np.ndarray) -> np.ndarray:
 
 
 def area_vectors(x: np.ndarray, elements: np.ndarray) -> np.ndarray:
-    """N = A n per element: 1/2 (x1 - x0) x (x2 - x0) for triangles, R90 (x1 - x0) for 2-D segments."""
+    """N = A n per element: 1/2 (x1 - x0) x (x2 - x0) for triangles, R90 (x1 - x0) for 2-D segments.
+
+    Args:
+        x: Positions (m), shape (N, dim).
+        elements: Vertex indices, (m, 3) triangles or (m, 2) segments.
+
+    Returns:
+        The area vectors (m^2 in 3-D, m in 2-D), shape (m, dim).
+    """
     if elements.shape[1] == 3:
         return 0.5 * np.cross(x[elements[:, 1]] - x[elements[:, 0]], x[elements[:, 2]] - x[elements[:, 0]])
     return (x[elements[:, 1]] - x[elements[:, 0]]) @ _QUARTER.T
@@ -46,7 +54,8 @@ def area_vectors(x: np.ndarray, elements: np.ndarray) -> np.ndarray:
 
 def area_vector_derivatives(x: np.ndarray, elements: np.ndarray) -> np.ndarray:
     """dN/dx_j, shape (m, k, dim, dim): 1/2 [e_j]_x with e_j the edge opposite vertex j (x2 - x1, x0 - x2,
-    x1 - x0) for triangles; -R90 and R90 for segments."""
+    x1 - x0) for triangles; -R90 and R90 for segments. ``x`` (m) and ``elements`` as for ``area_vectors``.
+    """
     if elements.shape[1] == 3:
         p = x[elements]
         edges = (p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0])
@@ -91,10 +100,12 @@ class AeroDrag(Force):
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
+        """The drag of a ``[[forces]]`` table ``spec`` in ``system`` (see Force.from_scene; ``base_dir`` unused)."""
         return cls(spec["normal_drag"], spec.get("tangent_drag", 0.0), scene_wind(spec, system.dim),
                    spec.get("group"), spec.get("triangles"), spec.get("segments"))
 
     def bind(self, system):
+        """Resolve the wind and the elements on ``system`` (see Force.bind)."""
         super().bind(system)
         dim = system.dim
         self.wind = bind_wind(self._wind, dim)
@@ -174,12 +185,16 @@ class AeroDrag(Force):
         return A, n, w
 
     def element_forces(self, x, v, t) -> np.ndarray:
-        """F per element (m, dim), before it is shared by the vertices."""
+        """F per element (N), shape (m, dim), before it is shared by the vertices.
+
+        ``x`` (m), ``v`` (m/s), ``t`` (s) as for ``add_forces``.
+        """
         A, n, w = self._state(x, v, t)
         wn = np.einsum("md,md->m", w, n)
         return -A[:, None] * (self.tangent_drag * w + (self.normal_drag - self.tangent_drag) * wn[:, None] * n)
 
     def add_forces(self, x, v, t, out):
+        """Add the drag at ``x``, ``v``, ``t`` into ``out``, shared by the vertices (see Force.add_forces)."""
         out += self._share @ self.element_forces(x, v, t)
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
@@ -213,5 +228,6 @@ class AeroDrag(Force):
         return np.zeros(n), c
 
     def describe(self):
+        """The drag coefficients and the number of elements (see Force.describe)."""
         return {"type": self.type_name, "normal_drag": self.normal_drag, "tangent_drag": self.tangent_drag,
                 "elements": int(len(self.elements))}
