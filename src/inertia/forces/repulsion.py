@@ -46,7 +46,7 @@ class Repulsion(Force):
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
-        """``collider`` is an index into the scene's ``[[colliders]]``."""
+        """The force of the table ``spec`` (``collider``: an index into ``system``'s colliders; ``base_dir`` unused)."""
         index = spec["collider"]
         if index >= len(system.colliders):
             raise SceneError(f"no collider {index}: the scene has {len(system.colliders)}", key="collider")
@@ -54,6 +54,7 @@ class Repulsion(Force):
                    spec.get("extent", 0.0), spec.get("group"))
 
     def bind(self, system):
+        """Resolve the group's particles on ``system`` (see Force.bind)."""
         super().bind(system)
         self.idx = np.ascontiguousarray(self._indices(system, self.group), dtype=np.int64)
 
@@ -78,6 +79,7 @@ class Repulsion(Force):
         return xi, y, n, vrel
 
     def add_forces(self, x, v, t, out):
+        """Add f n per particle at ``x``, ``v``, ``t`` into ``out`` (see Force.add_forces)."""
         _, y, n, vrel = self._geometry(x, v, t)
         f, _, active = self._law(y)
         if self.law != "penalty":
@@ -85,6 +87,7 @@ class Repulsion(Force):
         np.add.at(out, self.idx, f[:, None] * n)
 
     def energy(self, x, t):
+        """The laws' potential energy (J) at ``x``, ``t`` (see Force.energy)."""
         phi, _ = self.collider.distance(x[self.idx], t)
         y = phi - self.collider.thickness
         K, y0 = self.K, self.y0
@@ -98,6 +101,7 @@ class Repulsion(Force):
         return float(np.sum(e))
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
+        """One diagonal block per particle at ``x``, ``v``, ``t``, in ``mode`` (see Force.jacobian_blocks)."""
         xi, y, n, vrel = self._geometry(x, v, t)
         f, df, active = self._law(y)
         H = self.collider.hessian(xi, t)
@@ -118,4 +122,5 @@ class Repulsion(Force):
         return self.idx, self.idx, jx, jv
 
     def describe(self):
+        """The law and its parameters (see Force.describe)."""
         return {"type": self.type_name, "law": self.law, "K": self.K, "D": self.D, "extent": self.y0}
