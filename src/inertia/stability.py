@@ -149,8 +149,10 @@ def advise(system: System, fps: float = 60.0, safety: float = 0.5) -> list[dict]
 
 
 def explicit_note(system: System) -> str | None:
-    """A sentence naming the forces that the implicit and mixed methods treat explicitly (tree gravity): their
-    own time scales (an orbit, a close encounter) still limit the step of every method; None if there are none."""
+    """A sentence naming the forces of ``system`` that the implicit and mixed methods treat explicitly (tree
+    gravity): their own time scales (an orbit, a close encounter) still limit the step of every method; None if
+    there are none.
+    """
     names = [f"{f.type_name} ({f.describe().get('method', 'no Jacobian')})" for f in system.forces
              if f.treated_explicitly]
     if not names:
