@@ -116,14 +116,7 @@ class LocalGlobal:
         direction is L-BFGS's over the last m steps with A^-1 as its initial inverse Hessian, the same cost
         per iteration: a direction that overshoots the minimum along it (the slope d . R at its end above half
         the start's, so the potential may not fall) is cut back to the secant estimate of that minimum.
-
-        Args:
-            p: The implicit problem.
-            guess: The first iterate, velocities (m/s), shape (N, dim) (None: u_b).
-            output: A solve made only to report a state, counted as ``output_linear_solves``.
-
-        Returns:
-            The new velocities u (m/s), shape (N, dim).
+        ``p``, ``guess``, ``output`` and the result are as for ``Newton.solve``.
         """
         residual, s = self.residual, self.settings
         u = residual.start(p, guess)

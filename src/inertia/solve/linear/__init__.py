@@ -65,12 +65,9 @@ class Factored(LinearSolver):
 
     It preconditions GMRES on later Jacobians within ``reuse_max_iterations`` iterations (the Jacobian changes
     slowly); past that the current J is factorised. The kept factorisation is a warm start: it changes the answer
-    by round-off.
+    by round-off. ``settings``, ``stats`` and ``assembler`` as for ``LinearSolver``.
 
     Args:
-        settings: The solve's ``SolveSettings``.
-        stats: The step statistics its work is counted into.
-        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
         name: ``"lu"`` (SuperLU) or ``"pardiso"``.
         mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"`` (PARDISO's matrix type).
     """
@@ -89,16 +86,7 @@ class Factored(LinearSolver):
         return serial_openblas()() if self.name == "pardiso" else contextlib.nullcontext()
 
     def solve(self, J, b, rtol):
-        """J u = b by GMRES preconditioned with the kept factorisation, or a new one (see Factored).
-
-        Args:
-            J: The Jacobian (kg), block-sparse.
-            b: The right-hand side (kg m/s), flat (free * dim).
-            rtol: The relative residual an iterative solve stops at.
-
-        Returns:
-            u (m/s) with J u = b, flat.
-        """
+        """``J`` u = ``b`` by GMRES to ``rtol`` on the kept factorisation, else a new one (see LinearSolver.solve)."""
         A = J.tocsr()
         if self.factor is not None and self.reuse_limit > 0:
             iterations = 0
@@ -174,16 +162,7 @@ class Cholesky(LinearSolver):
     name = "cholesky"
 
     def solve(self, J, b, rtol):
-        """J u = b by a fresh sparse Cholesky factorisation (a NotPositiveDefinite error if J is not).
-
-        Args:
-            J: The Jacobian (kg), block-sparse.
-            b: The right-hand side (kg m/s), flat (free * dim).
-            rtol: The relative residual an iterative solve stops at.
-
-        Returns:
-            u (m/s) with J u = b, flat.
-        """
+        """``J`` u = ``b`` by a new sparse Cholesky, ``rtol`` unused (see LinearSolver.solve)."""
         from cholespy import CholeskySolverD, MatrixType
         A = J.tocsr()
         A.sort_indices()
@@ -203,16 +182,7 @@ class JacobiCG(LinearSolver):
     name = "cg_jacobi"
 
     def solve(self, J, b, rtol):
-        """J u = b by compiled Jacobi-preconditioned CG (a NotPositiveDefinite or SolverError on failure).
-
-        Args:
-            J: The Jacobian (kg), block-sparse.
-            b: The right-hand side (kg m/s), flat (free * dim).
-            rtol: The relative residual an iterative solve stops at.
-
-        Returns:
-            u (m/s) with J u = b, flat.
-        """
+        """``J`` u = ``b`` by compiled Jacobi CG to ``rtol`` (see LinearSolver.solve)."""
         s = self.settings
         u, iterations, status = jacobi_cg(J.indptr, J.indices, J.data, b, max(rtol, s.cg_rtol), s.cg_max_iterations)
         self.stats.linear_iterations += iterations
@@ -226,10 +196,9 @@ class JacobiCG(LinearSolver):
 class PreconditionedCG(LinearSolver):
     """SciPy's conjugate gradients with a Jacobi ("cg"), block-Jacobi or smoothed-aggregation AMG preconditioner.
 
+    ``settings``, ``stats`` and ``assembler`` as for ``LinearSolver``.
+
     Args:
-        settings: The solve's ``SolveSettings``.
-        stats: The step statistics its work is counted into.
-        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
         name: ``"cg"``, ``"cg_block_jacobi"`` or ``"cg_amg"``.
     """
 
@@ -238,16 +207,7 @@ class PreconditionedCG(LinearSolver):
         self.name = name
 
     def solve(self, J, b, rtol):
-        """J u = b by preconditioned CG (a SolverError if it does not converge).
-
-        Args:
-            J: The Jacobian (kg), block-sparse.
-            b: The right-hand side (kg m/s), flat (free * dim).
-            rtol: The relative residual an iterative solve stops at.
-
-        Returns:
-            u (m/s) with J u = b, flat.
-        """
+        """``J`` u = ``b`` by preconditioned CG to ``rtol`` (see LinearSolver.solve)."""
         A = J.tocsr()
         iterations = 0
 
@@ -294,12 +254,11 @@ def resolve_linear_solver(name: str) -> str:
 def make_linear_solver(name: str, mode: str, settings, stats, assembler) -> LinearSolver:
     """The strategy for a resolved linear-solver name (not ``"auto"``).
 
+    ``settings``, ``stats`` and ``assembler`` as for ``LinearSolver``.
+
     Args:
         name: The resolved name (``resolve_linear_solver``).
         mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"``.
-        settings: The solve's ``SolveSettings``.
-        stats: The step statistics its work is counted into.
-        assembler: The ``Assembler`` of the Jacobians it solves with (its ``dim`` and diagonal positions).
 
     Returns:
         The ``LinearSolver``.
