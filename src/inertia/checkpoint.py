@@ -68,6 +68,7 @@ class Checkpoint:
 
     @classmethod
     def read(cls, group) -> "Checkpoint":
+        """The checkpoint written into the HDF5 ``group`` by ``write``."""
         meta = json.loads(group["meta"][:int(group.attrs["meta_length"])].tobytes())
         carried = dict(meta["carried"])
         carried.update({k: group[f"carried/{k}"][()] for k in group.get("carried", {})})

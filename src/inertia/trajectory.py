@@ -286,7 +286,6 @@ class MemoryRecorder:
 
     def discard(self) -> None:
         """Nothing to do (see Recorder.discard)."""
-        pass
 
     def _contacts(self) -> dict:
         if not self.events:
@@ -396,6 +395,7 @@ class H5Recorder:
         self.file.flush()
 
     def append_events(self, events: Events) -> None:
+        """Append ``events`` to the file's contacts group (see Recorder.append_events)."""
         f = self.file
         dim = self.system.dim
         if "contacts" not in f:
@@ -425,6 +425,7 @@ class H5Recorder:
             self.finished = True
 
     def discard(self) -> None:
+        """Close the partial file, leaving it beside any earlier output (see Recorder.discard)."""
         if self.file:
             self.file.close()
             self.file = None

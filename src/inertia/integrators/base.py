@@ -70,6 +70,7 @@ class ModelProblemLimits:
     monotone_Dh: float
 
     def as_dict(self) -> dict:
+        """The limits as a plain dict (part of ``Integrator.describe``)."""
         return asdict(self)
 
 
