@@ -414,3 +414,44 @@ def test_scene_run_with_one_newton_iteration_per_step_counts_one_factorisation_p
     import json
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["newton_iterations"] == summary["linear_solves"] == summary["steps"] == 20
+
+
+def test_the_residual_sums_its_forces_through_system_force_in_the_systems_order():
+    """System.force sums a subset of the forces in the system's order (adding into ``out`` with
+    ``accumulate``), and the implicit residual's F is that sum: the explicitly treated forces (tree gravity) held
+    at the predictor, then the others at u, added one by one, bit for bit."""
+    from inertia.solve.problem import Residual
+    from inertia.stats import StepStats
+    rng = np.random.default_rng(3)
+    s = inertia.System(dim=3)
+    s.add_particles(rng.normal(size=(40, 3)), rng.normal(size=(40, 3)), mass=rng.uniform(0.5, 2.0, 40))
+    forces = [s.add_force(inertia.Gravity()), s.add_force(inertia.MutualGravity(softening=0.1, method="tree")),
+              s.add_force(inertia.Springs([[i, i + 1] for i in range(39)], K=50.0, damping=0.3)),
+              s.add_force(inertia.Drag(0.2))]
+    s.finalize()
+    assert s.fused is None and [f.treated_explicitly for f in forces] == [False, True, False, False]
+    x, v = s.x0, s.v0
+
+    def by_hand(fs, x, v, start=None):
+        out = np.zeros_like(x) if start is None else start.copy()
+        for f in fs:
+            f.add_forces(x, v, 0.0, out)
+        return out
+
+    subset = [forces[0], forces[2]]
+    assert np.array_equal(s.force(x, v, 0.0, forces=subset), by_hand(subset, x, v))
+    start = rng.normal(size=x.shape)
+    got = s.force(x, v, 0.0, out=start.copy(), forces=subset, accumulate=True)
+    assert np.array_equal(got, by_hand(subset, x, v, start))
+    assert np.array_equal(s.force(x, v, 0.0, out=start.copy()), by_hand(forces, x, v))
+
+    residual = Residual(s, StepStats())
+    p = ImplicitProblem(u_base=v, c=1e-2, x_base=x, alpha=1e-2, t=0.0)
+    u = v + 0.1 * rng.normal(size=v.shape)
+    calls = []
+    real = s.force
+    s.force = lambda *a, **k: calls.append(k.get("forces")) or real(*a, **k)
+    F = residual.forces(p, u)
+    held = by_hand([forces[1]], p.position(v), v)
+    assert np.array_equal(F, by_hand([forces[0], forces[2], forces[3]], p.position(u), u, held))
+    assert calls == [[forces[1]], [forces[0], forces[2], forces[3]]]   # the held part, then the rest

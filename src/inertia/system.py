@@ -202,26 +202,30 @@ class System:
         """True when every force is F0(x, t) + C(x, t) v: the mixed methods then need one linear solve."""
         return all(f.linear_in_v for f in self.forces)
 
-    def force(self, x, v, t, out=None) -> np.ndarray:
-        """Total force on every particle, N, summed force by force in a fixed order (in one compiled pass,
-        to the same bits, where ``fused`` is set).
+    def force(self, x, v, t, out=None, forces=None, accumulate: bool = False) -> np.ndarray:
+        """Total force on every particle, N, summed force by force in the system's order (in one compiled
+        pass, to the same bits, where ``fused`` is set and every force is summed).
 
         Args:
             x: positions (N, dim), m.
             v: velocities (N, dim), m/s.
             t: time, s.
             out: an (N, dim) buffer to write the force into (None: a new array).
+            forces: the forces to sum, a subset of ``self.forces`` in its order (None: all of them).
+            accumulate: add into ``out`` as it is instead of overwriting it (``out`` must be given).
 
         Returns:
             The forces (N, dim), N: ``out`` when given.
         """
-        if self.fused is not None:
+        if forces is None:
+            forces = self.forces
+        if self.fused is not None and not accumulate and len(forces) == len(self.forces):
             return self.fused.force(x, v, t, out)
         if out is None:
             out = np.zeros_like(x)
-        else:
+        elif not accumulate:
             out[...] = 0.0
-        for f in self.forces:
+        for f in forces:
             f.add_forces(x, v, t, out)
         return out
 

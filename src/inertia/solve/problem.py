@@ -49,21 +49,14 @@ class Residual:
     def held(self, p: ImplicitProblem) -> np.ndarray:
         """The explicitly treated forces at the predictor x_b + alpha u_b of ``p``, evaluated once per problem."""
         if self._held is None or self._held[0] is not p:
-            out = np.zeros_like(p.u_base)
-            for f in self.explicit:
-                f.add_forces(p.position(p.u_base), p.u_base, p.t, out)
-            self._held = (p, out)
+            self._held = (p, self.system.force(p.position(p.u_base), p.u_base, p.t, forces=self.explicit))
         return self._held[1]
 
     def forces(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
         """F(x_b + alpha u, u, t) (N), the explicitly treated forces held at ``held``."""
-        if not self.explicit:
-            return self.system.force(p.position(u), u, p.t)
-        F = self.held(p).copy()
-        x = p.position(u)
-        for f in self.implicit:
-            f.add_forces(x, u, p.t, F)
-        return F
+        held = self.held(p).copy() if self.explicit else None
+        return self.system.force(p.position(u), u, p.t, out=held, forces=self.implicit,
+                                 accumulate=held is not None)
 
     def __call__(self, p: ImplicitProblem, u: np.ndarray) -> np.ndarray:
         """R(u) = M (u - u_b) - c F(x_b + alpha u, u, t) on the free particles."""
