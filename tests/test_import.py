@@ -39,3 +39,26 @@ def test_import_inertia_leaves_the_heavy_libraries_for_the_commands_that_need_th
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split("\n")[:3] == ["[]", "True True", "MemoryRecorder"], out.stdout
+
+
+def test_every_lazy_name_imports_from_its_package_and_is_listed_by_dir():
+    """In a fresh interpreter per package (nothing loaded yet): each name of the package's lazy table is listed
+    by dir() before it is loaded, and ``from PACKAGE import NAME`` gives the object its submodule defines; the
+    three packages share one loader (inertia._lazy)."""
+    code = textwrap.dedent("""
+        import importlib, sys
+        package = importlib.import_module(sys.argv[1])
+        table = package._LAZY
+        assert set(table) <= set(dir(package)), set(table) - set(dir(package))
+        assert package.__getattr__.__module__ == "inertia._lazy", package.__getattr__.__module__
+        for name, module in table.items():
+            namespace = {}
+            exec(f"from {sys.argv[1]} import {name}", namespace)
+            defined = getattr(importlib.import_module(f"{sys.argv[1]}.{module}"), name)
+            assert namespace[name] is defined, name
+        print(len(table))
+    """)
+    for package, least in (("inertia", 30), ("inertia.sweeps", 3), ("inertia.liveapp", 2)):
+        out = subprocess.run([sys.executable, "-c", code, package], capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, (package, out.stderr[-2000:])
+        assert int(out.stdout) >= least, (package, out.stdout)

@@ -9,7 +9,7 @@ for SciPy, Numba, matplotlib or h5py; a submodule (``inertia.trajectory``) is lo
 """
 from __future__ import annotations
 
-import importlib
+from . import _lazy
 
 #: every public name and the submodule that defines it (one line each)
 _LAZY = {
@@ -32,20 +32,4 @@ _LAZY = {
 __all__ = [name for name in _LAZY if not name.startswith("_")]
 
 
-def __getattr__(name: str):
-    """A public name from its submodule, or a submodule itself, imported now and kept."""
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    else:
-        try:
-            value = importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = _lazy.lazy(__name__, globals(), _LAZY)

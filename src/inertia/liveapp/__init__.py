@@ -5,15 +5,12 @@ controls for everything, the mouse spring, and a button that keeps what was foun
 [``live``][inertia.liveapp.live] serves it."""
 from __future__ import annotations
 
+from .. import _lazy
+
 __all__ = ["LiveSession", "Frame", "live"]
-
-
-def __getattr__(name: str):
-    # the command line's parser imports this package: the session and its numerics load on first use
-    if name in ("LiveSession", "Frame"):
-        from . import session
-        return getattr(session, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# the command line's parser imports this package: the session and its numerics load on first use
+_LAZY = {"LiveSession": "session", "Frame": "session"}
+__getattr__, __dir__ = _lazy.lazy(__name__, globals(), _LAZY)
 
 
 def live(scene="cloth", port: int = 8080, host: str = "127.0.0.1", *, allow_python: bool = False,

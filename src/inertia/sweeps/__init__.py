@@ -14,7 +14,13 @@ import os
 import sys
 from pathlib import Path
 
+from .. import _lazy
+
 __all__ = ["sweep", "SHORT_KEYS", "Cell", "cells"]
+# the grid's names load the scene machinery (SciPy, Numba) on first use, so that the command line's parser,
+# which imports this package, stays fast
+_LAZY = {"SHORT_KEYS": "grid", "Cell": "grid", "cells": "grid"}
+__getattr__, __dir__ = _lazy.lazy(__name__, globals(), _LAZY)
 
 OUTPUTS = ("csv", "contact-sheet", "html")
 
@@ -89,15 +95,6 @@ def sweep(scene, axes: dict, out: str | os.PathLike = "out/sweep", client=None, 
     if "html" in outputs:
         report.write_html(df, axes, out)
     return df
-
-
-def __getattr__(name: str):
-    # the grid's names load the scene machinery (SciPy, Numba) on first use, so that the command line's parser,
-    # which imports this package, stays fast
-    if name in ("SHORT_KEYS", "Cell", "cells"):
-        from . import grid
-        return getattr(grid, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def require_extra() -> None:
