@@ -338,6 +338,101 @@ def test_repulsion_jacobians_match_finite_differences(law, dim):
         np.testing.assert_allclose(F0, -g, atol=1e-4 * max(1.0, np.abs(g).max()), err_msg=col.type_name)
 
 
+def test_inverse_repulsion_is_finite_and_outward_at_and_below_the_surface():
+    """Below y_s = y0 / 100 the inverse law is its tangent there: at, near and below the surface the force is
+    finite and outward, its stiffness K / y_s^2; force and slope are continuous at y_s, and F = -dE/dy on both
+    sides."""
+    from inertia.forces.repulsion import INVERSE_SWITCH
+    K, y0 = 50.0, 0.2
+    ys = INVERSE_SWITCH * y0
+    y = np.concatenate([np.linspace(-0.5, 0.999 * y0, 400), [0.0, ys, ys * (1 - 1e-9), ys * (1 + 1e-9)]])
+    s = inertia.System(2)
+    s.add_particles(np.column_stack([np.zeros_like(y), y]))
+    ground = s.add_collider(Plane([0, 0], [0, 1], detection="none"))
+    f = s.add_force(Repulsion(ground, "inverse", K, extent=y0))
+    s.finalize()
+    x, v = s.x0, np.zeros_like(s.x0)
+    F = np.zeros_like(x)
+    f.add_forces(x, v, 0.0, F)
+    assert np.all(np.isfinite(F)) and np.all(F[:, 1] > 0) and np.all(F[:, 0] == 0)
+    jx, _ = f.jacobians(x, v, 0.0)
+    stiffness = -jx.toarray().diagonal()[1::2]
+    assert np.all(np.isfinite(jx.toarray())) and np.all(stiffness > 0)
+    below = y <= ys
+    np.testing.assert_allclose(F[below, 1], K * (1 / ys - 1 / y0) - K * (y[below] - ys) / ys ** 2, rtol=1e-12)
+    np.testing.assert_allclose(stiffness[below], K / ys ** 2, rtol=1e-12)
+    np.testing.assert_allclose(F[~below, 1], K * (1 / y[~below] - 1 / y0), rtol=1e-12)
+    np.testing.assert_allclose(stiffness[~below], K / y[~below] ** 2, rtol=1e-12)
+    lo, hi = F[-2, 1], F[-1, 1]   # just below and just above y_s
+    assert abs(lo - hi) < 1e-6 * hi and abs(stiffness[-2] - stiffness[-1]) < 1e-6 * stiffness[-1]
+    one = inertia.System(2)   # the energy of one particle at a time, against the force there
+    one.add_particles([[0.0, 1.0]])
+    g = one.add_force(Repulsion(ground, "inverse", K, extent=y0))
+    one.finalize()
+    E = lambda yy: g.energy(np.array([[0.0, yy]]), 0.0)
+    e = 1e-8
+    for i in list(range(0, 400, 25)) + [401]:
+        assert (E(y[i] + e) - E(y[i] - e)) / (2 * e) == pytest.approx(-F[i, 1], rel=1e-6), y[i]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_inverse_repulsion_jacobians_match_finite_differences_across_the_switch(dim):
+    """Points just either side of y_s = y0 / 100 (within the difference step, so the differences straddle the
+    switch), between y_s and the surface, and below the surface of each analytic shape (a mesh's curvature is
+    that of its triangles, checked outside it above): the analytic dF/dx and dF/dv match central differences."""
+    from inertia.forces.repulsion import INVERSE_SWITCH
+    rng = np.random.default_rng(5)
+    y0 = 0.2
+    ys = INVERSE_SWITCH * y0
+    targets = np.array([ys - 4e-9, ys + 4e-9, ys, 0.5 * ys, 0.0, -0.3 * ys, -0.01, -0.05, 2 * ys])
+    for col in [c for c in _shapes(dim) if c.type_name != "mesh"]:
+        x = rng.uniform(-1, 1, (60, dim))
+        phi_target = np.resize(targets, 60)
+        for _ in range(3):
+            phi, n = col.distance(x, 0.0)
+            x = x + (phi_target - phi)[:, None] * n
+        keep = _smooth_here(col, x, r=1e-3) & (np.abs(col.distance(x, 0.0)[0] - phi_target) < 1e-10)
+        x = x[keep][:8]
+        v = rng.normal(size=x.shape)
+        s = inertia.System(dim)
+        s.add_particles(x, v)
+        f = s.add_force(Repulsion(col, "inverse", 50.0, 3.0, y0))
+        s.finalize()
+        jx, jv = f.jacobians(x, v, 0.0)
+        F = lambda xx, vv: (lambda o: (f.add_forces(xx, vv, 0.0, o), o)[1])(np.zeros_like(xx))
+        num_x = np.zeros((x.size, x.size))
+        num_v = np.zeros((x.size, x.size))
+        for k in range(x.size):
+            d = np.zeros(x.size)
+            d[k] = 1.0
+            d = d.reshape(x.shape)
+            num_x[:, k] = ((F(x + 1e-8 * d, v) - F(x - 1e-8 * d, v)) / 2e-8).ravel()  # straddles y_s +- 4e-9
+            num_v[:, k] = ((F(x, v + 1e-4 * d) - F(x, v - 1e-4 * d)) / 2e-4).ravel()  # linear in v
+        assert np.all(np.isfinite(jx.toarray()))
+        np.testing.assert_allclose(jx.toarray(), num_x, atol=1e-5 * np.abs(num_x).max(), err_msg=col.type_name)
+        np.testing.assert_allclose(jv.toarray(), num_v, atol=1e-6, err_msg=col.type_name)
+
+
+@pytest.mark.parametrize("integ", ["staggered_symplectic_euler", "rk4", "backward_euler"])
+def test_a_particle_thrown_at_the_surface_under_the_inverse_law_is_pushed_back_out(integ):
+    """20 m/s down onto the ground, held up only by the inverse law (K = 0.01 N m, y0 = 1 cm, no damping): a 1 ms
+    step takes it past the law's whole extent into the ground unseen, where the law's tangent (a spring K / y_s^2
+    = 10^6 N/m, within the explicit limit at this step) pushes it back out. It dips no deeper than y_s sqrt(2 E / K)
+    (energy E), and leaves upwards above the surface with no energy gained."""
+    m, K, y0, v0, h0 = 1.0, 0.01, 0.01, 20.0, 0.2
+    s = inertia.System(2)
+    s.add_particles([[0.0, h0]], [[0.0, -v0]], mass=m)
+    s.add_force(inertia.Gravity([0.0, -G]))
+    ground = s.add_collider(Plane([0, 0], [0, 1], detection="none"))
+    f = s.add_force(Repulsion(ground, "inverse", K, extent=y0))
+    traj, _, _ = _run(s, integ, 1e-3, 0.1, fps=1000)
+    y, E = traj.x[:, 0, 1], traj.energy
+    assert np.all(np.isfinite(traj.x)) and y.min() < 0.0   # it did land inside
+    assert y.min() > -1.05 * f.ys * math.sqrt(2 * E[0] / K)
+    assert y[-1] > 0.0 and traj.v[-1, 0, 1] > 0.0
+    assert E[-1] <= 1.01 * E[0]
+
+
 # ---- data and scenes ---------------------------------------------------------------------------------------
 def test_contacts_are_recorded_to_the_trajectory_file(tmp_path):
     scene = {"run": {"integrator": "trapezoidal", "dt": 1e-3, "duration": 2.0, "fps": 20},

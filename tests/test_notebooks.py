@@ -173,9 +173,10 @@ def test_repulsion(tmp_path):
     assert stiff["staggered_symplectic_euler 6e+06"]["energy_gain"] > 2     # omega h > 2: thrown out
     assert stiff["backward_euler 6e+06"]["energy_gain"] < 1.001
     inv = r["inverse"]
+    assert not any(run["diverged"] for run in inv.values())      # the law's tangent below y0/100: finite
     for v in ("2", "5"):
-        assert not inv[f"staggered_symplectic_euler {v}"]["diverged"]
         assert inv[f"staggered_symplectic_euler {v}"]["lowest"] > 0
-    assert inv["staggered_symplectic_euler 20"]["diverged"]
-    fast = inv["backward_euler 20"]
-    assert fast["diverged"] or fast["lowest"] < 0                 # through the ground, or blown up
+    leap = inv["staggered_symplectic_euler 20"]
+    assert leap["lowest"] < 0 and leap["energy_gain"] > 100       # inside unseen, thrown out by the stiff tangent
+    assert inv["backward_euler 20"]["lowest"] > 0                 # the implicit step stops it above the ground
+    assert all(inv[f"backward_euler {v}"]["energy_gain"] <= 1.0 + 1e-12 for v in ("2", "5", "20"))

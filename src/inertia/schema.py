@@ -74,7 +74,8 @@ FORCE_PARAMS = {
                                     "description": "index into [[colliders]] (its normal and distance)"},
                        "law": {"enum": list(LAWS),
                                "description": "penalty: -K y (y < 0); linear: -K (y - y0) - D v_N; "
-                                              "inverse: K (1/y - 1/y0) - D v_N (y < y0)"},
+                                              "inverse: K (1/y - 1/y0) - D v_N (y < y0; its tangent below "
+                                              "y0/100)"},
                        "K": NONNEG, "D": NONNEG, "extent": NONNEG, "group": GROUP}, ["collider", "K"]),
     "python": _obj({"class": {"type": "string", "pattern": r"^[\w.]+:\w+$",
                               "description": "module:Class of a Force subclass (module found beside the scene)"},

@@ -8,6 +8,8 @@ from ..errors import SceneError
 from .base import Force, clip_eigenvalues
 
 LAWS = ("penalty", "linear", "inverse")
+#: below y = INVERSE_SWITCH * y0 the inverse law continues as its tangent there (force and Jacobian finite)
+INVERSE_SWITCH = 1e-2
 
 
 class Repulsion(Force):
@@ -18,10 +20,16 @@ class Repulsion(Force):
 
     - ``penalty``:  f = -K y            for y < 0 (only inside);
     - ``linear``:   f = -K (y - y0) - D v_N       for y < y0;
-    - ``inverse``:  f = K (1/y - 1/y0) - D v_N    for 0 < y < y0 (infinite at the surface).
+    - ``inverse``:  f = K (1/y - 1/y0) - D v_N    for y_s < y < y0, continued below y_s = y0 / 100
+      (``INVERSE_SWITCH``) by its tangent there, f(y_s) - K (y - y_s) / y_s^2: the force and its Jacobian stay
+      finite and outward at and below the surface, and continuous (C1) at y_s. A step that lands a fast
+      particle inside meets a spring of stiffness K / y_s^2 that pushes it back out: arriving with more than
+      K (ln 100 + 1/2) of energy E, it dips about y_s sqrt(2 E / K) below the surface (an explicit method
+      needs h < 2 y_s sqrt(m / K) there).
 
-    Potential energies: K y^2 / 2, K (y - y0)^2 / 2 and K (ln(y0 / y) - (y0 - y) / y0). Force objects like
-    any other, so implicit methods take them into their Newton solve (dF/dx uses the Hessian of phi).
+    Potential energies: K y^2 / 2, K (y - y0)^2 / 2 and K (ln(y0 / y) - (y0 - y) / y0) (continued below y_s by
+    the quadratic of the tangent). Force objects like any other, so implicit methods take them into their
+    Newton solve (dF/dx uses the Hessian of phi).
 
     Args:
         collider: the collider to repel from (``detection = "none"`` leaves only the force).
@@ -43,6 +51,8 @@ class Repulsion(Force):
             raise SceneError(f"the {law} law needs an extent > 0", key="extent")
         self.collider, self.law = collider, law
         self.group = group
+        #: where the inverse law turns into its tangent, m
+        self.ys = INVERSE_SWITCH * self.y0
 
     @classmethod
     def from_scene(cls, spec, system, base_dir=None):
@@ -68,8 +78,11 @@ class Repulsion(Force):
             active = y < y0
             return np.where(active, -K * (y - y0), 0.0), np.where(active, -K, 0.0), active
         active = y < y0
-        ys = np.where(active, np.maximum(y, 1e-300), 1.0)
-        return np.where(active, K * (1.0 / ys - 1.0 / y0), 0.0), np.where(active, -K / ys ** 2, 0.0), active
+        far = active & (y > self.ys)
+        yf = np.where(far, y, 1.0)
+        fs, dfs = K * (1.0 / self.ys - 1.0 / y0), -K / self.ys ** 2
+        f = np.where(far, K * (1.0 / yf - 1.0 / y0), np.where(active, fs + dfs * (y - self.ys), 0.0))
+        return f, np.where(far, -K / yf ** 2, np.where(active, dfs, 0.0)), active
 
     def _geometry(self, x, v, t):
         xi = x[self.idx]
@@ -96,8 +109,12 @@ class Repulsion(Force):
         elif self.law == "linear":
             e = np.where(y < y0, 0.5 * K * (y - y0) ** 2, 0.0)
         else:
-            ys = np.maximum(y, 1e-300)
-            e = np.where(y < y0, K * (np.log(y0 / ys) - (y0 - ys) / y0), 0.0)
+            ys = self.ys
+            yf = np.where(y > ys, y, 1.0)
+            es = K * (np.log(y0 / ys) - (y0 - ys) / y0)
+            d = y - ys
+            below = es - K * (1.0 / ys - 1.0 / y0) * d + 0.5 * K / ys ** 2 * d * d
+            e = np.where(y < y0, np.where(y > ys, K * (np.log(y0 / yf) - (y0 - yf) / y0), below), 0.0)
         return float(np.sum(e))
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
