@@ -8,7 +8,7 @@ import pytest
 
 import inertia
 from inertia import cli
-from inertia.colliders import Mesh, MeshWarning, Plane, Sphere
+from inertia.colliders import Box, Mesh, MeshWarning, Plane, Sphere
 from inertia.contact import MAX_PASSES, ContactWarning
 from inertia.events import COLLISION
 from inertia.simulation import Simulation
@@ -213,3 +213,38 @@ def test_a_scene_without_trouble_gives_no_contact_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error", ContactWarning)
         _run(s, "rk4", 1e-3, 1.5)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("eps, fps, duration, apexes", [
+    (0.0, 8, 1.5, {}),                          # lands at t = 0.5 s, the end of the 4th step of 1/8 s, and stays
+    (0.5, 8, 1.0, {6: 1}),                      # bounces to eps^2 h0 at t = 0.75 s, lands again at a step end
+    (0.25, 32, 0.8, {20: 1, 25: 2}),            # steps of 1/32 s: bounces at t = 0.5 and 0.75 s, step ends
+])
+def test_a_particle_landing_on_a_box_face_exactly_at_a_step_end_is_no_warning_and_rests_there(
+        dim, eps, fps, duration, apexes):
+    """Free fall (g = 8 m/s^2, exact under RK4) from 1 m above the offset top face of a box of thickness 0.1 (its
+    time of impact found by conservative advancement) lands on the face exactly at a step's end. The impact is
+    found where it is (the search looks at the path's end, so a bounce is not lost to contact in the next step),
+    and the sliver of the step left after an impact found within round-off of its end is no grazing search: no
+    ContactWarning, no search cut short. Frame k's apex (k: number of bounces) is eps^(2 k) h0 above the face;
+    without restitution the particle rests on the face from the landing on."""
+    face, h0, g = 1.1, 1.0, 8.0
+    s = inertia.System(dim)
+    x0 = np.zeros(dim)
+    x0[1] = face + h0
+    s.add_particles([x0], mass=1.0)
+    s.add_force(inertia.Gravity([0.0, -g] + [0.0] * (dim - 2)))
+    s.add_collider(Box(np.zeros(dim), np.ones(dim), restitution=eps, friction=0.3, thickness=0.1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ContactWarning)
+        traj, _, result = _run(s, "rk4", 0.125, duration, fps=fps)
+    y = traj.x[:, 0, 1]
+    assert result.contact["unresolved_impacts"] == 0 and result.contact["split_paths"] == 0
+    landed = int(0.5 * fps)
+    assert y[landed] == pytest.approx(face, abs=1e-12) and np.all(y >= face - 1e-12)
+    for frame, bounces in apexes.items():
+        assert y[frame] == pytest.approx(face + eps ** (2 * bounces) * h0, abs=1e-12), frame
+    if eps == 0.0:
+        np.testing.assert_allclose(y[landed:], face, atol=1e-12)
+        assert np.all(np.abs(traj.v[landed:]) < 1e-12)

@@ -108,17 +108,18 @@ def sphere_advance(p, u, a, r, c, R, tol, max_iter, out, split):
                 out[i] = tau
                 done = True
                 break
-            if near and vn <= 1e-9 * speed:
+            # moving with the surface, or leaving it with too little of the path left to move tol: no impact
+            if near and (vn <= 1e-9 * speed or speed * (r[i] - tau) <= tol):
+                done = True
+                break
+            if tau >= r[i]:  # the path's end was looked at: a particle may reach the surface exactly there
                 done = True
                 break
             if near:
                 step = min(max(2.0 * tol / max(vn, 1e-300), r[i] * 2.0 ** -20), r[i] * 2.0 ** -10)
             else:
                 step = psi / speed
-            tau += step
-            if tau >= r[i]:
-                done = True
-                break
+            tau = min(tau + step, r[i])
         if not done:
             out[i] = tau
             split[i] = True

@@ -138,14 +138,16 @@ class Collider:
             near = psi <= tol
             hit = near & (vn < 0.0)
             out[q[hit]] = tau[hit]
-            # on the surface moving with it (resting against it, sliding along it): no impact in this step;
-            # what the rest of the step does there is left to contact and the interference test
-            along = near & ~hit & (vn <= 1e-9 * speed[q])
+            # on the surface moving with it (resting against it, sliding along it), or leaving it with too little
+            # of the path left to move tol (an impact within round-off of the step's end): no impact in this
+            # step; what the rest of the step does there is left to contact and the interference test
+            along = near & ~hit & ((vn <= 1e-9 * speed[q]) | (speed[q] * (r[q] - tau) <= tol))
             # near the surface and separating: step until it would be 2 tol away at its separation speed
             step = np.where(near, np.minimum(np.maximum(2.0 * tol / np.maximum(vn, 1e-300), r[q] * 2.0 ** -20),
                                              r[q] * 2.0 ** -10), psi / speed[q])
-            tau_next = tau + step
-            done = hit | along | (tau_next >= r[q])
+            # the path's end is looked at too: a particle may reach the surface exactly at the step's end
+            done = hit | along | (tau >= r[q])
+            tau_next = np.minimum(tau + step, r[q])
             alive, tau = q[~done], tau_next[~done]
             if alive.size == 0:
                 break
