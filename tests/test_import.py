@@ -62,3 +62,12 @@ def test_every_lazy_name_imports_from_its_package_and_is_listed_by_dir():
         out = subprocess.run([sys.executable, "-c", code, package], capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, (package, out.stderr[-2000:])
         assert int(out.stdout) >= least, (package, out.stdout)
+
+
+def test_repulsion_memory_recorder_and_run_system_are_public_names():
+    import inertia
+    from inertia.api import run_system
+    from inertia.forces.repulsion import Repulsion
+    from inertia.trajectory import MemoryRecorder
+    assert {"Repulsion", "MemoryRecorder", "run_system"} <= set(inertia.__all__)
+    assert (inertia.Repulsion, inertia.MemoryRecorder, inertia.run_system) == (Repulsion, MemoryRecorder, run_system)

@@ -14,14 +14,15 @@ from . import _lazy
 #: every public name and the submodule that defines it (one line each)
 _LAZY = {
     "__version__": "_version",
-    "run": "api", "simulate": "api", "resume": "api", "branch": "api",
+    "run": "api", "simulate": "api", "resume": "api", "branch": "api", "run_system": "api",
     "sweep": "sweeps", "live": "liveapp",
     "load_scene": "scene", "builtin_scenes": "scene", "Scene": "scene",
     "System": "system", "State": "system",
     "Simulation": "simulation",
-    "Trajectory": "trajectory", "read_trajectory": "trajectory",
+    "Trajectory": "trajectory", "read_trajectory": "trajectory", "MemoryRecorder": "trajectory",
     "Force": "forces", "Gravity": "forces", "PointGravity": "forces", "MutualGravity": "forces",
     "Drag": "forces", "AeroDrag": "forces", "Springs": "forces", "Anchor": "forces", "critical_damping": "forces",
+    "Repulsion": "forces",
     "Keyframes": "keyframes",
     "Integrator": "integrators", "Stepper": "integrators", "INTEGRATORS": "integrators",
     "make_integrator": "integrators", "register": "integrators",

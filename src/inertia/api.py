@@ -15,7 +15,7 @@ from .output._atomic import atomic_path
 from .scene import Scene, load_scene
 from .simulation import Simulation
 from .solve import SOLVE_KEYS
-from .system import State
+from .system import State, System
 from .trajectory import H5Recorder, MemoryRecorder, Trajectory
 
 
@@ -238,4 +238,50 @@ def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, p
     traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None)
     if failure is not None:
         raise failure
+    return traj
+
+
+def run_system(system: System, integrator, dt, duration: float, fps: float = 30.0, *, solve=None,
+               state: State | None = None, progress: bool = False) -> Trajectory:
+    """Run a System built in Python, with its colliders, and return its Trajectory (frames kept in memory).
+
+    The run is [``Simulation``][inertia.simulation.Simulation]'s: steps of at most ``dt`` landing on the frame
+    times k / fps, the contact stage of the system's colliders (``System.add_collider``) after each step.
+
+    Args:
+        system: the System (finalized here if it is not yet).
+        integrator: a name, a table ``{"name": ..., **parameters}`` or an Integrator.
+        dt: the step, s, or ``"auto"`` (see Simulation).
+        duration: the simulated time, s.
+        fps: recorded frames per second.
+        solve: the implicit solver's settings (a ``SolveSettings`` or a dict of its scene keys); None: the
+            method's own.
+        state: the state to start from (None: the system's initial state).
+        progress: show a progress bar.
+
+    Returns:
+        The Trajectory: ``t`` (F,), ``x`` and ``v`` (F, N, dim), energies, the contacts, and in ``summary`` the
+        steps and what they cost (the RunResult's ``statistics()``).
+
+    Raises:
+        SceneError: a bad step, duration or rate.
+        DivergenceError: the run blew up (its ``result`` holds the state it reached).
+
+    Example:
+        ```python
+        from inertia.colliders import Plane
+        s = inertia.System(dim=2)
+        s.add_particles([[0.0, 1.0]], mass=1.0)
+        s.add_force(inertia.Gravity([0.0, -9.81]))
+        s.add_collider(Plane([0.0, 0.0], [0.0, 1.0], restitution=0.5))
+        traj = inertia.run_system(s, "rk4", 1e-3, 2.0, fps=100)
+        traj.x[:, 0, 1].max()     # 1.0 m, then bounces of 0.25 m, 0.0625 m, ...
+        ```
+    """
+    sim = Simulation(system, integrator, dt, duration, fps, solve=solve)
+    recorder = MemoryRecorder(sim.system, {}, _settings(None, sim))
+    result = sim.run(recorder, progress=progress, state=state)
+    recorder.finish()
+    traj = recorder.trajectory()
+    traj.summary = {"steps": result.steps, **result.statistics()}
     return traj
