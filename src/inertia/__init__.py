@@ -9,19 +9,20 @@ for SciPy, Numba, matplotlib or h5py; a submodule (``inertia.trajectory``) is lo
 """
 from __future__ import annotations
 
-import importlib
+from . import _lazy
 
 #: every public name and the submodule that defines it (one line each)
 _LAZY = {
     "__version__": "_version",
-    "run": "api", "simulate": "api", "resume": "api", "branch": "api",
+    "run": "api", "simulate": "api", "resume": "api", "branch": "api", "run_system": "api",
     "sweep": "sweeps", "live": "liveapp",
     "load_scene": "scene", "builtin_scenes": "scene", "Scene": "scene",
     "System": "system", "State": "system",
     "Simulation": "simulation",
-    "Trajectory": "trajectory", "read_trajectory": "trajectory",
+    "Trajectory": "trajectory", "read_trajectory": "trajectory", "MemoryRecorder": "trajectory",
     "Force": "forces", "Gravity": "forces", "PointGravity": "forces", "MutualGravity": "forces",
     "Drag": "forces", "AeroDrag": "forces", "Springs": "forces", "Anchor": "forces", "critical_damping": "forces",
+    "Repulsion": "forces",
     "Keyframes": "keyframes",
     "Integrator": "integrators", "Stepper": "integrators", "INTEGRATORS": "integrators",
     "make_integrator": "integrators", "register": "integrators",
@@ -32,20 +33,4 @@ _LAZY = {
 __all__ = [name for name in _LAZY if not name.startswith("_")]
 
 
-def __getattr__(name: str):
-    """A public name from its submodule, or a submodule itself, imported now and kept."""
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    else:
-        try:
-            value = importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = _lazy.lazy(__name__, globals(), _LAZY)
