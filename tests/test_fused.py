@@ -10,7 +10,7 @@ import inertia
 from inertia.benchmarks import drape_scene
 from inertia.bodies import add_grid
 from inertia.colliders import Box, Plane, Sphere
-from inertia.colliders._kernels import path_bounds
+from inertia.colliders._kernels import path_bounds, step_bounds
 from inertia.contact import SKIN
 from inertia.forces.fused import FusedForces
 from inertia.integrators._kernels import symplectic_euler_update
@@ -193,3 +193,22 @@ def test_far_from_on_the_drape_start_and_on_contact():
     assert not sphere.far_from(lo, hi, reach, 1e-3, 0.0, SKIN)
     assert ground.far_from(lo, hi, reach, 1e-3, 0.0, SKIN)
     assert not ground.far_from(lo, hi, np.nan, 1e-3, 0.0, SKIN)  # undecidable: the per-particle test
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_the_parallel_path_bounds_are_the_serial_ones_exactly(dim):
+    rng = np.random.default_rng(11)
+    n = 20000  # past the parallel rule's threshold: step_bounds takes the sliced parallel build
+    x0, x1, v0, v1 = (rng.normal(size=(n, dim)) for _ in range(4))
+    x0[:, 0] = np.abs(x0[:, 0])
+    x0[[100, 15000], 0] = [0.0, -0.0]  # a tie for the lowest x in two slices: the first row's zero is kept
+    x0[7, 1] = np.nan  # NaN rows are ignored alike
+    v1[9000, 0] = np.nan
+    serial, sliced = (np.empty(dim), np.empty(dim)), (np.empty(dim), np.empty(dim))
+    reach = path_bounds(x0, x1, v0, v1, 1e-3, *serial)
+    assert step_bounds(x0, x1, v0, v1, 1e-3, *sliced) == reach and np.isfinite(reach)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, sliced))
+    assert serial[0][0] == 0.0 and not np.signbit(serial[0][0])
+    with _one_thread():
+        assert step_bounds(x0, x1, v0, v1, 1e-3, *sliced) == reach
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, sliced))

@@ -40,7 +40,7 @@ import numpy as np
 
 from ._vec import dot, norm
 from .colliders import Collider
-from .colliders._kernels import path_bounds
+from .colliders._kernels import step_bounds
 from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
@@ -221,7 +221,7 @@ class ContactStage:
         dim = x0.shape[1]
         near = None
         lo, hi = np.empty(dim), np.empty(dim)
-        reach = path_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
+        reach = step_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
         for col in self.colliders:
             skin = SKIN * max(1.0, col.size)
             if not col.far_from(lo, hi, reach, h, t, skin):

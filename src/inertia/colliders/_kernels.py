@@ -7,6 +7,8 @@ import math
 import numba
 import numpy as np
 
+from .._parallel import variant
+
 @numba.njit(cache=True, inline="always")
 def _reach(x0, x1, v0, v1, h, i):
     """sqrt(2 (|x1 - x0|^2 + h^2 |v1 - v0|^2)) >= |x1 - x0| + h |v1 - v0|: how far the path can get."""
@@ -72,6 +74,41 @@ def path_bounds(x0, x1, v0, v1, h, lo, hi):
     if three:
         lo[2], hi[2] = lo2, hi2
     return math.sqrt(2.0 * s_max)
+
+#: the slices of the rows that path_bounds' parallel build bounds one each, before it merges them
+BOUND_SLICES = 64
+
+
+@numba.njit(parallel=True, cache=True)
+def _path_bounds_sliced(x0, x1, v0, v1, h, lo, hi):
+    """path_bounds in parallel: path_bounds of BOUND_SLICES consecutive slices of the rows, merged in slice
+    order with the same min and max, which gives exactly path_bounds' result (NaN rows are ignored alike,
+    ties keep the first row's value, and the largest reach is the root of the largest sum)."""
+    n, dim = x0.shape
+    k = BOUND_SLICES
+    parts = np.empty((k, 2 * dim + 1))
+    for c in numba.prange(k):
+        a = c * n // k
+        b = (c + 1) * n // k
+        parts[c, 2 * dim] = path_bounds(x0[a:b], x1[a:b], v0[a:b], v1[a:b], h, parts[c, :dim],
+                                        parts[c, dim:2 * dim])
+    reach = 0.0
+    for j in range(dim):
+        lo[j] = math.inf
+        hi[j] = -math.inf
+    for c in range(k):
+        for j in range(dim):
+            lo[j] = min(lo[j], parts[c, j])
+            hi[j] = max(hi[j], parts[c, dim + j])
+        reach = max(reach, parts[c, 2 * dim])
+    return reach
+
+
+def step_bounds(x0, x1, v0, v1, h, lo, hi) -> float:
+    """path_bounds (the box [lo, hi] of the x0 rows, written, and the largest reach, returned) by its serial
+    or its parallel build, by the one rule of inertia._parallel; both give the same numbers."""
+    return variant(x0.shape[0], path_bounds, _path_bounds_sliced)(x0, x1, v0, v1, h, lo, hi)
+
 
 @numba.njit(cache=True)
 def sphere_advance(p, u, a, r, c, R, tol, max_iter, out, split):

@@ -175,23 +175,30 @@ class Collider:
         per-particle test. Conservative, with a margin above rounding; False where it cannot tell. ``h``, ``t``
         and ``skin`` are as for ``near``; lengths in m.
         """
-        if not math.isfinite(float(np.sum(lo) + np.sum(hi)) + reach):  # any NaN or infinity
+        lo, hi = lo.tolist(), hi.tolist()  # a few numbers: Python floats cost less than NumPy calls
+        if not math.isfinite(sum(lo) + sum(hi) + reach):  # any NaN or infinity
             return False
         c, margin = self._broad_phase(h, t, skin)
-        return self._far(lo, hi, reach, c, margin)
+        return self._far(lo, hi, reach, c.tolist(), margin)
 
     def _broad_phase(self, h: float, t: float, skin: float):
         """The centre at t and the margin (skin, thickness and the surface's motion over h) of near."""
         margin = skin + self.thickness + self.motion.max_translation_speed * h
+        if self.motion.static:
+            return self.center, margin
         return self.center + self.motion.offset(np.array([t]))[0], margin
 
-    def _far(self, lo, hi, reach: float, c: np.ndarray, margin: float) -> bool:
-        """far_from for _near's ball: the box's distance from c beyond the ball's radius plus the reach."""
+    def _far(self, lo: list, hi: list, reach: float, c: list, margin: float) -> bool:
+        """far_from for _near's ball: the box's distance from c beyond the ball's radius plus the reach (the
+        box's corners and c as lists of floats)."""
         R = self.bounding_radius() + margin
         if not math.isfinite(R):
             return False
-        gap = np.maximum(np.maximum(lo - c, c - hi), 0.0)
-        return float(gap @ gap) > (R + reach) ** 2 * FAR_SLACK
+        gap2 = 0.0
+        for a, b, ck in zip(lo, hi, c):
+            g = max(a - ck, ck - b, 0.0)
+            gap2 += g * g
+        return gap2 > (R + reach) ** 2 * FAR_SLACK
 
     def _near(self, x0, x1, v0, v1, h: float, c: np.ndarray, margin: float) -> np.ndarray:
         """The broad-phase mask for a shape within ``bounding_radius()`` of its centre c at the step's start."""

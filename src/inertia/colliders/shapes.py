@@ -81,9 +81,11 @@ class Plane(Collider):
         """The box's lowest corner above the plane by more than the margin plus the reach."""
         if self.motion.omega is not None:
             return False
-        n = self.normal
-        low = float(np.sum(np.minimum((lo - c) * n, (hi - c) * n)))
-        scale = 1.0 + float(np.sum(np.maximum(np.abs(lo), np.abs(hi)) + np.abs(c)))
+        low = 0.0
+        scale = 1.0
+        for a, b, ck, nk in zip(lo, hi, c, self.normal.tolist()):
+            low += min((a - ck) * nk, (b - ck) * nk)
+            scale += max(abs(a), abs(b)) + abs(ck)
         return low - margin > reach * FAR_SLACK + 1e-12 * scale
 
     def _near(self, x0, x1, v0, v1, h, c, margin):
