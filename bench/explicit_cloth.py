@@ -1,6 +1,6 @@
 """Explicit cloth throughput against a hand-written Numba kernel of the same scene, in one process.
 
-    python bench/explicit_cloth.py --n 128 --steps 200 [--repeat 7] [--no-obstacles] [--threads T]
+    python bench/explicit_cloth.py --n 128 --steps 200 [--repeat 7] [--no-obstacles] [--threads T] [--clock cpu]
 
 The scene is the drape cloth of docs/reference/benchmark-scenes.md with symplectic Euler at dt = 0.25 x 2 /
 omega_max. inertia is timed through its own step, as a run takes it: the stepper's step, the collision stage
@@ -11,7 +11,8 @@ drag, gravity and pins, and the symplectic Euler update, into a second pair of a
 collision handling (throughput runs end before the cloth reaches the sphere). Repeats alternate between the
 two, compilation excluded. Prints one JSON object: the medians of the repeats in ns per spring per step, their
 ratio (inertia / hand-written; the target is at most 1.0) and the largest difference between the two final
-positions."""
+positions. ``--clock cpu`` times by the process's CPU time instead of the wall clock: on a shared machine, with
+one thread, it is far less sensitive to the other load (with more threads it also counts the workers' waiting)."""
 from __future__ import annotations
 
 import argparse
@@ -110,6 +111,8 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=7)
     p.add_argument("--no-obstacles", action="store_true", help="inertia without the sphere and the ground")
     p.add_argument("--threads", type=int, default=None, help="Numba threads for both (default: Numba's)")
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="wall clock (default) or the process's CPU time (use with --threads 1 on a shared machine)")
     args = p.parse_args(argv)
     if args.threads is not None:
         numba.set_num_threads(args.threads)
@@ -144,18 +147,20 @@ def main(argv=None):
     t0 = time.perf_counter()
     hx, hv = run_hand(system.x0.copy(), system.v0.copy(), 1)
     compile_hand = time.perf_counter() - t0
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
     walls = {"inertia": [], "hand": []}
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         state = run_inertia(state, args.steps)
-        walls["inertia"].append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        walls["inertia"].append(clock() - t0)
+        t0 = clock()
         hx, hv = run_hand(hx, hv, args.steps)
-        walls["hand"].append(time.perf_counter() - t0)
+        walls["hand"].append(clock() - t0)
     per = {k: statistics.median(w) / (args.steps * springs) * 1e9 for k, w in walls.items()}
     print(json.dumps({
         "scene": "drape", "n": args.n, "particles": system.n, "springs": springs, "steps": args.steps,
         "repeat": args.repeat, "dt": dt, "obstacles": bool(stage), "threads": numba.get_num_threads(),
+        "clock": args.clock,
         "inertia_ns_per_spring_step": round(per["inertia"], 2), "hand_ns_per_spring_step": round(per["hand"], 2),
         "ratio": round(per["inertia"] / per["hand"], 3),
         "inertia_walls": [round(w, 4) for w in walls["inertia"]], "hand_walls": [round(w, 4) for w in walls["hand"]],
