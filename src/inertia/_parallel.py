@@ -8,7 +8,9 @@ PARALLEL_MIN_WORK = 8192
 
 def variant(work: int, serial, parallel):
     """The parallel build of a kernel for a call of at least PARALLEL_MIN_WORK iterations, else the serial
-    one (both sum in the same order, so the choice never changes a result)."""
+    one. Both sum in the same order, but a kernel compiled with fast-math reassociation (the spring pass) may
+    round differently in its two builds: the choice depends on the size of the call only, never on the
+    thread count, so a result does not depend on the thread count either."""
     return parallel if work >= PARALLEL_MIN_WORK else serial
 
 
