@@ -9,6 +9,7 @@ import numpy as np
 
 from .._parallel import variant
 
+
 @numba.njit(cache=True, inline="always")
 def _reach(x0, x1, v0, v1, h, i):
     """sqrt(2 (|x1 - x0|^2 + h^2 |v1 - v0|^2)) >= |x1 - x0| + h |v1 - v0|: how far the path can get."""
@@ -74,6 +75,7 @@ def path_bounds(x0, x1, v0, v1, h, lo, hi):
     if three:
         lo[2], hi[2] = lo2, hi2
     return math.sqrt(2.0 * s_max)
+
 
 #: the slices of the rows that path_bounds' parallel build bounds one each, before it merges them
 BOUND_SLICES = 64
