@@ -7,6 +7,9 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
     python bench/drape.py --n 32 --seconds 1 --integrator backward_euler --dt 0.0166667 [--solve KEY=VALUE]
     python bench/drape.py --n 32 64 --seconds 1 --reference     # converged Newton at BEST's step: REFERENCE
     python bench/drape.py --n 32 --seconds 1 --jitter 1e-9 --seed 1   # the flat start moved by 1e-9 m noise
+    python bench/drape.py --n 32 64 --seconds 1 --solve contact_in_solve=true   # contacts held in the solve
+    python bench/drape.py --n 32 --seconds 1 --energy [--solve ...]   # the energy the contact stage adds
+    python bench/drape.py --n 32 --residuals 0.9   # one solve's |R| from BEST's state at 0.9 s, held or not
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -115,6 +118,48 @@ def _step(stepper, stage, state, dt):
     return stage.apply(stepper, state, new, dt)[0] if stage else new
 
 
+def _stepper(system, integrator, solve):
+    from inertia.solve import SolveSettings
+    return inertia.make_integrator(integrator).with_solve(SolveSettings().updated(solve)).bind(system)
+
+
+def energy_trace(n, seconds, integrator, dt, solve):
+    """The cloth's energy (kinetic + gravity + springs, J) after each step and its contact stage: the start,
+    the largest, the largest rise in one step and every 0.05 s."""
+    system = drape_scene(n).system
+    stepper, stage = _stepper(system, integrator, solve), ContactStage(system)
+    state = stepper.start(system.initial_state())
+    energy = [sum(system.energy(state))]
+    for _ in range(round(seconds / dt)):
+        state = _step(stepper, stage, state, dt)
+        energy.append(sum(system.energy(state)))
+    rise = np.diff(energy)
+    return {"scene": f"drape-{seconds:g}s", "n": n, "integrator": integrator, "solve": solve, "dt": dt,
+            "energy_start": energy[0], "energy_max": max(energy), "step_of_max": int(np.argmax(energy)),
+            "largest_rise": float(rise.max()), "step_of_largest_rise": int(np.argmax(rise)) + 1,
+            "energy_end": energy[-1], "every_0.05s": [round(e, 3) for e in energy[::max(1, round(0.05 / dt))]]}
+
+
+def residual_histories(n, at, iterations=(10, 30, 100)):
+    """BEST's state at ``at`` s, then one step's solve from it with and without contact_in_solve, K local/global
+    iterations for each K of ``iterations``: |R| (on the free directions) at the start and the end."""
+    integrator, dt, solve = BEST
+    system = drape_scene(n).system
+    stepper, stage = _stepper(system, integrator, solve), ContactStage(system)
+    state = stepper.start(system.initial_state())
+    for _ in range(round(at / dt)):
+        state = _step(stepper, stage, state, dt)
+    for held in (False, True):
+        for k in iterations:
+            other = _stepper(system, integrator, {**solve, "contact_in_solve": held, "local_global_iterations": k,
+                                                  "newton_rtol": 1e-14})
+            other.step(state, dt)
+            hold, norms = other.solver.hold, other.solver.local_global.last_residuals
+            yield {"scene": "drape", "n": n, "t": state.t, "contact_in_solve": held, "iterations": k,
+                   "residual_start": norms[0], "residual_end": norms[-1],
+                   "candidates": len(hold.rows) if hold else 0, "held": int(hold.held.sum()) if hold else 0}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, nargs="+", default=[128])
@@ -132,10 +177,19 @@ def main(argv=None):
                    help="--seconds: move the start's positions by normal noise of M m (the reference is for M = 0)")
     p.add_argument("--seed", type=int, default=0, help="--jitter's random seed")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
+    p.add_argument("--energy", action="store_true",
+                   help="--seconds: the energy after each step and its contact stage instead of the timing")
+    p.add_argument("--residuals", type=float, default=None, metavar="T",
+                   help="|R| of one solve from BEST's state at T s, with and without contact_in_solve")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
                    help="--seconds: an implicit-solver setting, e.g. newton_fixed_iterations=1 (repeatable); "
                         f"KEY one of {', '.join(SOLVE_KEYS)}")
     args = p.parse_args(argv)
+    if args.residuals is not None:
+        for n in args.n:
+            for line in residual_histories(n, args.residuals):
+                print(json.dumps(line), flush=True)
+        return
     if args.seconds is not None:
         integrator, dt, solve = args.integrator, args.dt, dict(args.solve)
         if args.reference:
@@ -143,8 +197,9 @@ def main(argv=None):
         elif integrator is None:
             integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
-            print(json.dumps(time_to_solution(n, args.seconds, integrator, dt, solve, args.jitter, args.seed)),
-                  flush=True)
+            line = energy_trace(n, args.seconds, integrator, dt, solve) if args.energy else \
+                time_to_solution(n, args.seconds, integrator, dt, solve, args.jitter, args.seed)
+            print(json.dumps(line), flush=True)
         return
     args.integrator = args.integrator or "symplectic_euler"
     for n in args.n:

@@ -310,6 +310,8 @@ class Stepper:
             state: the state at the start of the step.
             h: the step, s.
         """
+        if self.solver is not None:
+            self.solver.begin_step(state.x, state.t)
         return self.integrator.step(self, state, h)
 
     def synchronize(self, state: State) -> State:

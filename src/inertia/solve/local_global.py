@@ -12,7 +12,10 @@ A only bounds each spring isotropically, so it is far too stiff across the sprin
 a sphere moves across its springs): those errors barely move. ``local_global_smoothing = s`` adds, after
 each global step, s block-Jacobi sweeps u <- u - w D^-1 R(u) with D the diagonal 3 x 3 blocks of the
 definite Jacobian at the solve's first global iterate (each particle's own stiffness, direction by
-direction), a sweep kept only where it lowers |R|. The fixed point is still R(u) = 0."""
+direction), a sweep kept only where it lowers |R|. The fixed point is still R(u) = 0.
+
+With ``contact_in_solve`` (inertia.solve.hold) the residual, the directions and the sweeps are projected onto
+the held particles' tangent planes; the L-BFGS history is kept when the held set changes."""
 from __future__ import annotations
 
 import collections
@@ -41,8 +44,9 @@ class LocalGlobal:
         stats: The step statistics counted into.
     """
 
-    def __init__(self, residual, settings, stats):
+    def __init__(self, residual, settings, stats, hold=None):
         self.residual, self.settings, self.stats = residual, settings, stats
+        self.hold = hold  # a ContactHold (contact_in_solve), or None
         self.system = residual.system
         self._bounds = {}  # (c, alpha) -> the factorised bound A: a cache, a function of the step length
         self._parts = self._bound_terms()  # gathered once: a force without a bound fails here, before the run
@@ -122,40 +126,47 @@ class LocalGlobal:
         u = residual.start(p, guess)
         if len(residual.free) == 0:
             return u
+        hold = self.hold if self.hold and not output else None
+        if hold is not None:
+            hold.held[:] = False
+            hold.clamp(u)
         rows = residual.rows
         chol = self.bound_solver(p.c, p.alpha)
         R = residual(p, u)
+        G = hold.project(R) if hold is not None else R  # the residual on the free directions
         target = s.newton_rtol * residual.scale(p, u)
         history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
         smoother = None  # D^-1, made when the first global step has not converged
-        norms, kinds = [float(np.linalg.norm(R))], ["start"]
+        norms, kinds = [float(np.linalg.norm(G))], ["start"]
         for _ in range(s.local_global_iterations):
+            if hold is not None and hold.release(R):  # the history is kept: its directions are projected
+                G = hold.project(R)
+                norms[-1] = float(np.linalg.norm(G))
             if norms[-1] <= target:
                 break
-            d = lbfgs_direction(R, history, chol)
-            slope = float(np.vdot(d, R))
+            d = self._direction(G, history, chol, hold)
+            slope = float(np.vdot(d, G))
             if slope >= 0.0:  # not a descent direction: the plain step, and the history starts again
                 history.clear()
-                d = lbfgs_direction(R, history, chol)
-                slope = float(np.vdot(d, R))
-            trial = u.copy()
-            trial[rows] += d
+                d = self._direction(G, history, chol, hold)
+                slope = float(np.vdot(d, G))
+            trial, d = self._trial(u, d, hold)
             R1 = residual(p, trial)
+            G1 = hold.project(R1) if hold is not None else R1
             self.stats.local_global_iterations += 1
             self.stats.count_linear_solve(output)
             if history.maxlen:
-                end = float(np.vdot(d, R1))
+                end = float(np.vdot(d, G1))
                 if end > -0.5 * slope and np.isfinite(end):
-                    d = d * (slope / (slope - end))
-                    trial = u.copy()
-                    trial[rows] += d
+                    trial, d = self._trial(u, d * (slope / (slope - end)), hold)
                     R1 = residual(p, trial)
-                step, change = d, R1 - R
+                    G1 = hold.project(R1) if hold is not None else R1
+                step, change = d, G1 - G
                 curvature = float(np.vdot(step, change))
                 if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
                     history.append((step, change, 1.0 / curvature))
-            u, R = trial, R1
-            norms.append(float(np.linalg.norm(R)))
+            u, R, G = trial, R1, G1
+            norms.append(float(np.linalg.norm(G)))
             kinds.append("global")
             if not np.all(np.isfinite(R)):
                 raise SolverError(f"local/global iterations diverged (non-finite residual) at t = {p.t:.6g} s; "
@@ -165,17 +176,33 @@ class LocalGlobal:
                     break
                 if smoother is None:
                     smoother = inverse_diagonal_blocks(self.system, p, u, residual.free)
+                sweep = SMOOTHING_WEIGHT * np.einsum("nij,nj->ni", smoother, G)
                 trial = u.copy()
-                trial[rows] -= SMOOTHING_WEIGHT * np.einsum("nij,nj->ni", smoother, R)
+                trial[rows] -= hold.project(sweep) if hold is not None else sweep
                 R1 = residual(p, trial)
-                norm = float(np.linalg.norm(R1))
+                G1 = hold.project(R1) if hold is not None else R1
+                norm = float(np.linalg.norm(G1))
                 if not norm < norms[-1]:  # kept only where it lowers |R| (NaN included)
                     break
-                u, R = trial, R1
+                u, R, G = trial, R1, G1
                 norms.append(norm)
                 kinds.append("sweep")
         self.last_residuals, self.last_kinds = norms, kinds
-        return u
+        return hold.finish(u, R) if hold is not None else u
+
+    @staticmethod
+    def _direction(G, history, chol, hold):
+        """L-BFGS's direction on the free directions: the held particles' normal components removed."""
+        d = lbfgs_direction(G, history, chol)
+        return hold.project(d) if hold is not None else d
+
+    def _trial(self, u, d, hold):
+        """(u + d, the step taken): candidates the step moves into their surface are put on it and held."""
+        trial = u.copy()
+        trial[self.residual.rows] += d
+        if hold is not None and hold.clamp(trial):
+            d = (trial - u)[self.residual.rows]
+        return trial, d
 
 
 def lbfgs_direction(R, history, chol):

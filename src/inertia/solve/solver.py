@@ -7,6 +7,7 @@ import numpy as np
 from ..stats import StepStats
 from .assembly import Assembler
 from .linear import make_linear_solver, resolve_linear_solver
+from .hold import ContactHold
 from .local_global import LocalGlobal
 from .newton import Newton
 from .problem import ImplicitProblem, Residual
@@ -39,10 +40,18 @@ class ImplicitSolver:
                 "exact" if name in ("lu", "pardiso") else "symmetric"
         self.mode = mode
         self.linear = make_linear_solver(name, mode, settings, self.stats, self.assembler)
+        #: the contacts held inside the solve (contact_in_solve), set at each step's start by ``begin_step``
+        self.hold = ContactHold(system, self.residual.free) if settings.contact_in_solve else None
         self.newton = Newton(self.residual, self.assembler, self.linear, settings, self.stats, mode,
-                             system.linear_in_v)
-        self.local_global = LocalGlobal(self.residual, settings, self.stats) \
+                             system.linear_in_v, self.hold)
+        self.local_global = LocalGlobal(self.residual, settings, self.stats, self.hold) \
             if settings.nonlinear_solver == "local_global" else None
+
+    def begin_step(self, x: np.ndarray, t: float) -> None:
+        """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s) begins: with
+        contact_in_solve, the particles touching a collider there are the solves' candidate contacts."""
+        if self.hold is not None:
+            self.hold.begin(x, t)
 
     def memory(self) -> dict:
         """What the solver carries from one step to the next (its warm starts), for a checkpoint: flat, of
