@@ -1,8 +1,8 @@
 """Contact inside the implicit solve: particles resting on a collider solved on its tangent plane.
 
-The contact stage (inertia.contact) applies contact after the solve. An unconstrained solve spends its
-iterations pulling resting particles into the collider, motion the stage then removes (storing energy in
-the springs it pushes against). With ``contact_in_solve`` the solve restricts each particle touching a
+The contact stage (inertia.contact) applies contact after the solve. An unconstrained solve moves resting
+particles into the collider and the stage pushes them back out against their neighbours, storing energy in
+the springs between. With ``contact_in_solve`` the solve restricts each particle touching a
 collider at the step's start (the stage's test: psi = phi - thickness <= skin, the first such collider) to
 n . u >= n . v_s (n the stage's outward normal at the particle, v_s the surface's velocity there: restitution
 0, the stage's meaning of resting contact). A held particle's normal velocity is n . v_s and its variable
