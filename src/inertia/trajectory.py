@@ -18,17 +18,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
-import h5py
 import numpy as np
 
-from .bodies import grid_quads
-from .checkpoint import Checkpoint
 from .errors import InertiaError
 from .events import Events
 from .output._atomic import atomic_path
-from .system import State, System
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .checkpoint import Checkpoint
+    from .system import State, System
 
 FORMAT = "inertia-trajectory"
 VERSION = 1
@@ -140,6 +140,7 @@ class Trajectory:
         if not path.is_file():
             raise InertiaError(f"{path}: no such trajectory file")
         try:
+            import h5py
             with h5py.File(path, "r") as f:
                 if f.attrs.get("format") != FORMAT:
                     raise InertiaError(f"{path}: not an inertia trajectory (format attribute missing)")
@@ -213,6 +214,7 @@ def _grid_faces(scene: dict, groups: dict) -> np.ndarray:
         res = spec["resolution"]
         nu, nv = (res, res) if isinstance(res, int) else res
         if idx is not None and len(idx) == nu * nv:
+            from .bodies import grid_quads
             quads.append(np.asarray(idx)[grid_quads(nu, nv)])
     return np.concatenate(quads).astype(np.int64) if quads else np.zeros((0, 4), np.int64)
 
@@ -325,6 +327,7 @@ class H5Recorder:
             self._reopen(Path(source), resume)
             return
         n, dim = system.n, system.dim
+        import h5py
         f = self.file = h5py.File(self.part, "w")
         try:
             f.attrs["format"] = FORMAT
@@ -356,6 +359,7 @@ class H5Recorder:
         if source.resolve() != self.part.resolve():
             import shutil
             shutil.copyfile(source, self.part)
+        import h5py
         f = self.file = h5py.File(self.part, "r+")
         keep = cp.frame + 1
         self.dt, self.dx, self.dv = f["t"], f["x"], f["v"]
