@@ -91,8 +91,8 @@ def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None,
     if out is not None:
         _write_json(out / "summary.json", summary)
         if preview:
-            from .output.preview import write_preview
-            write_preview(traj, out / "preview.png", title=f"{scene.name} ({sim.integrator.name})")
+            from .output.preview import run_title, write_preview
+            write_preview(traj, out / "preview.png", title=run_title(summary))
     return traj, summary, failure
 
 

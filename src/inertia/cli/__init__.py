@@ -31,22 +31,33 @@ def cmd_run(args) -> int:
     Returns:
         The exit code: 0, or 3 when the run diverged (the frames up to the divergence are kept).
     """
-    from ..api import simulate
-    from ..scene import DEFAULT_SCENE, load_scene
-    integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
-    scene = load_scene(args.scene or DEFAULT_SCENE,
-                       {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps},
-                       allow_python=args.allow_python)
-    out = _output(Path(args.output) if args.output else Path("out") / scene.name, True, bool(args.output))
-    traj, summary, failure = simulate(scene, out, progress=None if not args.quiet else False,
-                                      preview=not args.no_preview, checkpoint_every=args.checkpoint_every)
+    import contextlib
+
+    from ..output._worker import DrawingWorker
+    # the pictures are drawn by a process started now, which loads matplotlib while this one simulates
+    pictures = not (args.no_movie and args.no_preview)
+    with DrawingWorker() if pictures else contextlib.nullcontext() as worker:
+        from ..api import simulate
+        from ..scene import DEFAULT_SCENE, load_scene
+        integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
+        scene = load_scene(args.scene or DEFAULT_SCENE,
+                           {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps},
+                           allow_python=args.allow_python)
+        out = _output(Path(args.output) if args.output else Path("out") / scene.name, True, bool(args.output))
+        progress = None if not args.quiet else False
+        traj, summary, failure = simulate(scene, out, progress=progress, preview=False,
+                                          checkpoint_every=args.checkpoint_every)
+        if not args.no_preview:
+            from ..output.preview import run_title
+            worker.submit("preview", traj, out / "preview.png", title=run_title(summary))
+        if failure is None and not args.no_movie:
+            worker.submit("movie", traj, out / "movie.mp4", progress=progress)
+        if pictures:
+            worker.results()
     if failure is not None:
         print(f"inertia: {failure}", file=sys.stderr)
         print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)
         return EXIT_DIVERGED
-    if not args.no_movie:
-        from ..output.movie import render
-        render(traj, out / "movie.mp4", progress=None if not args.quiet else False)
     if not args.quiet:
         print(f"{scene.name}: {summary['particles']} particles, {summary['steps']} steps of "
               f"{summary['integrator']} (dt {summary['dt']:g} s) in {summary['wall_s']:.2f} s; "
@@ -303,6 +314,10 @@ def main(argv=None) -> int:
         code = main(["run", "rope", "--duration", "0.5", "--no-movie", "-q"])    # 0
         ```
     """
+    if argv is None:  # the process's own command: it ends when this returns, so its exit need not collect
+        import atexit
+        import gc
+        atexit.register(gc.freeze)
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

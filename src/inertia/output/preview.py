@@ -93,6 +93,15 @@ def divergence_note(summary: dict) -> str:
     return textwrap.fill(message.split(". ")[0], 150)
 
 
+def run_title(summary: dict) -> str:
+    """The heading of a run's preview: its scene and its method.
+
+    Args:
+        summary: the run's summary (its ``scene`` and ``integrator``).
+    """
+    return f"{summary['scene']} ({summary['integrator']})"
+
+
 def preview_figure(traj: Trajectory, title: str = ""):
     """The preview as a matplotlib Figure of SIZE pixels (on its own Agg canvas).
 
