@@ -74,11 +74,20 @@ def serve() -> None:
     """The worker process: preload, then run each pickled ``(name, args, kwargs)`` read from stdin and write
     back its reply, until stdin closes; stdin closing mid-job stops the job (KeyboardInterrupt)."""
     import queue
+    import signal
     import threading
-    replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
-    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # a stray print goes to stderr, not into the replies
     jobs: queue.Queue = queue.Queue()
     busy, ended = threading.Event(), threading.Event()
+    stopping = []
+
+    def stop(*_) -> None:  # Ctrl-C reaches the caller too, which then closes stdin: the one way to stop, once
+        if ended.is_set() and not stopping:
+            stopping.append(True)
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, stop)
+    replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # a stray print goes to stderr, not into the replies
 
     def read() -> None:  # the jobs as they come; at the end of stdin, stop the job under way
         try:
@@ -103,7 +112,7 @@ def serve() -> None:
             busy.clear()
             pickle.dump(reply, replies, protocol=pickle.HIGHEST_PROTOCOL)
             replies.flush()
-    except (KeyboardInterrupt, BrokenPipeError):  # Ctrl-C, or the caller is gone: it reports what happened
+    except (KeyboardInterrupt, BrokenPipeError):  # stopped, or the caller is gone: it reports what happened
         sys.exit(130)
 
 
