@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import csv
 import re
-import secrets
 import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -49,6 +47,7 @@ def _cells(scenery: Scenery, n: int):
 def _folder(target: Path):
     """A temporary folder next to target, renamed onto it by _publish. Made by mkdir, not mkdtemp (0700), so
     that the export gets the mode of any folder the user makes (0777 less the umask)."""
+    import secrets
     target.parent.mkdir(parents=True, exist_ok=True)
     while True:
         tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}"
@@ -88,6 +87,8 @@ def export_vtk(traj: Trajectory, folder: Path) -> Path:
     Raises:
         InertiaError: ``folder`` exists and holds other files (nothing is deleted).
     """
+    from xml.sax.saxutils import quoteattr  # (it loads urllib and http.client: imported here only)
+
     import meshio
     scenery = Scenery(traj)
     tmp = _folder(folder)
