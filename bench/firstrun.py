@@ -11,7 +11,8 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
 
 Every figure is the median of ``--repeat`` fresh processes, after one warm-up run (Numba's cache filled, the
 files in the page cache). Prints one JSON object: import_s (inside the process, around ``import inertia``),
-help_s and run_s (wall time of the whole command), movie_fps (frames drawn and encoded per second by
+help_s and run_s (wall time of the whole command), run_cpu_s (its processor time, user + system, with the
+processes it waits for: the drawing worker and ffmpeg), movie_fps (frames drawn and encoded per second by
 ``inertia render`` of the run's trajectory, the process's start-up excluded), draw_ms (one frame drawn, no
 encoding) and what was measured; with --same-frames, frames_max_pixel_difference (0: identical)."""
 from __future__ import annotations
@@ -70,9 +71,23 @@ def _env(src: str | None) -> dict:
 
 
 def _wall(cmd: list[str], env: dict) -> float:
+    return _timed(cmd, env)[0]
+
+
+def _timed(cmd: list[str], env: dict) -> tuple[float, float]:
+    """(wall s, CPU s): the command's wall time, and the user + system time of it and every process it waited
+    for (the drawing worker, ffmpeg)."""
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    if not hasattr(os, "wait4"):  # not POSIX: no processor time
+        subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - t, float("nan")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return wall, usage.ru_utime + usage.ru_stime
 
 
 def _printed(cmd: list[str], env: dict) -> float:
@@ -100,7 +115,8 @@ def main(argv=None) -> int:
         out = Path(tmp) / "cloth"
         run = [py, "-m", "inertia", "run", "-o", str(out), "-q"]
         _wall(run, env)  # warm-up: Numba's cache, the page cache
-        runs = [_wall(run, env) for _ in range(args.repeat)]
+        timed = [_timed(run, env) for _ in range(args.repeat)]
+        runs = [wall for wall, _ in timed]
         imports = [_printed([py, "-c", IMPORT], env) for _ in range(args.repeat)]
         helps = [_wall([py, "-m", "inertia", "--help"], env) for _ in range(args.repeat)]
         render = [py, "-c", RENDER, str(out / "trajectory.h5"), str(Path(tmp) / "movie.mp4")]
@@ -112,6 +128,7 @@ def main(argv=None) -> int:
         "load_average_1min": round(os.getloadavg()[0], 2),
         "import_s": round(statistics.median(imports), 3), "help_s": round(statistics.median(helps), 3),
         "run_s": round(statistics.median(runs), 3), "run_s_all": [round(z, 3) for z in runs],
+        "run_cpu_s": round(statistics.median(cpu for _, cpu in timed), 3),
         "movie_fps": round(statistics.median(float(m[1]) for m in movies), 1), "movie_frames": int(movies[0][0]),
         "draw_ms": round(1e3 * statistics.median(draws), 1), **extra,
     }))
