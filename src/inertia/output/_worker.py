@@ -103,7 +103,7 @@ def serve() -> None:
     try:
         threading.Thread(target=read, daemon=True).start()
         _preload()
-        gc.freeze()  # what is loaded stays: later collections, and the exit, skip it
+        gc.freeze()  # what is loaded stays: the collections while drawing skip it
         while (job := jobs.get()) is not None:
             busy.set()
             if ended.is_set():  # the caller is gone: start nothing
@@ -114,6 +114,10 @@ def serve() -> None:
             replies.flush()
     except (KeyboardInterrupt, BrokenPipeError):  # stopped, or the caller is gone: it reports what happened
         sys.exit(130)
+    # every job is done and its reply flushed: end without the interpreter's teardown, as multiprocessing's
+    # children do
+    sys.stderr.flush()
+    os._exit(0)
 
 
 class DrawingWorker:
