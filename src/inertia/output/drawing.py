@@ -79,7 +79,6 @@ class Scenery:
     _shapes: list | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self):
-        from ..colliders import build_collider  # Numba kernels: loaded when a picture is drawn
         t = self.traj
         self.quads = np.asarray(t.faces if t.faces is not None else np.zeros((0, 4)), dtype=np.int64)
         springs = t.springs if t.springs is not None else np.zeros((0, 2), np.int64)
@@ -92,18 +91,19 @@ class Scenery:
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         self.lo, self.hi = (pts.min(0), pts.max(0)) if len(pts) else (np.zeros(t.dim), np.ones(t.dim))
         self.colliders = []
-        for spec in t.colliders:
-            try:
-                self.colliders.append(build_collider(spec, t.dim))
-            except InertiaError:  # a mesh file that is not on this machine: not drawn
-                continue
+        if t.colliders:  # their module loads Numba and SciPy: only for a run that has colliders
+            from ..colliders import build_collider
+            for spec in t.colliders:
+                try:
+                    self.colliders.append(build_collider(spec, t.dim))
+                except InertiaError:  # a mesh file that is not on this machine: not drawn
+                    continue
         self.span = float(np.max(self.hi - self.lo)) or 1.0
 
     def bounds(self, pad: float = 0.05):
         """Axis bounds holding every frame's particles, the bounded colliders and the nearby planes under
         them, no side shorter than MIN_ASPECT of the longest (a planar run is not drawn as a sheet), padded."""
         if self._box is None:
-            from ..colliders import Plane
             lo, hi = self.lo.copy(), self.hi.copy()
             for col in self.colliders:
                 R = col.bounding_radius()
@@ -113,9 +113,11 @@ class Scenery:
                         np.array([col.center - R, col.center + R])
                     lo = np.minimum(lo, pts.min(axis=0))
                     hi = np.maximum(hi, pts.max(axis=0))
-            for col in self.colliders:
-                if isinstance(col, Plane):
-                    lo, hi = reach_plane(lo, hi, col.point, col.normal, 2.0 * self.span)
+            if self.colliders:
+                from ..colliders import Plane
+                for col in self.colliders:
+                    if isinstance(col, Plane):
+                        lo, hi = reach_plane(lo, hi, col.point, col.normal, 2.0 * self.span)
             self._box = fill_aspect(lo, hi, MIN_ASPECT)
         lo, hi = self._box
         size = hi - lo
