@@ -231,11 +231,13 @@ def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), pr
         with atomic_path(path, keep_suffix=True) as tmp:
             if suffix == ".mp4":
                 import imageio_ffmpeg
-                # x264's veryfast preset: much faster than the default at about its quality (docs/benchmarks.md)
+                # x264's veryfast preset: much faster than the default at about its quality; one encoding
+                # thread keeps pace with the drawing, costs less than several and gives the same file on every
+                # machine (docs/benchmarks.md)
                 writer = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=fps, codec="libx264",
                                                      pix_fmt_in="rgba", pix_fmt_out="yuv420p", quality=7,
                                                      macro_block_size=2, ffmpeg_log_level="error",
-                                                     output_params=["-preset", "veryfast"])
+                                                     output_params=["-preset", "veryfast", "-threads", "1"])
                 writer.send(None)
                 for k in frames:
                     writer.send(drawer.draw_rgba(int(k)))
