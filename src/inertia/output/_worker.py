@@ -169,11 +169,14 @@ class DrawingWorker:
         return [value for _, value in replies]
 
     def _stop(self, abort: bool) -> None:
-        """End the process: close its stdin (it exits when idle and stops a job under way) and wait for it;
-        with ``abort``, remove the temporary files of the jobs not collected as well."""
+        """End the process: with no job of its own under way (nothing of it on disk) at once, else by closing
+        its stdin (it stops the job and removes its temporary file) and waiting for it; with ``abort``, remove
+        the temporary files of the jobs not collected as well."""
         proc, self._proc = self._proc, None
         if proc is None:
             return
+        if not self._jobs:  # idle, or still loading what it needs: nothing to finish
+            proc.kill()
         try:
             proc.stdin.close()
         except OSError:
