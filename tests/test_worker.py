@@ -64,6 +64,16 @@ def test_a_dead_worker_leaves_its_jobs_to_this_process(rope, tmp_path):
         assert (tmp_path / f"{moment}.png").read_bytes() == (tmp_path / "here.png").read_bytes()
 
 
+def test_a_job_that_does_not_pickle_runs_here(rope, tmp_path):
+    import dataclasses
+    write_preview(rope, tmp_path / "here.png")
+    odd = dataclasses.replace(rope, summary={"diverged": False, "callback": lambda: None})
+    with DrawingWorker() as worker:
+        worker.submit("preview", odd, tmp_path / "odd.png")
+        assert worker.results() == [tmp_path / "odd.png"]
+    assert (tmp_path / "odd.png").read_bytes() == (tmp_path / "here.png").read_bytes()
+
+
 def test_leaving_by_an_exception_stops_the_job_and_removes_its_part_file(tmp_path):
     long = inertia.run("rope", duration=6.0)  # a movie of 181 frames: the exception comes while it is drawn
     (tmp_path / "m.mp4").write_text("the user's")

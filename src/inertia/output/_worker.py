@@ -143,8 +143,8 @@ class DrawingWorker:
             try:
                 pickle.dump(job, self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
                 self._proc.stdin.flush()
-            except (OSError, ValueError):  # the worker is gone: results() runs the jobs here
-                self._stop(abort=True)
+            except Exception:  # noqa: BLE001  (the worker is gone, or the job does not pickle)
+                self._stop(abort=True)  # results() runs the jobs here
 
     def results(self) -> list:
         """Wait for every submitted job: their return values, in order; the first job's error raised here
