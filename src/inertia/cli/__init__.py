@@ -302,7 +302,8 @@ def main(argv=None) -> int:
     prints ``inertia: error: ...``, never a traceback.
 
     Args:
-        argv: the arguments after the program's name (None: ``sys.argv[1:]``).
+        argv: the arguments after the program's name (None: ``sys.argv[1:]``, the process's own command,
+            whose exit then skips the final garbage collections: ``gc.freeze`` at exit).
 
     Returns:
         The exit code: 0 success, 2 bad input (or no subcommand: the help is printed), 3 the run diverged,
