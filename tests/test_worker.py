@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +18,25 @@ from inertia.output.movie import render
 from inertia.output.preview import write_preview
 
 POSIX = pytest.mark.skipif(os.name != "posix", reason="needs POSIX signals and a shell script as ffmpeg")
+
+
+def _group_alive(pgid: int) -> bool:
+    """Whether a process of the group ``pgid`` still runs (an orphan that ended but waits for a reaper, as in a
+    container without an init, counts as ended)."""
+    if not os.path.isdir("/proc/self"):
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended while being read
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            return True
+    return False
 
 
 @pytest.fixture(scope="module")
@@ -125,9 +145,7 @@ def test_a_run_stopped_while_its_movie_is_drawn_leaves_the_old_movie(how, tmp_pa
     if how == "Ctrl-C":
         assert err.strip() == "inertia: interrupted"
     for _ in range(600):  # the worker of a killed run notices that its caller is gone, cleans up and ends
-        try:
-            os.killpg(run.pid, 0)
-        except ProcessLookupError:
+        if not _group_alive(run.pid):
             break
         time.sleep(0.05)
     else:
