@@ -30,10 +30,13 @@ class ContactHold:
     Args:
         system: The particle system (its colliders with detection other than ``"none"``, as the stage's).
         free: The free particles' indices (the residual's rows).
+        enabled: ``contact_in_solve``: False holds nothing, and every method below is then the identity.
     """
 
-    def __init__(self, system, free: np.ndarray):
-        self.colliders = [c for c in system.colliders if c.detection != "none"]
+    def __init__(self, system, free: np.ndarray, enabled: bool = True):
+        self.enabled = enabled
+        self.active = False  # holding in the current solve (``start``)
+        self.colliders = [c for c in system.colliders if c.detection != "none"] if enabled else []
         self.free = free
         self.mass = system.mass
         self.dim = system.dim
@@ -77,8 +80,12 @@ class ContactHold:
         self.normal_speed = np.concatenate(speeds)[order]
         self.held = np.zeros(len(self.rows), bool)
 
-    def __bool__(self) -> bool:
-        return len(self.rows) > 0
+    def start(self, u: np.ndarray, active: bool = True) -> None:
+        """A solve from ``u`` begins: nothing held yet, then the candidates ``u`` moves into their surface held.
+        Inactive (a solve that holds nothing, or no candidates), the methods below leave everything as it is."""
+        self.active = active and len(self.rows) > 0
+        self.held[:] = False
+        self.clamp(u)
 
     def gap(self, u: np.ndarray) -> np.ndarray:
         """n . u - n . v_s of every candidate (m/s): negative moves into the surface."""
@@ -86,6 +93,8 @@ class ContactHold:
 
     def clamp(self, u: np.ndarray) -> bool:
         """Candidates moving into the surface put on it and held (in place); True if the held set grew."""
+        if not self.active:
+            return False
         gap = self.gap(u)
         into = gap < 0.0
         if not np.any(into):
@@ -101,12 +110,17 @@ class ContactHold:
 
     def release(self, R: np.ndarray) -> bool:
         """Held particles whose multiplier is adhesive (n . R < 0) released; True if any was."""
+        if not self.active:
+            return False
         out = self.held & (self.multipliers(R) < 0.0)
         self.held &= ~out
         return bool(np.any(out))
 
     def project(self, w: np.ndarray) -> np.ndarray:
-        """``w`` (free rows) with the held particles' normal components removed (a copy)."""
+        """``w`` (free rows) with the held particles' normal components removed (a copy; ``w`` itself when
+        inactive)."""
+        if not self.active:
+            return w
         w = w.copy()
         r, n = self.rows[self.held], self.normals[self.held]
         w[r] -= dot(w[r], n)[:, None] * n
@@ -114,6 +128,8 @@ class ContactHold:
 
     def finish(self, u: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The held particles' velocities with -lambda/m n added (in place, module docstring)."""
+        if not self.active:
+            return u
         r, g, n = self.rows[self.held], self.particles[self.held], self.normals[self.held]
         lam = np.maximum(dot(R[r], n), 0.0)
         u[g] -= (lam / self.mass[g])[:, None] * n
@@ -129,7 +145,7 @@ class ContactHold:
         Returns:
             The restricted matrix (J itself when nothing is held).
         """
-        if not np.any(self.held):
+        if not self.active or not np.any(self.held):
             return J
         dim = self.dim
         nf = J.shape[0] // dim

@@ -44,9 +44,9 @@ class LocalGlobal:
         stats: The step statistics counted into.
     """
 
-    def __init__(self, residual, settings, stats, hold=None):
+    def __init__(self, residual, settings, stats, hold):
         self.residual, self.settings, self.stats = residual, settings, stats
-        self.hold = hold  # a ContactHold (contact_in_solve), or None
+        self.hold = hold  # the ContactHold (inertia.solve.hold; the identity without contact_in_solve)
         self.system = residual.system
         self._bounds = {}  # (c, alpha) -> the factorised bound A: a cache, a function of the step length
         self._parts = self._bound_terms()  # gathered once: a force without a bound fails here, before the run
@@ -126,20 +126,18 @@ class LocalGlobal:
         u = residual.start(p, guess)
         if len(residual.free) == 0:
             return u
-        hold = self.hold if self.hold and not output else None
-        if hold is not None:
-            hold.held[:] = False
-            hold.clamp(u)
+        hold = self.hold
+        hold.start(u, active=not output)
         rows = residual.rows
         chol = self.bound_solver(p.c, p.alpha)
         R = residual(p, u)
-        G = hold.project(R) if hold is not None else R  # the residual on the free directions
+        G = hold.project(R)  # the residual on the free directions
         target = s.newton_rtol * residual.scale(p, u)
         history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
         smoother = None  # D^-1, made when the first global step has not converged
         norms, kinds = [float(np.linalg.norm(G))], ["start"]
         for _ in range(s.local_global_iterations):
-            if hold is not None and hold.release(R):  # the history is kept: its directions are projected
+            if hold.release(R):  # the history is kept: its directions are projected
                 G = hold.project(R)
                 norms[-1] = float(np.linalg.norm(G))
             if norms[-1] <= target:
@@ -152,7 +150,7 @@ class LocalGlobal:
                 slope = float(np.vdot(d, G))
             trial, d = self._trial(u, d, hold)
             R1 = residual(p, trial)
-            G1 = hold.project(R1) if hold is not None else R1
+            G1 = hold.project(R1)
             self.stats.local_global_iterations += 1
             self.stats.count_linear_solve(output)
             if history.maxlen:
@@ -160,7 +158,7 @@ class LocalGlobal:
                 if end > -0.5 * slope and np.isfinite(end):
                     trial, d = self._trial(u, d * (slope / (slope - end)), hold)
                     R1 = residual(p, trial)
-                    G1 = hold.project(R1) if hold is not None else R1
+                    G1 = hold.project(R1)
                 step, change = d, G1 - G
                 curvature = float(np.vdot(step, change))
                 if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
@@ -178,9 +176,9 @@ class LocalGlobal:
                     smoother = inverse_diagonal_blocks(self.system, p, u, residual.free)
                 sweep = SMOOTHING_WEIGHT * np.einsum("nij,nj->ni", smoother, G)
                 trial = u.copy()
-                trial[rows] -= hold.project(sweep) if hold is not None else sweep
+                trial[rows] -= hold.project(sweep)
                 R1 = residual(p, trial)
-                G1 = hold.project(R1) if hold is not None else R1
+                G1 = hold.project(R1)
                 norm = float(np.linalg.norm(G1))
                 if not norm < norms[-1]:  # kept only where it lowers |R| (NaN included)
                     break
@@ -188,19 +186,19 @@ class LocalGlobal:
                 norms.append(norm)
                 kinds.append("sweep")
         self.last_residuals, self.last_kinds = norms, kinds
-        return hold.finish(u, R) if hold is not None else u
+        return hold.finish(u, R)
 
     @staticmethod
     def _direction(G, history, chol, hold):
         """L-BFGS's direction on the free directions: the held particles' normal components removed."""
         d = lbfgs_direction(G, history, chol)
-        return hold.project(d) if hold is not None else d
+        return hold.project(d)
 
     def _trial(self, u, d, hold):
         """(u + d, the step taken): candidates the step moves into their surface are put on it and held."""
         trial = u.copy()
         trial[self.residual.rows] += d
-        if hold is not None and hold.clamp(trial):
+        if hold.clamp(trial):
             d = (trial - u)[self.residual.rows]
         return trial, d
 

@@ -34,12 +34,13 @@ class Newton:
         stats: The step statistics counted into.
         mode: The Jacobian: ``"exact"``, ``"symmetric"`` or ``"definite"``.
         linear_in_v: Every force is linear in the velocities (R is then affine in u when alpha = 0).
-        hold: The contacts held in the solve (inertia.solve.hold; not in the affine solves), or None.
+        hold: The contacts held in the solve (a ContactHold, the identity without contact_in_solve; not in the
+            affine solves).
     """
 
-    def __init__(self, residual, assembler, linear, settings, stats, mode: str, linear_in_v: bool, hold=None):
+    def __init__(self, residual, assembler, linear, settings, stats, mode: str, linear_in_v: bool, hold):
         self.residual, self.assembler, self.linear = residual, assembler, linear
-        self.hold = hold  # a ContactHold (contact_in_solve), or None
+        self.hold = hold
         self.settings, self.stats, self.mode = settings, stats, mode
         self.linear_in_v = linear_in_v
         # the affine solves: M - c dF/dv of the damping laws is symmetric positive definite and well
@@ -85,13 +86,11 @@ class Newton:
             return u
         free, dim = residual.free, self.assembler.dim
         affine = self.affine(p)
-        hold = self.hold if self.hold and not output and not affine else None
-        if hold is not None:
-            hold.held[:] = False
-            hold.clamp(u)
+        hold = self.hold
+        hold.start(u, active=not output and not affine)
         R = residual(p, u)
         scale = residual.scale(p, u)
-        G = hold.project(R) if hold is not None else R  # the residual on the free directions
+        G = hold.project(R)  # the residual on the free directions
         norms = [float(np.linalg.norm(G))]
         # round-off floor of R = M (u - u_b) - c F: a few ulps of the momenta it subtracts
         mass = residual.system.mass
@@ -100,7 +99,7 @@ class Newton:
         fixed = s.newton_fixed_iterations
         limit = s.newton_max_iterations if fixed is None else fixed
         for k in range(limit + 1):
-            if hold is not None and hold.release(R):
+            if hold.release(R):
                 G = hold.project(R)
                 norms[-1] = float(np.linalg.norm(G))
             if norms[-1] <= s.newton_rtol * scale + floor or k == fixed:  # a fixed count stops here, no error
@@ -111,8 +110,7 @@ class Newton:
                     f"{norms[-1] / scale:.3g}, wanted {s.newton_rtol:g}); reduce dt or raise newton_max_iterations")
             x = p.position(u)
             J = self.assembler.jacobian(x, u, p.t, p.c, p.alpha, self.mode)
-            if hold is not None:
-                J = hold.restrict(J)
+            J = hold.restrict(J)
             du = np.zeros_like(u)
             # inexact Newton (Eisenstat-Walker-like forcing): a loose linear tolerance far from the solution,
             # tight near it; the affine fast path solves exactly to Newton's own acceptance test
@@ -125,18 +123,17 @@ class Newton:
                 # compressed springs made J indefinite: the definiteness fix, for this iteration
                 stats.definite_fallbacks += 1
                 J = self.assembler.jacobian(x, u, p.t, p.c, p.alpha, "definite")
-                if hold is not None:
-                    J = hold.restrict(J)
+                J = hold.restrict(J)
                 stats.count_linear_solve(output)
                 du[free] = self.linear.solve(J, -G.ravel(), rtol).reshape(-1, dim)
             if affine:  # R is affine in u and J exact: one solve is the answer
                 u += du
                 break
             stats.newton_iterations += 1
-            u, R = self._line_search(p, u, du, G, norms[-1], hold)
-            if hold is not None and hold.clamp(u):  # candidates the step moved into their surface
+            u, R = self._line_search(p, u, du, G, norms[-1])
+            if hold.clamp(u):  # candidates the step moved into their surface
                 R = residual(p, u)
-            G = hold.project(R) if hold is not None else R
+            G = hold.project(R)
             norms.append(float(np.linalg.norm(G)))
             if not math.isfinite(norms[-1]):
                 raise SolverError(f"Newton diverged (non-finite residual) at t = {p.t:.6g} s; reduce dt")
@@ -146,7 +143,7 @@ class Newton:
                                   f"after {k + 1} iterations, wanted {s.newton_rtol:g}); reduce dt")
             self.last_residuals = norms
         self.last_residuals = norms
-        return hold.finish(u, R) if hold is not None else u
+        return hold.finish(u, R)
 
     def _linear_solve(self, J, b, rtol, affine, output):
         """J du = b by the affine strategy (for affine problems) or the main one; each try is counted."""
@@ -161,7 +158,7 @@ class Newton:
             self.stats.count_linear_solve(output)
             return self.linear.solve(J, b, rtol)
 
-    def _line_search(self, p: ImplicitProblem, u, du, R, norm, hold=None, halvings=12):
+    def _line_search(self, p: ImplicitProblem, u, du, R, norm, halvings=12):
         """Step length along the Newton direction d.
 
         Exact Jacobian: d is a descent direction of |R|^2 (grad . d = -2 |R|^2), so backtrack (Armijo) on
@@ -171,7 +168,7 @@ class Newton:
         of Phi. Near the solution both take the full step and Newton stays quadratic. The exact Newton
         direction need not descend Phi (d . R >= 0: the damping's x-dependence, large after an impact made
         the velocities jump); then no step along it lowers Phi, and the search backtracks on |R| instead.
-        With ``hold`` (a ContactHold), R and |R| are those on its free directions, which d keeps to."""
+        R and |R| are those on the free directions of ``self.hold``, which d keeps to."""
         residual = self.residual
         d = du[residual.free]
         slope = float(np.vdot(d, R))  # of Phi along d at the start
@@ -179,9 +176,8 @@ class Newton:
         R1 = residual(p, trial)
         if self.mode == "exact" and (self.settings.line_search == "residual" or slope >= 0.0):
             step = 1.0
-            measured = hold.project if hold is not None else (lambda r: r)
             for _ in range(halvings):
-                if float(np.linalg.norm(measured(R1))) <= (1.0 - 1e-4 * step) * norm:
+                if float(np.linalg.norm(self.hold.project(R1))) <= (1.0 - 1e-4 * step) * norm:
                     return trial, R1
                 step *= 0.5
                 trial = u + step * du

@@ -41,7 +41,7 @@ class ImplicitSolver:
         self.mode = mode
         self.linear = make_linear_solver(name, mode, settings, self.stats, self.assembler)
         #: the contacts held inside the solve (contact_in_solve), set at each step's start by ``begin_step``
-        self.hold = ContactHold(system, self.residual.free) if settings.contact_in_solve else None
+        self.hold = ContactHold(system, self.residual.free, enabled=settings.contact_in_solve)
         self.newton = Newton(self.residual, self.assembler, self.linear, settings, self.stats, mode,
                              system.linear_in_v, self.hold)
         self.local_global = LocalGlobal(self.residual, settings, self.stats, self.hold) \
@@ -50,7 +50,7 @@ class ImplicitSolver:
     def begin_step(self, x: np.ndarray, t: float) -> None:
         """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s) begins: with
         contact_in_solve, the particles touching a collider there are the solves' candidate contacts."""
-        if self.hold is not None:
+        if self.hold.enabled:
             self.hold.begin(x, t)
 
     def memory(self) -> dict:
