@@ -152,3 +152,24 @@ def test_a_run_stopped_while_its_movie_is_drawn_leaves_the_old_movie(how, tmp_pa
         pytest.fail("the worker outlived its run")
     assert (out / "movie.mp4").read_text() == "the user's"
     assert not (out / "movie.part.mp4").exists()
+
+
+def test_a_worker_without_a_process_draws_here_and_raises_the_jobs_own_error(rope, tmp_path):
+    write_preview(rope, tmp_path / "direct.png", title="rope")
+    with DrawingWorker(process=False) as worker:
+        assert worker._proc is None
+        worker.submit("preview", rope, tmp_path / "no such folder" / "p.png")
+        worker.submit("preview", rope, tmp_path / "here.png", title="rope")
+        with pytest.raises(FileNotFoundError):  # the exception itself, not one rebuilt from its message
+            worker.results()
+    assert (tmp_path / "here.png").read_bytes() == (tmp_path / "direct.png").read_bytes()
+
+
+def test_inertia_run_and_the_python_run_draw_the_same_preview(tmp_path):
+    """``inertia run`` (the worker) and ``inertia.run(..., out=...)`` (this process) go through one function:
+    the same outputs, preview.png byte for byte."""
+    assert main(["run", "rope", "--duration", "0.4", "-o", str(tmp_path / "cli"), "--no-movie", "-q"]) == 0
+    inertia.run("rope", tmp_path / "api", duration=0.4)
+    for out in ("cli", "api"):
+        assert sorted(p.name for p in (tmp_path / out).iterdir()) == ["preview.png", "summary.json", "trajectory.h5"]
+    assert (tmp_path / "cli" / "preview.png").read_bytes() == (tmp_path / "api" / "preview.png").read_bytes()

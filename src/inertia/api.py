@@ -46,13 +46,24 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
         (Trajectory, summary dict, DivergenceError or None): a run that blew up returns its frames so far and
         the error instead of raising it.
     """
-    return _execute(scene, out, progress, preview, checkpoint_every=checkpoint_every)
+    return _execute(scene, out, progress, ("preview",) if preview else (), checkpoint_every=checkpoint_every)
 
 
-def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None, checkpoint_every: int = 1,
-             state=None):
-    """simulate() (from ``state`` when given), or with ``checkpoint`` its continuation from that checkpoint of
-    the file ``source``."""
+def _execute(scene: Scene, out, progress, pictures=(), *, worker=None, checkpoint=None, source=None,
+             checkpoint_every: int = 1, state=None):
+    """Run ``scene`` (from ``state`` when given, or with ``checkpoint`` on from that checkpoint of the file
+    ``source``) and with ``out`` write its outputs there, ``pictures`` included: what simulate, resume, branch
+    and ``inertia run`` do.
+
+    Args:
+        pictures: what to draw into ``out``, in this order: "preview" (preview.png), "movie" (movie.mp4; not
+            of a diverged run).
+        worker: the DrawingWorker that draws them (``inertia run`` starts one before loading the scene; its
+            caller stops it); None: this process draws them.
+
+    Returns:
+        (Trajectory, summary dict, DivergenceError or None), as simulate.
+    """
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
@@ -90,10 +101,24 @@ def _execute(scene: Scene, out, progress, preview, checkpoint=None, source=None,
     traj.summary = summary
     if out is not None:
         _write_json(out / "summary.json", summary)
-        if preview:
-            from .output.preview import run_title, write_preview
-            write_preview(traj, out / "preview.png", title=run_title(summary))
+        _draw(traj, out, [name for name in pictures if name != "movie" or failure is None], worker, progress)
     return traj, summary, failure
+
+
+def _draw(traj: Trajectory, out: Path, pictures, worker, progress) -> None:
+    """Draw a run's ``pictures`` ("preview", "movie") into the folder ``out`` by ``worker`` (None: here), and
+    wait for them; the first picture's error is raised once every one has ended."""
+    if not pictures:
+        return
+    from .output._worker import DrawingWorker
+    from .output.preview import run_title
+    drawing = worker if worker is not None else DrawingWorker(process=False)
+    for name in pictures:
+        if name == "preview":
+            drawing.submit("preview", traj, out / "preview.png", title=run_title(traj.summary))
+        else:
+            drawing.submit("movie", traj, out / "movie.mp4", progress=progress)
+    drawing.results()
 
 
 def _source(path: Path) -> Path:
@@ -147,7 +172,7 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
         raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
     scene = load_scene(data, {"duration": duration}, allow_python=allow_python)
     start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
-    result, _, failure = _execute(scene, Path(out), progress, preview, state=start)
+    result, _, failure = _execute(scene, Path(out), progress, ("preview",) if preview else (), state=start)
     if failure is not None:
         raise failure
     return result
@@ -200,7 +225,8 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
     spec = {"name": settings["integrator"], **settings["integrator_params"]}
     scene = load_scene(data, {"integrator": spec, "dt": settings["dt"], "duration": duration,
                               "fps": settings["fps"]}, allow_python=allow_python)
-    traj, _, failure = _execute(scene, folder, progress, preview, checkpoint, source)
+    traj, _, failure = _execute(scene, folder, progress, ("preview",) if preview else (), checkpoint=checkpoint,
+                                source=source)
     if failure is not None:
         raise failure
     return traj

@@ -34,26 +34,18 @@ def cmd_run(args) -> int:
     import contextlib
 
     from ..output._worker import DrawingWorker
+    drawn = [name for name, skip in (("preview", args.no_preview), ("movie", args.no_movie)) if not skip]
     # the pictures are drawn by a process started now, which loads matplotlib while this one simulates
-    pictures = not (args.no_movie and args.no_preview)
-    with DrawingWorker() if pictures else contextlib.nullcontext() as worker:
-        from ..api import simulate
+    with DrawingWorker() if drawn else contextlib.nullcontext() as worker:
+        from ..api import _execute
         from ..scene import DEFAULT_SCENE, load_scene
         integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
         scene = load_scene(args.scene or DEFAULT_SCENE,
                            {"integrator": integrator, "dt": args.dt, "duration": args.duration, "fps": args.fps},
                            allow_python=args.allow_python)
         out = _output(Path(args.output) if args.output else Path("out") / scene.name, True, bool(args.output))
-        progress = None if not args.quiet else False
-        traj, summary, failure = simulate(scene, out, progress=progress, preview=False,
-                                          checkpoint_every=args.checkpoint_every)
-        if not args.no_preview:
-            from ..output.preview import run_title
-            worker.submit("preview", traj, out / "preview.png", title=run_title(summary))
-        if failure is None and not args.no_movie:
-            worker.submit("movie", traj, out / "movie.mp4", progress=progress)
-        if pictures:
-            worker.results()
+        _, summary, failure = _execute(scene, out, None if not args.quiet else False, drawn, worker=worker,
+                                       checkpoint_every=args.checkpoint_every)
     if failure is not None:
         print(f"inertia: {failure}", file=sys.stderr)
         print(f"inertia: frames up to the divergence are in {out / 'trajectory.h5'}", file=sys.stderr)

@@ -8,8 +8,9 @@ that matplotlib and Pillow load on another core while the run simulates.
 
 Jobs travel as pickles over the process's stdin and stdout (a plain subprocess of ``sys.executable``: the same
 on every platform, no multiprocessing start method, no re-import of ``__main__``). A worker that cannot start
-or dies runs its jobs in this process instead, so the outputs are the same either way; an error in a job is
-raised here as the same kind of error (InertiaError, OSError) with its message. The worker stops mid-job when
+or dies, or one made with ``process=False``, runs its jobs in this process instead, so the outputs are the same
+either way; an error in a job is raised here as the same kind of error (InertiaError, OSError) with its
+message (a job run here raises its own exception). The worker stops mid-job when
 its stdin closes (this process left the ``with`` block by an exception, Ctrl-C included, or was killed): its
 temporary files are removed and nothing the user had is touched."""
 from __future__ import annotations
@@ -54,6 +55,15 @@ def _preload() -> None:
         from . import movie, preview  # noqa: F401
     except Exception:  # noqa: BLE001  (the job that needs it raises the error with its message)
         pass
+
+
+def _here(job) -> tuple:
+    """Run a job in this process: ``("ok", value)``, or ``("raise", the exception)``."""
+    name, args, kwargs = job
+    try:
+        return "ok", _job(name)(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001  (raised by results() once every job has run)
+        return "raise", exc
 
 
 def _reply(job) -> tuple:
@@ -122,16 +132,23 @@ def serve() -> None:
 
 class DrawingWorker:
     """One drawing process, started now (it preloads while the caller works); ``submit`` jobs, then collect
-    them with ``results``. Jobs run one after the other, in the order submitted."""
+    them with ``results``. Jobs run one after the other, in the order submitted.
 
-    def __init__(self):
+    Args:
+        process: start the process; False: the jobs run in this process, when ``results`` is called.
+    """
+
+    def __init__(self, process: bool = True):
         self._jobs: list[tuple[str, tuple, dict]] = []  # submitted and not collected
+        self._proc = None  # no process: the jobs run here
+        if not process:
+            return
         root = str(Path(__file__).resolve().parents[2])
         try:
             self._proc = subprocess.Popen([sys.executable, "-c", _BOOT, root], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE)
-        except (OSError, ValueError):  # no process to be had: the jobs run here
-            self._proc = None
+        except (OSError, ValueError):  # no process to be had
+            pass
 
     def submit(self, name: str, traj, path, **kwargs) -> None:
         """Send a job: ``name`` ("movie": ``movie.render``, or "preview": ``preview.write_preview``) drawn from
@@ -148,7 +165,8 @@ class DrawingWorker:
 
     def results(self) -> list:
         """Wait for every submitted job: their return values, in order; the first job's error raised here
-        (InertiaError, OSError, or RuntimeError with the worker's traceback) once all have ended."""
+        (InertiaError, OSError, or RuntimeError with the worker's traceback; a job run here raises its own)
+        once all have ended."""
         replies = []
         for job in self._jobs:
             reply = None
@@ -157,9 +175,11 @@ class DrawingWorker:
                     reply = pickle.load(self._proc.stdout)
                 except (EOFError, OSError, pickle.UnpicklingError):  # the worker died: the rest run here
                     self._stop(abort=True)
-            replies.append(reply or _reply(job))
+            replies.append(reply or _here(job))
         self._jobs = []
         for kind, value in replies:
+            if kind == "raise":
+                raise value
             if kind == "InertiaError":
                 raise InertiaError(value)
             if kind == "OSError":
