@@ -57,16 +57,16 @@ def test_bounce_heights_are_eps_to_the_2k(integ, dt):
 
 
 @pytest.mark.parametrize("integ", ["rk4", "trapezoidal"])
-def test_run_system_drops_a_ball_that_bounces_to_eps_squared_h0(integ):
-    """inertia.run_system runs a System built in code, with its ground, to a Trajectory in one call: between
-    the k-th and the next impact every frame has y + v_y^2 / (2 g) = eps^(2 k) h0 (free flight, exact for a
-    method exact on constant acceleration), and its summary counts the steps and the collisions."""
+def test_run_drops_a_system_built_in_code_that_bounces_to_eps_squared_h0(integ):
+    """inertia.run runs a System built in code, with its ground, to a Trajectory in one call: between the k-th
+    and the next impact every frame has y + v_y^2 / (2 g) = eps^(2 k) h0 (free flight, exact for a method exact
+    on constant acceleration), and its summary counts the steps and the collisions."""
     eps, h0 = 0.5, 1.0
     s = inertia.System(2)
     s.add_particles([[0.0, h0]], mass=1.0)
     s.add_force(inertia.Gravity([0.0, -G]))
     s.add_collider(Plane([0.0, 0.0], [0.0, 1.0], restitution=eps))
-    traj = inertia.run_system(s, integ, 1e-3, 2.0, fps=100)
+    traj = inertia.run(s, integrator=integ, dt=1e-3, duration=2.0, fps=100)
     assert isinstance(traj, inertia.Trajectory) and traj.x.shape == (201, 1, 2)
     hits = traj.contacts["time"][traj.contacts["kind"] == COLLISION]
     assert len(hits) >= 4 and traj.summary["steps"] == 2000 and traj.summary["contact"]["collisions"] >= 4

@@ -64,10 +64,9 @@ def test_every_lazy_name_imports_from_its_package_and_is_listed_by_dir():
         assert int(out.stdout) >= least, (package, out.stdout)
 
 
-def test_repulsion_memory_recorder_and_run_system_are_public_names():
+def test_repulsion_and_memory_recorder_are_public_names():
     import inertia
-    from inertia.api import run_system
     from inertia.forces.repulsion import Repulsion
     from inertia.trajectory import MemoryRecorder
-    assert {"Repulsion", "MemoryRecorder", "run_system"} <= set(inertia.__all__)
-    assert (inertia.Repulsion, inertia.MemoryRecorder, inertia.run_system) == (Repulsion, MemoryRecorder, run_system)
+    assert {"Repulsion", "MemoryRecorder"} <= set(inertia.__all__)
+    assert (inertia.Repulsion, inertia.MemoryRecorder) == (Repulsion, MemoryRecorder)

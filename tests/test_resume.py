@@ -242,3 +242,27 @@ def test_branch_on_the_command_line_and_its_errors(tmp_path, capsys):
     assert main(["branch", str(tmp_path / "src"), "--at", "0.2", "--set", "forces[9].K=1",
                  "-o", str(tmp_path / "d")]) == 2
     assert "forces" in capsys.readouterr().err and not (tmp_path / "d" / "trajectory.h5").exists()
+
+
+def test_a_system_runs_into_a_folder_but_is_neither_resumed_nor_branched(tmp_path):
+    """inertia.run of a System built in code writes the folder a scene's run writes (its frames exact: rk4 on
+    a free fall), with the scene defaults for the run keys not given; with no scene recorded to rebuild it
+    from, resume and branch say so."""
+    from inertia.scene import RUN_DEFAULTS
+    s = inertia.System(2)
+    s.add_particles([[0.0, 1.0]], mass=1.0)
+    s.add_force(inertia.Gravity([0.0, -9.81]))
+    traj = inertia.run(s, tmp_path, integrator="rk4", dt=1e-2, duration=0.5, fps=10)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["preview.png", "summary.json", "trajectory.h5"]
+    np.testing.assert_allclose(traj.x[:, 0, 1], 1.0 - 0.5 * 9.81 * traj.t ** 2, rtol=1e-12)
+    back = inertia.read_trajectory(tmp_path / "trajectory.h5")
+    np.testing.assert_array_equal(back.x, traj.x)
+    assert back.summary["scene"] == "system" and back.settings["integrator"] == "rk4" and back.frames == 6
+    with pytest.raises(inertia.InertiaError, match="no scene to resume from"):
+        inertia.resume(tmp_path)
+    with pytest.raises(inertia.InertiaError, match="no scene to branch from"):
+        inertia.branch(tmp_path, 0.2, {}, tmp_path / "branch")
+    assert not (tmp_path / "branch").exists()
+    plain = inertia.run(s, duration=0.1)  # the other run keys: the scene defaults
+    assert (plain.settings["integrator"], plain.settings["dt"], plain.settings["fps"]) == \
+        (RUN_DEFAULTS["integrator"], RUN_DEFAULTS["dt"], RUN_DEFAULTS["fps"]) and plain.frames == 7

@@ -14,7 +14,7 @@ from . import _lazy
 #: every public name and the submodule that defines it (one line each)
 _LAZY = {
     "__version__": "_version",
-    "run": "api", "simulate": "api", "resume": "api", "branch": "api", "run_system": "api",
+    "run": "api", "simulate": "api", "resume": "api", "branch": "api",
     "sweep": "sweeps", "live": "liveapp",
     "load_scene": "scene", "builtin_scenes": "scene", "Scene": "scene",
     "System": "system", "State": "system",

@@ -12,7 +12,7 @@ import numpy as np
 from ._version import __version__
 from .errors import DivergenceError, InertiaError
 from .output._atomic import atomic_path
-from .scene import Scene, load_scene
+from .scene import RUN_DEFAULTS, Scene, load_scene
 from .simulation import Simulation
 from .solve import SOLVE_KEYS
 from .system import State, System
@@ -32,6 +32,9 @@ def _write_json(path: Path, data: dict) -> None:
 def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool | None = None,
              preview: bool = True, checkpoint_every: int = 1):
     """Run a loaded Scene, streaming trajectory.h5 into ``out`` when it is given.
+
+    The layer [``run``][inertia.api.run] is built on, for a caller that wants a diverged run's frames and
+    summary rather than its error (the sweeps); ``inertia run``, ``resume`` and ``branch`` share its code.
 
     Args:
         scene: the Scene (``inertia.load_scene``).
@@ -158,6 +161,8 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     from .sweeps.grid import set_key
     source = _source(Path(path))
     traj = Trajectory.read(source)
+    if not traj.scene:
+        raise InertiaError(f"{source}: a run of a System built in Python: it holds no scene to branch from")
     frame = int(np.argmin(np.abs(traj.t - at)))
     if abs(traj.t[frame] - at) > 1e-9 * max(1.0, abs(at)):
         raise InertiaError(f"{source}: no frame at t = {at:g} s (the nearest is at t = {traj.t[frame]:g} s)")
@@ -213,6 +218,8 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
             checkpoint = latest(f)
     except OSError as exc:
         raise InertiaError(f"{source}: not a readable HDF5 file ({exc})") from None
+    if not data:
+        raise InertiaError(f"{source}: a run of a System built in Python: it holds no scene to resume from")
     if checkpoint is None:
         raise InertiaError(f"{source}: it holds no complete checkpoint to resume from")
     if settings.get("inertia_version") != __version__:
@@ -234,12 +241,20 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
 
 def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, progress: bool = False,
         allow_python: bool = False) -> Trajectory:
-    """Run a scene and return its Trajectory; with ``out`` a folder, also write its outputs there.
+    """Run a scene, or a System built in Python, and return its Trajectory; with ``out`` a folder, also write
+    its outputs there.
+
+    The run is [``Simulation``][inertia.simulation.Simulation]'s: steps of at most ``dt`` landing on the frame
+    times k / fps, the contact stage of the system's colliders after each step.
 
     Args:
-        scene: a TOML path, a built-in scene name (``inertia.builtin_scenes()``) or a dict with the TOML keys.
+        scene: a TOML path, a built-in scene name (``inertia.builtin_scenes()``), a dict with the TOML keys, or
+            a System with its forces and colliders (``System.add_collider``; finalized here if it is not yet),
+            run as a scene whose ``[run]`` table is the keywords below (the scene defaults for those not given).
         out: output folder for trajectory.h5, summary.json and preview.png (None: keep the frames in memory).
-        integrator: override ``[run] integrator``: a name or a dict ``{"name": ..., **parameters}``.
+            A System's trajectory.h5 holds no scene to rebuild it from: it cannot be resumed or branched.
+        integrator: override ``[run] integrator``: a name, a dict ``{"name": ..., **parameters}`` or (for a
+            System) an Integrator.
         dt: override ``[run] dt``, the step in s, or ``"auto"``.
         duration: override ``[run] duration``, s.
         fps: override ``[run] fps``, recorded frames per second.
@@ -247,67 +262,36 @@ def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, p
         allow_python: let the scene's ``type = "python"`` forces import their module (see load_scene).
 
     Returns:
-        The Trajectory: ``t`` (F,), ``x`` and ``v`` (F, N, dim) arrays, energies and contacts.
+        The Trajectory: ``t`` (F,), ``x`` and ``v`` (F, N, dim) arrays, energies, the contacts, and in
+        ``summary`` the keys of summary.json: the steps and what they cost (force evaluations, solves,
+        halvings, contacts).
 
     Raises:
         SceneError: bad input (the message names the file, the key and, where it can, the line).
-        DivergenceError: the run blew up.
+        DivergenceError: the run blew up (its ``result`` holds the state it reached).
 
     Example:
         ```python
         traj = inertia.run("rope", duration=0.5)
         traj.x.shape          # (16, 30, 2): frames, particles, dim
-        ```
-    """
-    loaded = load_scene(scene, {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps},
-                        allow_python=allow_python)
-    traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None)
-    if failure is not None:
-        raise failure
-    return traj
 
-
-def run_system(system: System, integrator, dt, duration: float, fps: float = 30.0, *, solve=None,
-               state: State | None = None, progress: bool = False) -> Trajectory:
-    """Run a System built in Python, with its colliders, and return its Trajectory (frames kept in memory).
-
-    The run is [``Simulation``][inertia.simulation.Simulation]'s: steps of at most ``dt`` landing on the frame
-    times k / fps, the contact stage of the system's colliders (``System.add_collider``) after each step.
-
-    Args:
-        system: the System (finalized here if it is not yet).
-        integrator: a name, a table ``{"name": ..., **parameters}`` or an Integrator.
-        dt: the step, s, or ``"auto"`` (see Simulation).
-        duration: the simulated time, s.
-        fps: recorded frames per second.
-        solve: the implicit solver's settings (a ``SolveSettings`` or a dict of its scene keys); None: the
-            method's own.
-        state: the state to start from (None: the system's initial state).
-        progress: show a progress bar.
-
-    Returns:
-        The Trajectory: ``t`` (F,), ``x`` and ``v`` (F, N, dim), energies, the contacts, and in ``summary`` the
-        steps and what they cost (the RunResult's ``statistics()``).
-
-    Raises:
-        SceneError: a bad step, duration or rate.
-        DivergenceError: the run blew up (its ``result`` holds the state it reached).
-
-    Example:
-        ```python
         from inertia.colliders import Plane
         s = inertia.System(dim=2)
         s.add_particles([[0.0, 1.0]], mass=1.0)
         s.add_force(inertia.Gravity([0.0, -9.81]))
         s.add_collider(Plane([0.0, 0.0], [0.0, 1.0], restitution=0.5))
-        traj = inertia.run_system(s, "rk4", 1e-3, 2.0, fps=100)
+        traj = inertia.run(s, integrator="rk4", dt=1e-3, duration=2.0, fps=100)
         traj.x[:, 0, 1].max()     # 1.0 m, then bounces of 0.25 m, 0.0625 m, ...
         ```
     """
-    sim = Simulation(system, integrator, dt, duration, fps, solve=solve)
-    recorder = MemoryRecorder(sim.system, {}, _settings(None, sim))
-    result = sim.run(recorder, progress=progress, state=state)
-    recorder.finish()
-    traj = recorder.trajectory()
-    traj.summary = {"steps": result.steps, **result.statistics()}
+    overrides = {"integrator": integrator, "dt": dt, "duration": duration, "fps": fps}
+    if isinstance(scene, System):
+        # a System is its own scene: no data to record or rebuild it from, the run settings given or the defaults
+        given = {key: value for key, value in overrides.items() if value is not None}
+        loaded, every = Scene("system", {}, scene, {**RUN_DEFAULTS, **given}), 0
+    else:
+        loaded, every = load_scene(scene, overrides, allow_python=allow_python), 1
+    traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None, checkpoint_every=every)
+    if failure is not None:
+        raise failure
     return traj
