@@ -206,7 +206,7 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
     import h5py
 
     from .checkpoint import latest
-    from .trajectory import FORMAT, VERSION
+    from .trajectory_read import FORMAT, VERSION
     path = Path(path)
     source = _source(path)
     folder = source.parent
