@@ -10,6 +10,7 @@ import inertia
 from inertia.colliders import Box, Plane, Sphere
 from inertia.integrators import INTEGRATORS
 from inertia.simulation import Simulation
+from inertia.solve import has_pardiso
 from inertia.trajectory import H5Recorder, MemoryRecorder
 
 SPECS = sorted(INTEGRATORS) + [{"name": "newmark", "beta": 0.3, "gamma": 0.6}]
@@ -242,3 +243,101 @@ def test_branch_on_the_command_line_and_its_errors(tmp_path, capsys):
     assert main(["branch", str(tmp_path / "src"), "--at", "0.2", "--set", "forces[9].K=1",
                  "-o", str(tmp_path / "d")]) == 2
     assert "forces" in capsys.readouterr().err and not (tmp_path / "d" / "trajectory.h5").exists()
+
+
+def _storage(group) -> int:
+    import h5py
+    total = 0
+
+    def visit(_, obj):
+        nonlocal total
+        if isinstance(obj, h5py.Dataset):
+            total += obj.id.get_storage_size()
+    group.visititems(visit)
+    return total
+
+
+@pytest.mark.skipif(not has_pardiso(), reason="needs pypardiso")
+def test_pardisos_analysed_matrix_is_stored_once_and_a_run_resumes_from_the_file_bit_for_bit(tmp_path):
+    """Backward Euler through PARDISO with a checkpoint at every frame: the matrix its analysis read does not
+    change, so the file holds it once, for both slots, and writes it once (its datasets are never rewritten);
+    the last checkpoint read back from the file continues the run to the same bits as the in-memory one."""
+    import h5py
+
+    from helpers import _hang_cloth
+
+    from inertia.checkpoint import latest
+    s = _hang_cloth(8)
+    solve = {"linear_solver": "pardiso"}
+    full, rec_full = _full(s, "backward_euler", 1 / 30, 0.5, solve)
+    path = tmp_path / "trajectory.h5"
+    sim = Simulation(s, "backward_euler", 1 / 30, 0.5, 30, solve=solve)
+    rec = H5Recorder(path, s, {}, {}, checkpoint_every=1)
+    created, rewritten = [], []
+    create, assign = h5py.Group.create_dataset, h5py.Dataset.__setitem__
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(h5py.Group, "create_dataset", lambda self, name, *a, **k: created.append(name) or
+                  create(self, name, *a, **k))
+        m.setattr(h5py.Dataset, "__setitem__", lambda self, key, value: rewritten.append(self.name) or
+                  assign(self, key, value))
+        sim.run(rec, progress=False)
+    rec.finish()
+    matrix = rec_full.checkpoints[15].solver
+    assert {k for k, v in matrix.items() if isinstance(v, np.ndarray)} == \
+        {"analysed_data", "analysed_indices", "analysed_indptr"}
+    assert sum("kept/" in name for name in created) == 3  # each array written once in 15 checkpoints
+    assert not [name for name in rewritten if "kept" in name or "solver" in name]
+    matrix_bytes = sum(v.nbytes for v in matrix.values() if isinstance(v, np.ndarray))
+    with h5py.File(path, "r") as f:
+        assert sorted(f["checkpoint"]) == ["a", "b", "kept"] and len(f["checkpoint/kept"]) == 3
+        assert _storage(f["checkpoint"]) < 1.5 * matrix_bytes  # once (two slots held it twice)
+        cp = latest(f)
+    assert cp.frame == 15
+    for key, value in matrix.items():
+        np.testing.assert_array_equal(cp.solver[key], value)
+    mid = rec_full.checkpoints[9]
+    resumed, back = _resumed(s, "backward_euler", 1 / 30, 0.5, mid, solve)
+    _assert_same(full, rec_full, resumed, back, 9)
+
+
+def _checkpoint(frame, solver):
+    from inertia.checkpoint import Checkpoint
+    state = inertia.State(frame / 30, np.full((2, 3), float(frame)), np.zeros((2, 3)))
+    return Checkpoint(frame, state, {"dt": 0.01}, frame, {}, None, (0.0, 1.0), solver)
+
+
+def _frozen(a):
+    a.flags.writeable = False
+    return a
+
+
+def test_a_changed_solver_array_replaces_the_kept_one_once_no_complete_slot_names_it(tmp_path):
+    """The kept (frozen) arrays follow their contents: a new matrix is written beside the old one, which stays while
+    the other slot names it and goes when neither does; a slot whose write was interrupted leaves the other
+    slot and every array it names as they were."""
+    import h5py
+
+    from inertia.checkpoint import latest
+    first = {"m": _frozen(np.arange(6.0)), "order": 3}
+    second = {"m": _frozen(np.arange(6.0) + 1.0), "order": 4}
+    with h5py.File(tmp_path / "t.h5", "w") as f:
+        slots = [f.require_group(f"checkpoint/{name}") for name in "ab"]
+        _checkpoint(1, first).write(slots[0])
+        _checkpoint(2, first).write(slots[1])
+        assert len(f["checkpoint/kept"]) == 1
+        _checkpoint(3, second).write(slots[0])
+        assert len(f["checkpoint/kept"]) == 2  # slot b still names the first
+        assert latest(f).solver["order"] == 4
+        _checkpoint(4, second).write(slots[1])
+        assert len(f["checkpoint/kept"]) == 1
+        np.testing.assert_array_equal(latest(f).solver["m"], second["m"])
+        with pytest.MonkeyPatch.context() as m:
+            def crash(self):
+                raise KeyboardInterrupt
+            m.setattr(h5py.File, "flush", crash)
+            with pytest.raises(KeyboardInterrupt):
+                _checkpoint(5, {"m": _frozen(np.zeros(9)), "order": 5}).write(slots[0])
+        cp = latest(f)
+        assert cp.frame == 4 and cp.solver["order"] == 4
+        np.testing.assert_array_equal(cp.solver["m"], second["m"])
+        np.testing.assert_array_equal(cp.state.x, np.full((2, 3), 4.0))

@@ -139,8 +139,11 @@ class Factored(LinearSolver):
 
 
 def _csr(name: str, A: sp.csr_matrix) -> dict:
-    return {f"{name}_data": A.data.copy(), f"{name}_indices": A.indices.copy(), f"{name}_indptr": A.indptr.copy(),
-            f"{name}_n": A.shape[0]}
+    """A's arrays (copies of writable ones; a read-only one is the same object each time, which a checkpoint
+    recognises as unchanged) and its order."""
+    own = {part: a if not a.flags.writeable else a.copy()
+           for part, a in (("data", A.data), ("indices", A.indices), ("indptr", A.indptr))}
+    return {**{f"{name}_{part}": a for part, a in own.items()}, f"{name}_n": A.shape[0]}
 
 
 def _from_csr(name: str, memory: dict) -> sp.csr_matrix:

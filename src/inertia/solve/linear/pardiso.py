@@ -97,13 +97,17 @@ class PardisoFactor:
 
     def analyse(self, A: sp.csr_matrix) -> None:
         """The symbolic analysis of A's pattern (phase 11). Its matchings and scalings read A's values, so
-        later factorisations depend on the matrix analysed: it is kept (``analysed``) for checkpoints."""
+        later factorisations depend on the matrix analysed: it is kept (``analysed``, read-only) for checkpoints."""
         self.solver._check_A(A)  # sets the CSR flag; no empty rows
         self.solver.set_phase(11)
         self.solver._call_pardiso(A, np.zeros(A.shape[0]))
         self.solver.iparm[7] = 0  # no iterative refinement in the solves: Newton needs no 1e-11 residual
         self.pattern = (A.indptr.copy(), A.indices.copy())
         self.analysed = A.copy()
+        for a in (self.analysed.data, self.analysed.indices, self.analysed.indptr):
+            while isinstance(a, np.ndarray):  # read-only with the private copies it views: a checkpoint stores it once
+                a.flags.writeable = False
+                a = a.base
         self.analyses += 1
 
     def solve(self, r: np.ndarray) -> np.ndarray:
