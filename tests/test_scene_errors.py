@@ -163,6 +163,79 @@ def test_one_mistake_is_one_plain_error(tmp_path):
     assert str(err) == f"{tmp_path / 'scene.toml'}:3: run.dt: got 0.0; expected a number > 0 or \"auto\""
 
 
+CONSTRUCTION = HEAD.replace("[run]", '[run]\nintegrator = "eulr"') + """pinned = [1]
+[[grid]]
+name = "cloth"
+origin = [0.0, 2.0, 0.0]
+size = 1.0
+resolution = 3
+pinned = [[5, 5]]
+[[forces]]
+type = "anchor"
+K = 1.0
+target = [0.0, 0.0, 0.0]
+particles = [["rope", 0]]
+[[forces]]
+type = "springs"
+K = 1.0
+pairs = [["cloth", 0, "cloth", 99]]
+[[forces]]
+type = "springs"
+K = 1.0
+pairs = [["ball", 0, "ball", 7]]
+[[forces]]
+type = "python"
+class = "mine:Force"
+[[colliders]]
+type = "mesh"
+path = "nothere.obj"
+"""
+
+
+def test_every_construction_mistake_is_reported_at_once_and_one_that_follows_from_another_is_not(tmp_path,
+                                                                                                 capsys):
+    """Mistakes the schema cannot see, in separate tables (an unknown integrator, a pin outside the grid, a
+    group that does not exist, an index out of range, a python force without consent, a missing mesh) come
+    together, each at its line; the springs on the grid that failed are not reported again."""
+    err = error_of(tmp_path, CONSTRUCTION)
+    path = tmp_path / "scene.toml"
+    got = [(e.line, e.key) for e in err.errors]
+    assert got == [(line_of(CONSTRUCTION, "eulr"), "run.integrator"),
+                   (line_of(CONSTRUCTION, "[[5, 5]]"), "grid[0].pinned"),
+                   (line_of(CONSTRUCTION, '"rope"'), "forces[0].particles[0]"),
+                   (line_of(CONSTRUCTION, '"ball", 7'), "forces[2].pairs[0]"),
+                   (line_of(CONSTRUCTION, '"python"'), "forces[3].type"),
+                   (line_of(CONSTRUCTION, "nothere"), "colliders[0].path")]
+    assert "unknown integrator 'eulr'" in err.errors[0].message
+    assert "no particle group named 'rope'" in err.errors[2].message
+    assert "--allow-python" in err.errors[4].message and "mesh file not found" in err.errors[5].message
+    assert str(err).splitlines()[0] == "6 mistakes in the scene:"
+    assert all(row.startswith(f"  {path}:{line}: {key}: ") for row, (line, key) in
+               zip(str(err).splitlines()[1:], got))
+    assert main(["check", str(path)]) == 2
+    out = capsys.readouterr().err
+    assert out == f"inertia: error: {err}\n" and "Traceback" not in out
+
+
+def test_a_report_of_many_mistakes_lists_the_first_twenty_and_counts_the_rest(tmp_path):
+    text = HEAD + "".join(f"extra{k:02d} = 1\n" for k in range(25))
+    err = error_of(tmp_path, text)
+    assert len(err.errors) == 25
+    rows = str(err).splitlines()
+    assert rows[0] == "25 mistakes in the scene:" and rows[-1] == "  ... and 5 more" and len(rows) == 22
+    assert rows[1].startswith(f"  {tmp_path / 'scene.toml'}:{line_of(text, 'extra00')}: particles[0].extra00: ")
+
+
+def test_the_forces_of_a_python_system_report_their_mistakes_together():
+    s = inertia.System(3)
+    s.add_particles([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], name="a")
+    s.add_force(inertia.Anchor("rope", K=1.0, target=[0.0, 0.0, 0.0]), key="forces[0]")
+    s.add_force(inertia.Springs([["a", 0, "a", 5]], K=1.0), key="forces[1]")
+    with pytest.raises(inertia.SceneError) as exc:
+        s.finalize()
+    assert [e.key.split(".")[0] for e in exc.value.errors] == ["forces[0]", "forces[1]"]
+
+
 # ---- damping_ratio ------------------------------------------------------------------------------------------
 M, K, L, Y0 = 0.3, 50.0, 0.5, 0.1  # two equal masses on one spring, stretched by Y0
 

@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import contextlib
 
+#: a report of several mistakes lists this many (and says how many more there are)
+MAX_LISTED = 20
+
 
 class InertiaError(Exception):
     """Base class for every error inertia raises on purpose."""
@@ -32,11 +35,14 @@ class SceneError(InertiaError, ValueError):
     @classmethod
     def several(cls, errors: list["SceneError"]) -> "SceneError":
         """One error reporting every mistake of ``errors``, in the given order: the first's key, file and line,
-        and a message of one ``FILE:LINE: KEY: message`` line each (the error itself when there is one)."""
+        and a message of one ``FILE:LINE: KEY: message`` line each (the error itself when there is one), the
+        first MAX_LISTED of them and how many more."""
         if len(errors) == 1:
             return errors[0]
         first = errors[0]
-        listing = "\n".join("  " + str(e) for e in errors)
+        listing = "\n".join("  " + str(e) for e in errors[:MAX_LISTED])
+        if len(errors) > MAX_LISTED:
+            listing += f"\n  ... and {len(errors) - MAX_LISTED} more"
         return cls(f"{len(errors)} mistakes in the scene:\n{listing}", key=first.key, file=first.file,
                    line=first.line, errors=tuple(errors))
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import importlib
-import json
 import math
 import os
 import re
@@ -16,15 +15,13 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-import jsonschema
-
 from . import bodies
 from .colliders import build_collider
 from ._toml_lines import key_lines, locate
 from .errors import SceneError, under_key
 from .forces import FORCE_TYPES, Force
 from .integrators import make_integrator
-from .schema import SCENE_SCHEMA
+from .schema import key_path, schema_errors
 from .system import System
 
 SCENES_DIR = Path(__file__).parent / "scenes"
@@ -52,13 +49,6 @@ class Scene:
 def builtin_scenes() -> dict[str, Path]:
     """The built-in scenes: name -> path of its TOML file (what ``inertia scenes`` lists)."""
     return {p.stem: p for p in sorted(SCENES_DIR.glob("*.toml"))}
-
-
-def _key(path) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
 
 
 def _nonfinite(obj, path=()):
@@ -89,69 +79,6 @@ def _order(obj, path=(), out=None) -> dict[tuple, int]:
     return out
 
 
-# "integer" means a TOML integer: 2.0 is a float, and true is not 1
-_Validator = jsonschema.validators.extend(
-    jsonschema.Draft202012Validator,
-    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
-        "integer", lambda _, z: isinstance(z, int) and not isinstance(z, bool)))
-
-
-def _schema_errors(data: dict) -> list[tuple[tuple, SceneError]]:
-    """Every mistake the schema finds, one per key path: (path, SceneError). Where one mistake gives several
-    schema errors at the same key, the deepest, not a oneOf, is kept."""
-    validator = _Validator(SCENE_SCHEMA)
-    best: dict[tuple, tuple] = {}
-    for err in validator.iter_errors(data):
-        for path, error in _scene_errors(err):
-            rank = (-len(err.absolute_path), err.validator == "oneOf")
-            if path not in best or rank < best[path][0]:
-                best[path] = (rank, error)
-    return [(path, error) for path, (_, error) in best.items()]
-
-
-def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
-    """The mistakes of one jsonschema error, each as (key path, SceneError): one per unknown key."""
-    path = tuple(err.absolute_path)
-    if err.validator == "additionalProperties":
-        known = sorted(err.schema.get("properties", {}))
-        return [(path + (extra,), SceneError(f"unknown key; known keys here: {', '.join(known)}",
-                                             key=_key(path + (extra,))))
-                for extra in sorted(set(err.instance) - set(known))]
-    if err.validator == "required":
-        key = path + tuple(re.findall(r"'([^']+)' is a required property", err.message)[:1])
-        return [(key, SceneError("required key is missing", key=_key(key)))]
-    if err.validator == "enum":
-        message = (f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
-                   f"{json.dumps(err.instance)}")
-    elif err.validator in ("exclusiveMinimum", "minimum", "maximum"):
-        op = {"exclusiveMinimum": ">", "minimum": ">=", "maximum": "<="}[err.validator]
-        message = f"must be {op} {err.validator_value}, got {err.instance!r}"
-    elif err.validator == "type":
-        message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
-    elif err.validator == "pattern":
-        rule = err.schema.get("description", f"must match {err.validator_value}")
-        message = f"got {json.dumps(err.instance)[:60]}; {rule}"
-    elif err.validator == "oneOf":
-        message = (f"got {json.dumps(err.instance)[:60]}; expected "
-                   + " or ".join(_expected(b) for b in err.validator_value))
-    else:
-        message = err.message
-    return [(path, SceneError(message, key=_key(path)))]
-
-
-def _expected(schema: dict) -> str:
-    """A short phrase for what a schema branch accepts ("a number >= 0", "an array", ...)."""
-    if "const" in schema:
-        return json.dumps(schema["const"])
-    kind = schema.get("type", "value")
-    phrase = {"array": "an array", "integer": "an integer", "object": "a table"}.get(kind, f"a {kind}")
-    if "minimum" in schema:
-        phrase += f" >= {schema['minimum']}"
-    if "exclusiveMinimum" in schema:
-        phrase += f" > {schema['exclusiveMinimum']}"
-    return phrase
-
-
 def _python_force(spec: dict, base_dir: Path | None) -> Force:
     module_name, cls_name = spec["class"].split(":")
     added = None
@@ -178,12 +105,10 @@ PYTHON_CONSENT = ("a python force imports and runs code ({cls}); load the scene 
                   "allow_python=True (API) if you trust it")
 
 
-def _refuse_python(data: dict) -> None:
-    """SceneError at every ``type = "python"`` force of ``data``: nothing is imported without consent."""
-    errors = [SceneError(PYTHON_CONSENT.format(cls=spec.get("class")), key=f"forces[{i}].type")
-              for i, spec in enumerate(data.get("forces", [])) if spec.get("type") == "python"]
-    if errors:
-        raise SceneError.several(errors)
+def _python_refusals(data: dict) -> list[SceneError]:
+    """A SceneError at every ``type = "python"`` force of ``data``: nothing is imported without consent."""
+    return [SceneError(PYTHON_CONSENT.format(cls=spec.get("class")), key=f"forces[{i}].type")
+            for i, spec in enumerate(data.get("forces", [])) if spec.get("type") == "python"]
 
 
 def _build_force(system: System, spec: dict, base_dir: Path | None) -> Force:
@@ -214,38 +139,84 @@ def _building(prefix: str):
 def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool = False) -> System:
     """The System of a resolved scene dict (its particles, bodies, forces and colliders), finalized.
 
+    Every table is built even where an earlier one failed, and their mistakes are raised together (one
+    SceneError, ``SceneError.several``); a force's mistake is left out where it names a body or a collider
+    that failed (it follows from that one).
+
     Args:
         data: the scene's data, schema-checked.
         base_dir: the scene file's folder (for meshes and ``type = "python"`` forces), None for a dict.
         allow_python: let ``type = "python"`` forces import their module.
     """
+    errors: list[SceneError] = []
     if not allow_python:
-        _refuse_python(data)
+        errors += _python_refusals(data)
     system = System(data.get("dim", 3))
+    failed: set = set()  # the names of the bodies and the indices of the colliders that failed
+
+    def attempt(prefix: str, build, failure=None) -> None:
+        try:
+            with _building(prefix):
+                build()
+        except SceneError as exc:
+            errors.extend(exc.errors or (exc,))
+            if failure is not None:
+                failed.add(failure)
+
     for i, spec in enumerate(data.get("particles", [])):
-        with _building(f"particles[{i}]"):
-            system.add_particles(spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []),
-                                 name=spec["name"])
+        attempt(f"particles[{i}]", lambda spec=spec: system.add_particles(
+            spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []), name=spec["name"]),
+            spec["name"])
     for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
         for i, spec in enumerate(data.get(table, [])):
             before = len(system.forces)
-            with _building(f"{table}[{i}]"):
-                add(system, **spec)
+            attempt(f"{table}[{i}]", lambda add=add, spec=spec: add(system, **spec), spec["name"])
             for k in range(before, len(system.forces)):
                 system.provenance[k] = f"{table}[{i}]"
     for i, spec in enumerate(data.get("cloud", [])):
-        with _building(f"cloud[{i}]"):
-            spec = dict(spec)
-            box, ball = spec.pop("box", None), spec.pop("ball", None)
-            bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
-                             ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
+        attempt(f"cloud[{i}]", lambda spec=spec: _add_cloud(system, spec), spec["name"])
     for i, spec in enumerate(data.get("colliders", [])):
-        with _building(f"colliders[{i}]"):
-            system.add_collider(build_collider(spec, system.dim, base_dir))
+        attempt(f"colliders[{i}]", lambda spec=spec: system.add_collider(build_collider(spec, system.dim, base_dir)),
+                ("collider", i))
     for i, spec in enumerate(data.get("forces", [])):
-        with _building(f"forces[{i}]"):
-            system.add_force(_build_force(system, spec, base_dir), key=f"forces[{i}]")
-    return system.finalize()
+        if spec["type"] == "python" and not allow_python:
+            continue  # refused above
+        reported = len(errors)
+        attempt(f"forces[{i}]", lambda i=i, spec=spec: system.add_force(_build_force(system, spec, base_dir),
+                                                                        key=f"forces[{i}]"))
+        if failed & _names(spec):
+            del errors[reported:]
+    try:
+        system.finalize()
+    except SceneError as exc:
+        forces = data.get("forces", [])
+        for err in exc.errors or (exc,):
+            i = re.match(r"forces\[(\d+)\]", err.key or "")
+            if not failed or (i is not None and not failed & _names(forces[int(i.group(1))])):
+                errors.append(err)
+    if errors:
+        raise SceneError.several(errors)
+    return system
+
+
+def _add_cloud(system: System, spec: dict) -> None:
+    spec = dict(spec)
+    box, ball = spec.pop("box", None), spec.pop("ball", None)
+    bodies.add_cloud(system, box=None if box is None else (box["min"], box["max"]),
+                     ball=None if ball is None else (ball["center"], ball["radius"]), **spec)
+
+
+def _names(spec: dict) -> set:
+    """The body names (every string in it) and the collider (``("collider", k)``) a force's table refers to."""
+    out = {("collider", spec["collider"])} if isinstance(spec.get("collider"), int) else set()
+    stack = list(spec.values())
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            out.add(item)
+        elif isinstance(item, (list, dict)):
+            stack.extend(item.values() if isinstance(item, dict) else item)
+    return out
 
 
 def resolve(data: dict, name: str | None = None) -> dict:
@@ -254,17 +225,29 @@ def resolve(data: dict, name: str | None = None) -> dict:
     Args:
         data: the scene's keys as read from TOML (or given as a dict).
         name: the name to use when the data has none (default "scene").
+
+    Raises:
+        SceneError: every mistake found (``SceneError.several``).
     """
+    out, errors = _resolved(data, name)
+    if errors:
+        raise SceneError.several(errors)
+    return out
+
+
+def _resolved(data: dict, name: str | None) -> tuple[dict, list[SceneError]]:
+    """resolve's dict, and the mistakes that do not stop the System being built from it (an unknown integrator);
+    the others are raised, together."""
     if not isinstance(data, dict):
         raise SceneError("a scene must be a table (dict)")
     nonfinite = list(_nonfinite(data))
     huge = list(_huge_ints(data))
-    errors = [(path, SceneError("must be a finite number (found NaN or infinity)", key=_key(path)))
+    errors = [(path, SceneError("must be a finite number (found NaN or infinity)", key=key_path(path)))
               for path in nonfinite]
-    errors += [(path, SceneError(f"integer beyond 64 bits ({_short(data, path)})", key=_key(path)))
+    errors += [(path, SceneError(f"integer beyond 64 bits ({_short(data, path)})", key=key_path(path)))
                for path in huge]
     # a non-finite number also fails its schema check (nan >= 0 is false): report it once, as non-finite
-    errors += [(path, err) for path, err in _schema_errors(data)
+    errors += [(path, err) for path, err in schema_errors(data)
                if not any(bad[:len(path)] == path for bad in nonfinite + huge)]
     if errors:
         order = _order(data)
@@ -278,12 +261,19 @@ def resolve(data: dict, name: str | None = None) -> dict:
     out.setdefault("dim", 3)
     out.setdefault("name", name or "scene")
     out["run"] = {**RUN_DEFAULTS, **out.get("run", {})}
-    # unknown names and parameters fail here, with the list
-    family = make_integrator(out["run"]["integrator"]).family
-    if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
-        raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
-    _check_sizes(out, family)
-    return out
+    errors = []
+    try:  # unknown names and parameters fail here, with the list
+        family = make_integrator(out["run"]["integrator"]).family
+    except SceneError as exc:
+        errors.append(exc)
+        family = None  # the sizes are checked for the most demanding family
+    try:
+        if not any(out.get(k) for k in ("particles", "grid", "chain", "cloud")):
+            raise SceneError("the scene has no particles: add [[particles]], [[grid]], [[chain]] or [[cloud]]")
+        _check_sizes(out, family)
+    except SceneError as exc:
+        raise SceneError.several(errors + [exc]) from None
+    return out, errors
 
 
 def _short(data, path) -> str:
@@ -412,8 +402,13 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
         if isinstance(run, dict):  # a [run] of another type is left for the schema to report
             data["run"] = {**run, **{k: v for k, v in overrides.items() if v is not None}}
     try:
-        resolved = resolve(data, name)
-        system = build_system(resolved, base_dir, allow_python=allow_python)
+        resolved, errors = _resolved(data, name)
+        try:
+            system = build_system(resolved, base_dir, allow_python=allow_python)
+        except SceneError as exc:
+            errors += exc.errors or (exc,)
+        if errors:
+            raise SceneError.several(errors)
     except SceneError as exc:
         raise _located(exc, file, text) from None
     return Scene(resolved["name"], resolved, system, resolved["run"], file)

@@ -1,7 +1,14 @@
-"""The JSON Schema of scene files (docs/scene.schema.json is generated from it: ``inertia schema``)."""
+"""The JSON Schema of scene files (docs/scene.schema.json is generated from it: ``inertia schema``), and its
+verdict on a scene as SceneErrors."""
 from __future__ import annotations
 
+import json
+import re
+
+import jsonschema
+
 from .colliders import DETECTIONS
+from .errors import SceneError
 from .forces.gravity import GRAVITY_METHODS, TREE_FROM
 from .forces.repulsion import LAWS
 from .forces.springs import DAMPING_MODELS
@@ -176,3 +183,74 @@ SCENE_SCHEMA = {
         "colliders": {"type": "array", "items": _typed_item(COLLIDER_PARAMS)},
     },
 }
+
+
+def key_path(path) -> str:
+    """The key path of a tuple of keys and indices: ("forces", 2, "K") -> ``forces[2].K``."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+# "integer" means a TOML integer: 2.0 is a float, and true is not 1
+_Validator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine(
+        "integer", lambda _, z: isinstance(z, int) and not isinstance(z, bool)))
+
+
+def schema_errors(data: dict) -> list[tuple[tuple, SceneError]]:
+    """Every mistake the schema finds, one per key path: (path, SceneError). Where one mistake gives several
+    schema errors at the same key, the deepest, not a oneOf, is kept."""
+    validator = _Validator(SCENE_SCHEMA)
+    best: dict[tuple, tuple] = {}
+    for err in validator.iter_errors(data):
+        for path, error in _scene_errors(err):
+            rank = (-len(err.absolute_path), err.validator == "oneOf")
+            if path not in best or rank < best[path][0]:
+                best[path] = (rank, error)
+    return [(path, error) for path, (_, error) in best.items()]
+
+
+def _scene_errors(err) -> list[tuple[tuple, SceneError]]:
+    """The mistakes of one jsonschema error, each as (key path, SceneError): one per unknown key."""
+    path = tuple(err.absolute_path)
+    if err.validator == "additionalProperties":
+        known = sorted(err.schema.get("properties", {}))
+        return [(path + (extra,), SceneError(f"unknown key; known keys here: {', '.join(known)}",
+                                             key=key_path(path + (extra,))))
+                for extra in sorted(set(err.instance) - set(known))]
+    if err.validator == "required":
+        key = path + tuple(re.findall(r"'([^']+)' is a required property", err.message)[:1])
+        return [(key, SceneError("required key is missing", key=key_path(key)))]
+    if err.validator == "enum":
+        message = (f"must be one of {', '.join(map(json.dumps, err.validator_value))}, got "
+                   f"{json.dumps(err.instance)}")
+    elif err.validator in ("exclusiveMinimum", "minimum", "maximum"):
+        op = {"exclusiveMinimum": ">", "minimum": ">=", "maximum": "<="}[err.validator]
+        message = f"must be {op} {err.validator_value}, got {err.instance!r}"
+    elif err.validator == "type":
+        message = f"must be of type {err.validator_value}, got {json.dumps(err.instance)[:60]}"
+    elif err.validator == "pattern":
+        rule = err.schema.get("description", f"must match {err.validator_value}")
+        message = f"got {json.dumps(err.instance)[:60]}; {rule}"
+    elif err.validator == "oneOf":
+        message = (f"got {json.dumps(err.instance)[:60]}; expected "
+                   + " or ".join(_expected(b) for b in err.validator_value))
+    else:
+        message = err.message
+    return [(path, SceneError(message, key=key_path(path)))]
+
+
+def _expected(schema: dict) -> str:
+    """A short phrase for what a schema branch accepts ("a number >= 0", "an array", ...)."""
+    if "const" in schema:
+        return json.dumps(schema["const"])
+    kind = schema.get("type", "value")
+    phrase = {"array": "an array", "integer": "an integer", "object": "a table"}.get(kind, f"a {kind}")
+    if "minimum" in schema:
+        phrase += f" >= {schema['minimum']}"
+    if "exclusiveMinimum" in schema:
+        phrase += f" > {schema['exclusiveMinimum']}"
+    return phrase

@@ -165,7 +165,8 @@ class System:
             raise SceneError(f"no particle group named {name!r}; groups are {sorted(self.groups)}") from None
 
     def finalize(self) -> "System":
-        """Validate once and precompute derived data; idempotent."""
+        """Validate once and precompute derived data; idempotent. The mistakes of every force come in one
+        SceneError (``SceneError.several``)."""
         if self.finalized:
             return self
         if self.n == 0:
@@ -176,14 +177,16 @@ class System:
         self.pinned = np.concatenate(self._pinned)
         self.inv_mass = np.where(self.pinned, 0.0, 1.0 / self.mass)
         self.free = ~self.pinned
+        errors = []  # every force's mistake, raised together
         for f in self.forces:
             try:
                 f.bind(self)
             except SceneError as exc:
                 where = self.key_of(f)
-                if where is None:
-                    raise
-                raise SceneError(exc.message, key=f"{where}.{exc.key}" if exc.key else where) from None
+                errors.append(exc if where is None else
+                              SceneError(exc.message, key=f"{where}.{exc.key}" if exc.key else where))
+        if errors:
+            raise SceneError.several(errors)
         self.fused = FusedForces.of(self)
         self.finalized = True
         return self
