@@ -198,6 +198,42 @@ def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_traject
                  "--no-preview", "--quiet"]) == 0
 
 
+def test_a_saved_trajectory_records_the_settings_of_each_part_of_the_run_and_they_replay_it(tmp_path):
+    """The integrator switched at frame 6 and dt changed at frame 12: trajectory.h5's settings list the three
+    parts (from when, which method with which parameters, which dt) besides the settings at the end, and a
+    session driven by that list alone repeats the recorded frames bit for bit."""
+    s = LiveSession(_rope())
+    for frames, change in ((6, lambda: s.set_integrator("newmark", beta=0.3, gamma=0.6)),
+                           (6, lambda: s.set_dt(5e-4)), (6, None)):
+        for _ in range(frames):
+            s.step()
+        if change:
+            change()
+    s.set("forces[1].D", 0.2)
+    s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "kept")[1])
+    newmark = {"beta": 0.3, "gamma": 0.6}
+    assert traj.settings["segments"] == [
+        {"t_start": 0.0, "integrator": "staggered_symplectic_euler", "integrator_params": {}, "dt": 1e-3},
+        {"t_start": 6 / 30, "integrator": "newmark", "integrator_params": newmark, "dt": 1e-3},
+        {"t_start": 12 / 30, "integrator": "newmark", "integrator_params": newmark, "dt": 5e-4}]
+    assert traj.settings["changes"] == [{"t": 18 / 30, "key": "forces[1].D", "before": 0.05, "value": 0.2}]
+    assert (traj.settings["integrator"], traj.settings["dt"]) == ("newmark", 5e-4)  # at the end
+    replay = LiveSession(_rope())
+    ends = [seg["t_start"] for seg in traj.settings["segments"][1:]] + [math.inf]
+    for seg, end in zip(traj.settings["segments"], ends):
+        if seg["integrator"] != replay.integrator.name:
+            params = {k: v for k, v in seg["integrator_params"].items() if v is not None}
+            replay.set_integrator(seg["integrator"], **params)
+        if seg["dt"] != replay.dt:
+            replay.set_dt(seg["dt"])
+        while replay.state.t < min(end, traj.settings["changes"][0]["t"]) - 1e-9:
+            replay.step()
+    replay.set("forces[1].D", 0.2)
+    replay.step()
+    np.testing.assert_array_equal(np.array(replay.recorder.x), traj.x)
+
+
 def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path):
     pytest.importorskip("viser")
     import os

@@ -30,6 +30,7 @@ from ..stability import eigen_rates, step_limits
 from ..sweeps.grid import read_scene, set_key
 from ..system import State
 from ..trajectory import MemoryRecorder
+from .history import History
 
 #: the mouse spring's default angular frequency on the grabbed particle alone, as a share of the scene's
 #: stiffest omega (well inside every explicit method's limit), and where the scene has no springs, rad/s
@@ -208,6 +209,8 @@ class LiveSession:
             self._speed = (self.clock(), 0.0, 1.0)
             self._origin = (self.clock(), 0.0)
             self.recorder = MemoryRecorder(self.system, self.data, {})
+            self.history = History()
+            self.history.segment(0.0, self.integrator, self.dt)
             self._record(self.state, ke, pe, None, first=True)
 
     def step(self) -> None:
@@ -229,6 +232,7 @@ class LiveSession:
             state = self._frame_state()
             self.integrator = integrator
             self._bind(state)
+            self.history.segment(state.t, integrator, self.dt)
 
     def set_dt(self, dt: float) -> None:
         """Set the step length ``dt``, s: a positive finite number (else a SceneError); past the stability
@@ -239,6 +243,7 @@ class LiveSession:
             self.dt = float(dt)
             self.sim.dt = self.dt
             self.control = StepControl(self.dt)
+            self.history.segment(self.state.t, self.integrator, self.dt)
 
     def set(self, key: str, value) -> None:
         """Set the scene key ``key`` (``forces[1].D``, ``colliders[0].friction``, ``grid[0].damping``) and go
@@ -254,6 +259,7 @@ class LiveSession:
         """
         with self.lock:
             before = self.data
+            old = copy.deepcopy(self.get(key))
             data = copy.deepcopy(before)
             set_key(data, key, value)
             with under_key(key):
@@ -266,6 +272,7 @@ class LiveSession:
                 self.data = before
                 self._rebuild(state)
                 raise
+            self.history.change(state.t, key, old, copy.deepcopy(value))
 
     def get(self, key: str):
         """The current value of the scene key ``key`` (None where it is not set)."""
@@ -414,28 +421,7 @@ class LiveSession:
 
     def save(self, folder) -> tuple[Path, Path]:
         """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
-        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths."""
-        from ..api import _settings
-        from ..scene import write_scene
-        from ..trajectory import H5Recorder
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        with self.lock:
-            data = self.scene_data()
-            rec = self.recorder
-            frames = list(zip(rec.t, rec.x, rec.v, rec.ke, rec.pe))
-            events = list(rec.events)
-            system = build_system(data, self.base_dir, allow_python=self.allow_python)
-            settings = _settings(None, self.sim)
-        scene_path = write_scene(data, folder / "scene.toml")
-        out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
-        try:
-            for k, (t, x, v, ke, pe) in enumerate(frames):
-                if events:
-                    out.append_events(events[k])
-                out.append(State(t, x, v), ke, pe)
-        except BaseException:
-            out.discard()
-            raise
-        out.finish()
-        return scene_path, folder / "trajectory.h5"
+        ``folder``/trajectory.h5 (the frames since the last reset, with the settings of each part of the run
+        and the changes: ``inertia.liveapp.history``). Returns the two paths."""
+        from .history import save
+        return save(self, folder)
