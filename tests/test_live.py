@@ -234,6 +234,34 @@ def test_a_saved_trajectory_records_the_settings_of_each_part_of_the_run_and_the
     np.testing.assert_array_equal(np.array(replay.recorder.x), traj.x)
 
 
+def test_a_saved_trajectory_records_where_and_when_a_particle_was_pinned_and_freed(tmp_path, monkeypatch):
+    """A click pins particle 5 where it is at frame 10 and frees it at frame 20: the trajectory's settings say
+    when, where and which (global and in its group), and the recorded frames hold it at that point between.
+    Frames dropped past MAX_RECORDED take their part of the record with them."""
+    s = LiveSession(_rope())
+    for _ in range(10):
+        s.step()
+    here = s.state.x[5].copy()
+    s.toggle_pin(5)
+    for _ in range(10):
+        s.step()
+    s.toggle_pin(5)
+    s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "kept")[1])
+    assert traj.settings["pins"] == [
+        {"t": 10 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": True},
+        {"t": 20 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": False}]
+    assert [(c["key"], c["before"], c["value"]) for c in traj.settings["changes"]] == [
+        ("chain[0].pinned", [0], [0, 5]), ("chain[0].pinned", [0, 5], [0])]
+    assert all(np.array_equal(traj.x[k, 5], here) for k in range(10, 21))
+    monkeypatch.setattr("inertia.liveapp.session.MAX_RECORDED", 24)
+    for _ in range(4):
+        s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "later")[1])
+    assert traj.t[0] > 10 / 30 and [p["pinned"] for p in traj.settings["pins"]] == [False]
+    assert traj.settings["segments"][0]["t_start"] == 0.0  # the one in force from before the first frame
+
+
 def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path):
     pytest.importorskip("viser")
     import os

@@ -1,13 +1,15 @@
 """What a live run did and when, kept with its trajectory: the integrator and dt in force over each part of
-the run and the scene keys the page set.
+the run, the scene keys the page set and the particles pinned or freed by a click, each where and when.
 
 [``save``][inertia.liveapp.history.save] writes them into trajectory.h5's settings (``inertia.read_trajectory``
-gives them as ``settings["segments"]`` and ``settings["changes"]``) beside the settings
+gives them as ``settings["segments"]``, ``settings["changes"]`` and ``settings["pins"]``) beside the settings
 at the end of the run, which every trajectory has."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 
 @dataclass
@@ -19,10 +21,13 @@ class History:
             name, "integrator_params": {...}, "dt": s}``, in force from ``t_start`` to the next one's.
         changes: the scene keys set, in order: ``{"t": s, "key": "forces[1].D", "before": value, "value":
             value}`` (a pin or an unpin changes its body's ``pinned`` list too).
+        pins: the particles pinned or freed by a click: ``{"t": s, "particle": global index, "group": name,
+            "index": index in the group, "x": [m, m, m] where it was, "pinned": True when pinned}``.
     """
 
     segments: list[dict] = field(default_factory=list)
     changes: list[dict] = field(default_factory=list)
+    pins: list[dict] = field(default_factory=list)
 
     def segment(self, t: float, integrator, dt: float) -> None:
         """``integrator`` (an Integrator) with step ``dt``, s, is in force from time ``t``, s."""
@@ -39,12 +44,19 @@ class History:
         """The scene key ``key`` went from ``before`` to ``value`` at time ``t``, s."""
         self.changes.append({"t": float(t), "key": key, "before": before, "value": value})
 
+    def pin(self, t: float, particle: int, group: str, index: int, x: np.ndarray, pinned: bool) -> None:
+        """Particle ``particle`` (``index`` of ``group``) was pinned (``pinned``) or freed at time ``t``, s,
+        at position ``x``, m."""
+        self.pins.append({"t": float(t), "particle": int(particle), "group": group, "index": int(index),
+                          "x": [float(c) for c in x], "pinned": bool(pinned)})
+
     def since(self, t0: float) -> dict:
         """The record of the frames from time ``t0``, s, on (the older ones are dropped past MAX_RECORDED): the
-        segment in force at ``t0`` and the later ones, the changes from ``t0`` on."""
+        segment in force at ``t0`` and the later ones, the changes and pins from ``t0`` on."""
         first = max([k for k, s in enumerate(self.segments) if s["t_start"] <= t0] or [0])
         return {"segments": [dict(s) for s in self.segments[first:]],
-                "changes": [dict(c) for c in self.changes if c["t"] >= t0]}
+                "changes": [dict(c) for c in self.changes if c["t"] >= t0],
+                "pins": [dict(p) for p in self.pins if p["t"] >= t0]}
 
 
 def save(session, folder) -> tuple[Path, Path]:

@@ -319,7 +319,8 @@ class LiveSession:
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
-        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``)."""
+        pinned. The history records when and where (``History.pins``). A SceneError for the particles of a
+        cloud (its table has no ``pinned``)."""
         with self.lock:
             group, local = self._where(int(i))
             found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
@@ -332,6 +333,7 @@ class LiveSession:
             now = local not in pins
             pins.symmetric_difference_update({local})
             self.set(f"{table}[{k}].pinned", sorted(pins))
+            self.history.pin(self.state.t, i, group, local, self.state.x[i], now)
             return now
 
     # ---- stepping -----------------------------------------------------------------------------------------
@@ -421,7 +423,7 @@ class LiveSession:
 
     def save(self, folder) -> tuple[Path, Path]:
         """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
-        ``folder``/trajectory.h5 (the frames since the last reset, with the settings of each part of the run
-        and the changes: ``inertia.liveapp.history``). Returns the two paths."""
+        ``folder``/trajectory.h5 (the frames since the last reset, with the settings of each part of the run,
+        the changes and the pins: ``inertia.liveapp.history``). Returns the two paths."""
         from .history import save
         return save(self, folder)
