@@ -154,7 +154,7 @@ def test_pinning_holds_a_particle_where_it_is_and_unpinning_frees_it():
     for _ in range(10):
         s.step()
     assert np.array_equal(s.state.x[5], here) and s.system.pinned[5]
-    assert s.data["chain"][0]["pinned"] == [0, 5]
+    assert s.data["chain"][0]["pinned"] == [0, {"index": 5, "at": here.tolist()}]
     assert s.toggle_pin(5) is False
     for _ in range(10):
         s.step()
@@ -252,7 +252,8 @@ def test_a_saved_trajectory_records_where_and_when_a_particle_was_pinned_and_fre
         {"t": 10 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": True},
         {"t": 20 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": False}]
     assert [(c["key"], c["before"], c["value"]) for c in traj.settings["changes"]] == [
-        ("chain[0].pinned", [0], [0, 5]), ("chain[0].pinned", [0, 5], [0])]
+        ("chain[0].pinned", [0], [0, {"index": 5, "at": here.tolist()}]),
+        ("chain[0].pinned", [0, {"index": 5, "at": here.tolist()}], [0])]
     assert all(np.array_equal(traj.x[k, 5], here) for k in range(10, 21))
     monkeypatch.setattr("inertia.liveapp.session.MAX_RECORDED", 24)
     for _ in range(4):
@@ -260,6 +261,34 @@ def test_a_saved_trajectory_records_where_and_when_a_particle_was_pinned_and_fre
     traj = inertia.read_trajectory(s.save(tmp_path / "later")[1])
     assert traj.t[0] > 10 / 30 and [p["pinned"] for p in traj.settings["pins"]] == [False]
     assert traj.settings["segments"][0]["t_start"] == 0.0  # the one in force from before the first frame
+
+
+def test_a_saved_scene_holds_a_clicked_pin_where_the_particle_was_when_pinned(tmp_path):
+    """Particle 5 of the rope pinned at frame 10: scene.toml pins it at that point (not at its initial position),
+    so a run of the saved scene, and Reset, start with it there and hold it; the rope's springs keep their
+    rest lengths from the layout. The scene's other pin stays as it was, and freeing the particle drops its
+    point."""
+    s = LiveSession(_rope())
+    for _ in range(10):
+        s.step()
+    here = s.state.x[5].copy()
+    s.toggle_pin(5)
+    scene, _ = s.save(tmp_path / "kept")
+    assert 'at = [' in scene.read_text()
+    loaded = inertia.load_scene(scene)
+    assert loaded.data["chain"][0]["pinned"] == [0, {"index": 5, "at": here.tolist()}]
+    assert loaded.system.pinned[5] and np.array_equal(loaded.system.x0[5], here)
+    assert np.array_equal(loaded.system.x0[0], [0.0, 1.0, 0.0])
+    springs = next(f for f in loaded.system.forces if isinstance(f, inertia.Springs))
+    np.testing.assert_allclose(springs.L[:9], 1.0 / 9)  # the layout's, not the stretched lengths
+    traj = inertia.run(str(scene), duration=0.2)
+    assert all(np.array_equal(x[5], here) for x in traj.x)
+    assert not np.array_equal(traj.x[-1][4], traj.x[0][4])  # its neighbours move
+    s.reset()
+    assert np.array_equal(s.state.x[5], here) and s.system.pinned[5]
+    assert s.toggle_pin(5) is False and s.data["chain"][0]["pinned"] == [0]
+    with pytest.raises(SceneError, match=r"chain\[0\]\.pinned\[1\]\.at: must have 3 components"):
+        inertia.load_scene({**_rope(), "chain": [{**_rope()["chain"][0], "pinned": [0, {"index": 5, "at": [1.0, 2.0]}]}]})
 
 
 def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path):

@@ -163,13 +163,16 @@ def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool
             if failure is not None:
                 failed.add(failure)
 
+    placed = []  # (group, index, point) of the pins held at a point of their own
     for i, spec in enumerate(data.get("particles", [])):
+        spec = _pins_at(spec, f"particles[{i}]", system.dim, placed, errors)
         attempt(f"particles[{i}]", lambda spec=spec: system.add_particles(
             spec["x"], spec.get("v"), spec.get("mass", 1.0), spec.get("pinned", []), name=spec["name"]),
             spec["name"])
     for table, add in (("grid", bodies.add_grid), ("chain", bodies.add_chain)):
         for i, spec in enumerate(data.get(table, [])):
             before = len(system.forces)
+            spec = _pins_at(spec, f"{table}[{i}]", system.dim, placed, errors)
             attempt(f"{table}[{i}]", lambda add=add, spec=spec: add(system, **spec), spec["name"])
             for k in range(before, len(system.forces)):
                 system.provenance[k] = f"{table}[{i}]"
@@ -196,7 +199,23 @@ def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool
                 errors.append(err)
     if errors:
         raise SceneError.several(errors)
+    for name, index, point in placed:  # after the springs took their rest lengths from the layout
+        system.x0[system.groups[name][index]] = point
     return system
+
+
+def _pins_at(spec: dict, prefix: str, dim: int, placed: list, errors: list) -> dict:
+    """A body's table with its pins held at a point (``{index, at}``) as plain indices, their (group, index,
+    point) appended to ``placed`` and a point of the wrong dimension to ``errors``."""
+    pins = spec.get("pinned", [])
+    if not any(isinstance(p, dict) for p in pins):
+        return spec
+    for k, p in enumerate(pins):
+        if isinstance(p, dict) and len(p["at"]) != dim:
+            errors.append(SceneError(f"must have {dim} components, got {len(p['at'])}", key=f"{prefix}.pinned[{k}].at"))
+        elif isinstance(p, dict):
+            placed.append((spec["name"], p["index"], p["at"]))
+    return {**spec, "pinned": [p["index"] if isinstance(p, dict) else p for p in pins]}
 
 
 def _add_cloud(system: System, spec: dict) -> None:

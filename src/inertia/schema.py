@@ -38,6 +38,12 @@ DAMPING_MODEL = {"enum": list(DAMPING_MODELS),
 DAMPING_RATIO = {"description": "instead of damping: 1 = critical for each spring alone (its K, L and end "
                                 "masses), in either damping model"}
 INDEX_LIST = {"type": "array", "items": {"type": "integer", "minimum": 0}}
+INDEX = {"type": "integer", "minimum": 0}
+#: a pin held at a point of its own instead of the particle's initial position (what a click in inertia live
+#: writes): the body's springs take their rest lengths from its layout, then the particle starts at ``at``
+PIN_AT = {"type": "object", "properties": {"index": {**INDEX, "description": "a flat index into the body"},
+                                           "at": {**VEC, "description": "where it is held, m"}},
+          "required": ["index", "at"], "additionalProperties": False}
 
 
 def _obj(properties: dict, required=()) -> dict:
@@ -155,7 +161,7 @@ SCENE_SCHEMA = {
         "particles": {"type": "array", "items": _obj({
             "name": NAME, "x": VECS, "v": VECS,
             "mass": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 1}]},
-            "pinned": INDEX_LIST}, ["name", "x"])},
+            "pinned": {"type": "array", "items": {"oneOf": [INDEX, PIN_AT]}}}, ["name", "x"])},
         "grid": {"type": "array", "items": _obj({
             "name": NAME, "origin": VEC,
             "size": {"oneOf": [POS, {"type": "array", "items": POS, "minItems": 2, "maxItems": 2}]},
@@ -165,15 +171,14 @@ SCENE_SCHEMA = {
             "plane": {"enum": ["xz", "xy", "yz"]}, "mass": POS,
             "stiffness": _obj({"structural": NONNEG, "shear": NONNEG, "bending": NONNEG}),
             "damping": NONNEG, "damping_ratio": {**NONNEG, **DAMPING_RATIO}, "damping_model": DAMPING_MODEL,
-            "pinned": {"type": "array", "items": {"oneOf": [{"type": "integer", "minimum": 0},
-                                                             {"type": "array", "items": {"type": "integer"},
-                                                              "minItems": 2, "maxItems": 2}]}},
+            "pinned": {"type": "array", "items": {"oneOf": [INDEX, {"type": "array", "items": {"type": "integer"},
+                                                                     "minItems": 2, "maxItems": 2}, PIN_AT]}},
         }, ["name", "origin", "size", "resolution"])},
         "chain": {"type": "array", "items": _obj({
             "name": NAME, "start": VEC, "end": VEC, "count": {"type": "integer", "minimum": 2},
             "mass": POS, "stiffness": NONNEG, "bending": NONNEG, "damping": NONNEG,
             "damping_ratio": {**NONNEG, **DAMPING_RATIO}, "damping_model": DAMPING_MODEL,
-            "pinned": INDEX_LIST}, ["name", "start", "end", "count"])},
+            "pinned": {"type": "array", "items": {"oneOf": [INDEX, PIN_AT]}}}, ["name", "start", "end", "count"])},
         "cloud": {"type": "array", "items": _obj({
             "name": NAME, "count": {"type": "integer", "minimum": 1},
             "box": _obj({"min": VEC, "max": VEC}, ["min", "max"]),

@@ -319,8 +319,9 @@ class LiveSession:
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
-        pinned. The history records when and where (``History.pins``). A SceneError for the particles of a
-        cloud (its table has no ``pinned``)."""
+        pinned. The scene holds it there (a pin ``{index, at}``, so that the saved scene starts with it at
+        that point) and the history records when and where (``History.pins``). A SceneError for the
+        particles of a cloud (its table has no ``pinned``)."""
         with self.lock:
             group, local = self._where(int(i))
             found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
@@ -328,11 +329,15 @@ class LiveSession:
             if not found:
                 raise SceneError(f"the particles of {group!r} cannot be pinned (a cloud has no pinned list)")
             table, k = found[0]
-            # the body's pins as flat indices into it, read back from the System the scene built
+            # the body's pins as flat indices into it, read back from the System the scene built, and
+            # those held at a point of their own
             pins = set(np.flatnonzero(self.system.pinned[self.system.groups[group]]).tolist())
+            points = {p["index"]: p for p in self.data[table][k].get("pinned", []) if isinstance(p, dict)}
             now = local not in pins
             pins.symmetric_difference_update({local})
-            self.set(f"{table}[{k}].pinned", sorted(pins))
+            if now:
+                points[local] = {"index": local, "at": [float(c) for c in self.state.x[i]]}
+            self.set(f"{table}[{k}].pinned", [points.get(p, p) for p in sorted(pins)])
             self.history.pin(self.state.t, i, group, local, self.state.x[i], now)
             return now
 
