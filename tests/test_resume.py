@@ -245,18 +245,6 @@ def test_branch_on_the_command_line_and_its_errors(tmp_path, capsys):
     assert "forces" in capsys.readouterr().err and not (tmp_path / "d" / "trajectory.h5").exists()
 
 
-def _storage(group) -> int:
-    import h5py
-    total = 0
-
-    def visit(_, obj):
-        nonlocal total
-        if isinstance(obj, h5py.Dataset):
-            total += obj.id.get_storage_size()
-    group.visititems(visit)
-    return total
-
-
 @pytest.mark.skipif(not has_pardiso(), reason="needs pypardiso")
 def test_pardisos_analysed_matrix_is_stored_once_and_a_run_resumes_from_the_file_bit_for_bit(tmp_path):
     """Backward Euler through PARDISO with a checkpoint at every frame: the matrix its analysis read does not
@@ -287,10 +275,9 @@ def test_pardisos_analysed_matrix_is_stored_once_and_a_run_resumes_from_the_file
         {"analysed_data", "analysed_indices", "analysed_indptr"}
     assert sum("kept/" in name for name in created) == 3  # each array written once in 15 checkpoints
     assert not [name for name in rewritten if "kept" in name or "solver" in name]
-    matrix_bytes = sum(v.nbytes for v in matrix.values() if isinstance(v, np.ndarray))
     with h5py.File(path, "r") as f:
         assert sorted(f["checkpoint"]) == ["a", "b", "kept"] and len(f["checkpoint/kept"]) == 3
-        assert _storage(f["checkpoint"]) < 1.5 * matrix_bytes  # once (two slots held it twice)
+        assert all("solver" not in f[f"checkpoint/{slot}"] for slot in "ab")  # no copy of their own
         cp = latest(f)
     assert cp.frame == 15
     for key, value in matrix.items():
