@@ -193,9 +193,9 @@ def build_system(data: dict, base_dir: Path | None = None, *, allow_python: bool
         system.finalize()
     except SceneError as exc:
         forces = data.get("forces", [])
-        for err in exc.errors or (exc,):
+        for err in exc.errors or (exc,):  # those that follow from a failed table are left out
             i = re.match(r"forces\[(\d+)\]", err.key or "")
-            if not failed or (i is not None and not failed & _names(forces[int(i.group(1))])):
+            if not failed or (not failed & _names(forces[int(i.group(1))]) if i else err.key is not None):
                 errors.append(err)
     if errors:
         raise SceneError.several(errors)
