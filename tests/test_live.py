@@ -154,7 +154,7 @@ def test_pinning_holds_a_particle_where_it_is_and_unpinning_frees_it():
     for _ in range(10):
         s.step()
     assert np.array_equal(s.state.x[5], here) and s.system.pinned[5]
-    assert s.data["chain"][0]["pinned"] == [0, 5]
+    assert s.data["chain"][0]["pinned"] == [0, {"index": 5, "at": here.tolist()}]
     assert s.toggle_pin(5) is False
     for _ in range(10):
         s.step()
@@ -196,6 +196,99 @@ def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_traject
     assert np.array_equal(traj.x[-1], s.state.x)
     assert main(["run", str(scene), "-o", str(tmp_path / "run"), "--duration", "0.1", "--no-movie",
                  "--no-preview", "--quiet"]) == 0
+
+
+def test_a_saved_trajectory_records_the_settings_of_each_part_of_the_run_and_they_replay_it(tmp_path):
+    """The integrator switched at frame 6 and dt changed at frame 12: trajectory.h5's settings list the three
+    parts (from when, which method with which parameters, which dt) besides the settings at the end, and a
+    session driven by that list alone repeats the recorded frames bit for bit."""
+    s = LiveSession(_rope())
+    for frames, change in ((6, lambda: s.set_integrator("newmark", beta=0.3, gamma=0.6)),
+                           (6, lambda: s.set_dt(5e-4)), (6, None)):
+        for _ in range(frames):
+            s.step()
+        if change:
+            change()
+    s.set("forces[1].D", 0.2)
+    s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "kept")[1])
+    newmark = {"beta": 0.3, "gamma": 0.6}
+    assert traj.settings["segments"] == [
+        {"t_start": 0.0, "integrator": "staggered_symplectic_euler", "integrator_params": {}, "dt": 1e-3},
+        {"t_start": 6 / 30, "integrator": "newmark", "integrator_params": newmark, "dt": 1e-3},
+        {"t_start": 12 / 30, "integrator": "newmark", "integrator_params": newmark, "dt": 5e-4}]
+    assert traj.settings["changes"] == [{"t": 18 / 30, "key": "forces[1].D", "before": 0.05, "value": 0.2}]
+    assert (traj.settings["integrator"], traj.settings["dt"]) == ("newmark", 5e-4)  # at the end
+    replay = LiveSession(_rope())
+    ends = [seg["t_start"] for seg in traj.settings["segments"][1:]] + [math.inf]
+    for seg, end in zip(traj.settings["segments"], ends):
+        if seg["integrator"] != replay.integrator.name:
+            params = {k: v for k, v in seg["integrator_params"].items() if v is not None}
+            replay.set_integrator(seg["integrator"], **params)
+        if seg["dt"] != replay.dt:
+            replay.set_dt(seg["dt"])
+        while replay.state.t < min(end, traj.settings["changes"][0]["t"]) - 1e-9:
+            replay.step()
+    replay.set("forces[1].D", 0.2)
+    replay.step()
+    np.testing.assert_array_equal(np.array(replay.recorder.x), traj.x)
+
+
+def test_a_saved_trajectory_records_where_and_when_a_particle_was_pinned_and_freed(tmp_path, monkeypatch):
+    """A click pins particle 5 where it is at frame 10 and frees it at frame 20: the trajectory's settings say
+    when, where and which (global and in its group), and the recorded frames hold it at that point between.
+    Frames dropped past MAX_RECORDED take their part of the record with them."""
+    s = LiveSession(_rope())
+    for _ in range(10):
+        s.step()
+    here = s.state.x[5].copy()
+    s.toggle_pin(5)
+    for _ in range(10):
+        s.step()
+    s.toggle_pin(5)
+    s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "kept")[1])
+    assert traj.settings["pins"] == [
+        {"t": 10 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": True},
+        {"t": 20 / 30, "particle": 5, "group": "rope", "index": 5, "x": here.tolist(), "pinned": False}]
+    assert [(c["key"], c["before"], c["value"]) for c in traj.settings["changes"]] == [
+        ("chain[0].pinned", [0], [0, {"index": 5, "at": here.tolist()}]),
+        ("chain[0].pinned", [0, {"index": 5, "at": here.tolist()}], [0])]
+    assert all(np.array_equal(traj.x[k, 5], here) for k in range(10, 21))
+    monkeypatch.setattr("inertia.liveapp.session.MAX_RECORDED", 24)
+    for _ in range(4):
+        s.step()
+    traj = inertia.read_trajectory(s.save(tmp_path / "later")[1])
+    assert traj.t[0] > 10 / 30 and [p["pinned"] for p in traj.settings["pins"]] == [False]
+    assert traj.settings["segments"][0]["t_start"] == 0.0  # the one in force from before the first frame
+
+
+def test_a_saved_scene_holds_a_clicked_pin_where_the_particle_was_when_pinned(tmp_path):
+    """Particle 5 of the rope pinned at frame 10: scene.toml pins it at that point (not at its initial position),
+    so a run of the saved scene, and Reset, start with it there and hold it; the rope's springs keep their
+    rest lengths from the layout. The scene's other pin stays as it was, and freeing the particle drops its
+    point."""
+    s = LiveSession(_rope())
+    for _ in range(10):
+        s.step()
+    here = s.state.x[5].copy()
+    s.toggle_pin(5)
+    scene, _ = s.save(tmp_path / "kept")
+    assert 'at = [' in scene.read_text()
+    loaded = inertia.load_scene(scene)
+    assert loaded.data["chain"][0]["pinned"] == [0, {"index": 5, "at": here.tolist()}]
+    assert loaded.system.pinned[5] and np.array_equal(loaded.system.x0[5], here)
+    assert np.array_equal(loaded.system.x0[0], [0.0, 1.0, 0.0])
+    springs = next(f for f in loaded.system.forces if isinstance(f, inertia.Springs))
+    np.testing.assert_allclose(springs.L[:9], 1.0 / 9)  # the layout's, not the stretched lengths
+    traj = inertia.run(str(scene), duration=0.2)
+    assert all(np.array_equal(x[5], here) for x in traj.x)
+    assert not np.array_equal(traj.x[-1][4], traj.x[0][4])  # its neighbours move
+    s.reset()
+    assert np.array_equal(s.state.x[5], here) and s.system.pinned[5]
+    assert s.toggle_pin(5) is False and s.data["chain"][0]["pinned"] == [0]
+    with pytest.raises(SceneError, match=r"chain\[0\]\.pinned\[1\]\.at: must have 3 components"):
+        inertia.load_scene({**_rope(), "chain": [{**_rope()["chain"][0], "pinned": [0, {"index": 5, "at": [1.0, 2.0]}]}]})
 
 
 def test_the_command_prints_the_url_serves_the_page_and_stops_on_ctrl_c(tmp_path):

@@ -30,6 +30,7 @@ from ..stability import eigen_rates, step_limits
 from ..sweeps.grid import read_scene, set_key
 from ..system import State
 from ..trajectory import MemoryRecorder
+from .history import History
 
 #: the mouse spring's default angular frequency on the grabbed particle alone, as a share of the scene's
 #: stiffest omega (well inside every explicit method's limit), and where the scene has no springs, rad/s
@@ -208,6 +209,8 @@ class LiveSession:
             self._speed = (self.clock(), 0.0, 1.0)
             self._origin = (self.clock(), 0.0)
             self.recorder = MemoryRecorder(self.system, self.data, {})
+            self.history = History()
+            self.history.segment(0.0, self.integrator, self.dt)
             self._record(self.state, ke, pe, None, first=True)
 
     def step(self) -> None:
@@ -229,6 +232,7 @@ class LiveSession:
             state = self._frame_state()
             self.integrator = integrator
             self._bind(state)
+            self.history.segment(state.t, integrator, self.dt)
 
     def set_dt(self, dt: float) -> None:
         """Set the step length ``dt``, s: a positive finite number (else a SceneError); past the stability
@@ -239,6 +243,7 @@ class LiveSession:
             self.dt = float(dt)
             self.sim.dt = self.dt
             self.control = StepControl(self.dt)
+            self.history.segment(self.state.t, self.integrator, self.dt)
 
     def set(self, key: str, value) -> None:
         """Set the scene key ``key`` (``forces[1].D``, ``colliders[0].friction``, ``grid[0].damping``) and go
@@ -254,6 +259,7 @@ class LiveSession:
         """
         with self.lock:
             before = self.data
+            old = copy.deepcopy(self.get(key))
             data = copy.deepcopy(before)
             set_key(data, key, value)
             with under_key(key):
@@ -266,6 +272,7 @@ class LiveSession:
                 self.data = before
                 self._rebuild(state)
                 raise
+            self.history.change(state.t, key, old, copy.deepcopy(value))
 
     def get(self, key: str):
         """The current value of the scene key ``key`` (None where it is not set)."""
@@ -312,7 +319,9 @@ class LiveSession:
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
-        pinned. A SceneError for the particles of a cloud (its table has no ``pinned``)."""
+        pinned. The scene holds it there (a pin ``{index, at}``, so that the saved scene starts with it at
+        that point) and the history records when and where (``History.pins``). A SceneError for the
+        particles of a cloud (its table has no ``pinned``)."""
         with self.lock:
             group, local = self._where(int(i))
             found = [(t, k) for t in _PINNABLE for k, spec in enumerate(self.data.get(t, []))
@@ -320,11 +329,16 @@ class LiveSession:
             if not found:
                 raise SceneError(f"the particles of {group!r} cannot be pinned (a cloud has no pinned list)")
             table, k = found[0]
-            # the body's pins as flat indices into it, read back from the System the scene built
+            # the body's pins as flat indices into it, read back from the System the scene built, and
+            # those held at a point of their own
             pins = set(np.flatnonzero(self.system.pinned[self.system.groups[group]]).tolist())
+            points = {p["index"]: p for p in self.data[table][k].get("pinned", []) if isinstance(p, dict)}
             now = local not in pins
             pins.symmetric_difference_update({local})
-            self.set(f"{table}[{k}].pinned", sorted(pins))
+            if now:
+                points[local] = {"index": local, "at": [float(c) for c in self.state.x[i]]}
+            self.set(f"{table}[{k}].pinned", [points.get(p, p) for p in sorted(pins)])
+            self.history.pin(self.state.t, i, group, local, self.state.x[i], now)
             return now
 
     # ---- stepping -----------------------------------------------------------------------------------------
@@ -414,28 +428,7 @@ class LiveSession:
 
     def save(self, folder) -> tuple[Path, Path]:
         """Write ``folder``/scene.toml (the current parameters; ``inertia run`` takes it) and
-        ``folder``/trajectory.h5 (the frames since the last reset). Returns the two paths."""
-        from ..api import _settings
-        from ..scene import write_scene
-        from ..trajectory import H5Recorder
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        with self.lock:
-            data = self.scene_data()
-            rec = self.recorder
-            frames = list(zip(rec.t, rec.x, rec.v, rec.ke, rec.pe))
-            events = list(rec.events)
-            system = build_system(data, self.base_dir, allow_python=self.allow_python)
-            settings = _settings(None, self.sim)
-        scene_path = write_scene(data, folder / "scene.toml")
-        out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
-        try:
-            for k, (t, x, v, ke, pe) in enumerate(frames):
-                if events:
-                    out.append_events(events[k])
-                out.append(State(t, x, v), ke, pe)
-        except BaseException:
-            out.discard()
-            raise
-        out.finish()
-        return scene_path, folder / "trajectory.h5"
+        ``folder``/trajectory.h5 (the frames since the last reset, with the settings of each part of the run,
+        the changes and the pins: ``inertia.liveapp.history``). Returns the two paths."""
+        from .history import save
+        return save(self, folder)
