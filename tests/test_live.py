@@ -530,3 +530,33 @@ def test_a_page_opened_again_and_two_pages_at_once_show_the_one_running_simulati
     assert _wait(lambda: app.session.playing and _shown_t(again) > t + 0.2)
     again.context.close()
     other.context.close()
+
+
+def test_a_branch_of_a_saved_live_run_starts_with_the_scene_and_method_in_force_at_its_frame(tmp_path):
+    """The integrator switched at frame 6, a pin clicked at frame 9, the drag changed at frame 12: a branch from
+    frame 3 runs the first method with the first drag and no clicked pin, and reproduces the live frames 3 to 6;
+    one from frame 15 runs the scene as saved, with the second method."""
+    s = LiveSession(_rope())
+    for _ in range(6):
+        s.step()
+    s.set_integrator("newmark", beta=0.3, gamma=0.6)
+    for _ in range(3):
+        s.step()
+    s.toggle_pin(5)
+    for _ in range(3):
+        s.step()
+    s.set("forces[1].D", 0.2)
+    for _ in range(6):
+        s.step()
+    _, saved = s.save(tmp_path / "kept")
+    early = inertia.branch(saved, 3 / 30, {}, tmp_path / "early", until=6 / 30, preview=False)
+    assert early.settings["integrator"] == "staggered_symplectic_euler" and early.settings["dt"] == 1e-3
+    assert early.scene["forces"][1]["D"] == 0.05 and early.scene["chain"][0]["pinned"] == [0]
+    live = inertia.read_trajectory(saved)
+    np.testing.assert_allclose(early.x, live.x[3:7], rtol=0, atol=1e-7)  # the method's start afresh: 4e-9 m
+    tuned = inertia.branch(saved, 3 / 30, {"forces[1].D": 0.2}, tmp_path / "tuned", until=6 / 30, preview=False)
+    assert np.abs(tuned.x - live.x[3:7]).max() > 1e-5  # the drag at the end would be seen
+    late = inertia.branch(saved, 15 / 30, {}, tmp_path / "late", until=16 / 30, preview=False)
+    assert late.settings["integrator"] == "newmark" and late.settings["integrator_params"]["beta"] == 0.3
+    assert late.scene["forces"][1]["D"] == 0.2 and late.scene["chain"][0]["pinned"][1]["index"] == 5
+    assert np.array_equal(late.x[:, 5], np.broadcast_to(live.x[9, 5], late.x[:, 5].shape))

@@ -140,7 +140,8 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     """A variation of a recorded run from one of its frames, written into the folder ``out``.
 
     The run's scene with ``changes``, started from the recorded frame at time ``at`` (its x and v; the method
-    starts afresh there).
+    starts afresh there). A run saved from ``inertia live`` branches with the scene and the method as they were
+    at ``at`` (its settings' ``segments`` and ``changes``: inertia.liveapp.history).
 
     Args:
         path: the recorded run's folder or trajectory file.
@@ -168,8 +169,15 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
         raise InertiaError(f"{source}: no frame at t = {at:g} s (the nearest is at t = {traj.t[frame]:g} s)")
     data = copy.deepcopy(traj.scene)
     settings = traj.settings
-    data.setdefault("run", {}).update({"integrator": {"name": settings["integrator"], **settings["integrator_params"]},
-                                       "dt": settings["dt"], "fps": settings["fps"]})
+    t0 = float(traj.t[frame])
+    # a live run's scene is saved as tuned at its end: undo the page's later changes, take the method then in force
+    for change in reversed(settings.get("changes", [])):
+        if change["t"] > t0:
+            set_key(data, change["key"], copy.deepcopy(change["before"]))
+    method = max((s for s in settings.get("segments", []) if s["t_start"] <= t0), key=lambda s: s["t_start"],
+                 default=settings)
+    data.setdefault("run", {}).update({"integrator": {"name": method["integrator"], **method["integrator_params"]},
+                                       "dt": method["dt"], "fps": settings["fps"]})
     for key, value in changes.items():
         set_key(data, key, value)
     duration = settings["duration"] if until is None else float(until)
