@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InertiaError, SceneError, under_key
-from ..forces import Anchor
 from ..integrators import INTEGRATORS, make_integrator
 from ..keyframes import Keyframes
 from ..scene import build_system, resolve
