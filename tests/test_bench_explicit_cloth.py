@@ -1,18 +1,38 @@
 """bench/explicit_cloth.py's hand-written kernel: its collision handling (the anchor of issue 16's throughput
 target) does what the scene asks, checked on single particles against the closed forms."""
+import atexit
 import importlib.util
 import math
+import shutil
+import tempfile
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
 from inertia.benchmarks import drape_scene
 
-_spec = importlib.util.spec_from_file_location(
-    "explicit_cloth", Path(__file__).resolve().parents[1] / "bench" / "explicit_cloth.py")
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
+
+
+def _load_bench():
+    """The script as a module, its compiled kernels cached in a directory of their own: a disk-cache entry
+    written by a module loaded from a path records a module name that the script, run as __main__, cannot
+    import back."""
+    spec = importlib.util.spec_from_file_location(
+        "explicit_cloth", Path(__file__).resolve().parents[1] / "bench" / "explicit_cloth.py")
+    module = importlib.util.module_from_spec(spec)
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = tempfile.mkdtemp(prefix="inertia-bench-cache-")
+    atexit.register(shutil.rmtree, numba.config.CACHE_DIR, ignore_errors=True)
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        numba.config.CACHE_DIR = saved
+    return module
+
+
+bench = _load_bench()
 
 G = np.array([0.0, -9.81, 0.0])
 H = 1e-3
