@@ -73,17 +73,23 @@ def _keep(vn, vt, eps, mu):
     return max(0.0, 1.0 - mu * (1.0 + eps) * abs(vn) / vt) if vt > 0.0 else 0.0
 
 
+@njit(fastmath=True, cache=True, inline="always")
+def _store(i, x1, v1, a0, a1, a2, b0, b1, b2):
+    """Particle i's new velocity (a0, a1, a2) and position (b0, b1, b2)."""
+    v1[i, 0] = a0
+    v1[i, 1] = a1
+    v1[i, 2] = a2
+    x1[i, 0] = b0
+    x1[i, 1] = b1
+    x1[i, 2] = b2
+
+
 @njit(parallel=True, fastmath=True, cache=True)
 def hand_step(x, v, x1, v1, start, nbr, K, L, D, drag, g, inv_mass, mass, h):
     """One symplectic Euler step of the cloth, no collision handling: per particle ``_hand_particle``."""
     for i in prange(x.shape[0]):
         a0, a1, a2, b0, b1, b2 = _hand_particle(i, x, v, start, nbr, K, L, D, drag, g, inv_mass, mass, h)
-        v1[i, 0] = a0
-        v1[i, 1] = a1
-        v1[i, 2] = a2
-        x1[i, 0] = b0
-        x1[i, 1] = b1
-        x1[i, 2] = b2
+        _store(i, x1, v1, a0, a1, a2, b0, b1, b2)
 
 
 @njit(parallel=True, fastmath=True, cache=True)
@@ -119,12 +125,7 @@ def hand_step_contact(x, v, x1, v1, start, nbr, K, L, D, drag, g, inv_mass, mass
                 if a1 < 0.0:
                     k = _keep(a1, math.sqrt(a0 * a0 + a2 * a2), eps_g, mu_g)
                     a0, a1, a2 = k * a0, -eps_g * a1, k * a2
-        v1[i, 0] = a0
-        v1[i, 1] = a1
-        v1[i, 2] = a2
-        x1[i, 0] = b0
-        x1[i, 1] = b1
-        x1[i, 2] = b2
+        _store(i, x1, v1, a0, a1, a2, b0, b1, b2)
 
 
 @njit(fastmath=True, cache=True)

@@ -11,7 +11,7 @@ from inertia.benchmarks import drape_scene
 from inertia.bodies import add_grid
 from inertia.colliders import Box, Plane, Sphere
 from inertia.colliders._kernels import path_bounds, step_bounds
-from inertia.contact import SKIN
+from inertia.contact import SKIN, ContactStage
 from inertia.forces.fused import FusedForces
 from inertia.integrators._kernels import symplectic_euler_update
 
@@ -212,3 +212,77 @@ def test_the_parallel_path_bounds_are_the_serial_ones_exactly(dim):
     with _one_thread():
         assert step_bounds(x0, x1, v0, v1, 1e-3, *sliced) == reach
     assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, sliced))
+
+
+# ---- the step's bounds computed in the fused update (the stepping contract, item 6) ----------------------
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_fused_update_computes_the_stages_bounds_exactly(case):
+    s = _cloth(**CASES[case])
+    x, v = _state(s, seed=3)
+    v[min(4, s.n - 1), 0] = np.nan  # a NaN row is ignored alike
+    plain, bounded = (np.empty_like(x), np.empty_like(v)), (np.empty_like(x), np.empty_like(v))
+    assert s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *plain) is None
+    lo, hi = np.empty(s.dim), np.empty(s.dim)
+    reach = s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(plain, bounded))  # the same step to the bit
+    lo2, hi2 = np.empty(s.dim), np.empty(s.dim)
+    assert reach == step_bounds(x, plain[0], v, plain[1], 1e-3, lo2, hi2) and np.isfinite(reach)
+    assert lo.tobytes() == lo2.tobytes() and hi.tobytes() == hi2.tobytes()
+    with _one_thread():
+        assert s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi)) == reach
+    assert lo.tobytes() == lo2.tobytes() and hi.tobytes() == hi2.tobytes()
+
+
+def _falling_cloth(colliders=True):
+    """A small cloth just above the ground and a sphere, falling onto them."""
+    s = inertia.System(3)
+    add_grid(s, "c", [0.2, 0.02, 0.2], [0.6, 0.6], [8, 8], mass=0.5, stiffness={"structural": 200.0},
+             damping=0.05)
+    s.add_force(inertia.Gravity())
+    if colliders:
+        s.add_collider(Plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], friction=0.3))
+        s.add_collider(Sphere([0.2, 0.0, 0.2], 0.05, restitution=0.5))
+    return s.finalize()
+
+
+def test_the_stepper_hands_the_stage_the_bounds_of_its_own_step_only():
+    s = _falling_cloth()
+    stepper = inertia.make_integrator("symplectic_euler").bind(s)
+    assert s.fused is not None and stepper.bounds_wanted
+    s0 = stepper.start(s.initial_state())
+    s1 = stepper.step(s0, 1e-3)
+    b = stepper.path(s0, s1, 1e-3).bounds
+    lo, hi = np.empty(3), np.empty(3)
+    assert b.reach == step_bounds(s0.x, s1.x, s0.v, s1.v, 1e-3, lo, hi)
+    assert np.array_equal(b.lo, lo) and np.array_equal(b.hi, hi)
+    assert stepper.path(s0, s1.copy(), 1e-3).bounds is None  # other arrays: the stage computes them
+    assert stepper.path(s0, s1, 2e-3).bounds is None
+    s2 = stepper.step(s1, 1e-3)
+    assert stepper.path(s0, s1, 1e-3).bounds is None and stepper.path(s1, s2, 1e-3).bounds is not None
+    # no colliders the stage applies: no bounds computed
+    bare = inertia.make_integrator("symplectic_euler").bind(_falling_cloth(colliders=False))
+    assert not bare.bounds_wanted
+    b0 = bare.start(bare.system.initial_state())
+    assert bare.path(b0, bare.step(b0, 1e-3), 1e-3).bounds is None
+
+
+@pytest.mark.filterwarnings("ignore::inertia.contact.ContactWarning")  # grazing particles: not what is tested
+def test_the_stage_gives_the_same_steps_with_the_methods_bounds_as_with_its_own():
+    s = _falling_cloth()
+    stage = ContactStage(s)
+    stepper = inertia.make_integrator("symplectic_euler").bind(s)
+    state = stepper.start(s.initial_state())
+    h = 1e-3
+    touched = 0
+    for _ in range(150):
+        new = stepper.step(state, h)
+        p = stepper.path(state, new, h)
+        assert p.bounds is not None
+        x, v, events = stage.resolve(state.t, h, p.x0, p.v0, p.x1, p.v1, (0.0, 0.0), p.bounds)
+        x2, v2, events2 = stage.resolve(state.t, h, p.x0, p.v0, p.x1, p.v1)
+        assert np.array_equal(x, x2) and np.array_equal(v, v2) and len(events) == len(events2)
+        touched += len(events) > 0
+        state = stage.apply(stepper, state, new, h)[0]
+        assert np.array_equal(state.x, x) and np.array_equal(state.v, new.v + (v - new.v))
+    assert touched > 50 and np.all(state.x[:, 1] >= 0.0)  # the cloth reached the ground and stayed on it

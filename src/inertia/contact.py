@@ -33,6 +33,7 @@ in one step outnumber ``MAX_PASSES``.
 """
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -41,6 +42,7 @@ import numpy as np
 from ._vec import dot, norm
 from .colliders import Collider
 from .colliders._kernels import step_bounds
+from .colliders.base import active_colliders
 from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
@@ -124,8 +126,9 @@ class ContactStage:
     counts: dict = field(init=False)
 
     def __post_init__(self):
-        self.colliders = [c for c in self.system.colliders if c.detection != "none"]
+        self.colliders = active_colliders(self.system.colliders)
         self.index = [self.system.colliders.index(c) for c in self.colliders]
+        self.skins = [SKIN * max(1.0, c.size) for c in self.colliders]  # each collider's contact skin, m
         self.counts = {"collisions": 0, "contacts": 0, "interference": 0, "split_paths": 0,
                        "unresolved_impacts": 0}
         self.mass = self.system.mass
@@ -179,7 +182,7 @@ class ContactStage:
             (the corrected end state, the step's events).
         """
         p = stepper.path(s0, s1, h)
-        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1))
+        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1), p.bounds)
         if x is p.x1:
             return s1, events
         return stepper.with_velocity_change(s1, x, v - p.v1), events
@@ -191,9 +194,9 @@ class ContactStage:
         """
         v = None
         idx = self.free
-        for col in self.colliders:
+        for col, skin in zip(self.colliders, self.skins):
             phi, n = col.distance(state.x[idx], state.t)
-            touching = np.nonzero(phi - col.thickness <= SKIN * max(1.0, col.size))[0]
+            touching = np.nonzero(phi - col.thickness <= skin)[0]
             if touching.size == 0:
                 continue
             cur = state.v if v is None else v
@@ -205,7 +208,7 @@ class ContactStage:
                 v[g[inward]] -= vn[inward, None] * n[touching][inward]
         return state if v is None else State(state.t, state.x, v, state.carried)
 
-    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0)):
+    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0), bounds=None):
         """(x, v, events) at the end of the step [t, t + h]; x is x1 itself when nothing touched anything.
 
         Args:
@@ -217,17 +220,24 @@ class ContactStage:
             v1: Velocities (m/s) at t + h - l1.
             lags: (l0, l1) in s: the velocities given are those at t - l0 and t + h - l1 (a staggered method's
                 half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1).
+            bounds: the step's broad-phase bounds from the method (``StepPath.bounds``), or None.
         """
         dim = x0.shape[1]
         near = None
-        lo, hi = np.empty(dim), np.empty(dim)
-        reach = step_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
-        for col in self.colliders:
-            skin = SKIN * max(1.0, col.size)
-            if not col.far_from(lo, hi, reach, h, t, skin):
+        if bounds is not None and bounds.of(x0, v0, x1, v1, h):  # the method's: step_bounds' numbers
+            lo, hi, reach = bounds.lo, bounds.hi, bounds.reach
+        else:
+            lo, hi = np.empty(dim), np.empty(dim)
+            reach = step_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
+        corners = lo.tolist(), hi.tolist()  # Python floats for every collider's whole-step test
+        finite = math.isfinite(sum(corners[0]) + sum(corners[1]) + reach)  # else undecidable: test them all
+        for col, skin in zip(self.colliders, self.skins):
+            if not (finite and col.far_from_corners(*corners, reach, h, t, skin)):
                 mask = col.near(x0, x1, v0, v1, h, t, skin)
                 near = mask if near is None else near | mask
-        idx = self.free[near[self.free]] if near is not None else self.free[:0]
+        if near is None:
+            return x1, v1, Events.empty(dim)
+        idx = self.free[near[self.free]]
         if idx.size == 0:
             return x1, v1, Events.empty(dim)
         a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
@@ -250,7 +260,7 @@ class ContactStage:
             if cand.size == 0:
                 break
             phi, n = col.distance(p0[cand], t)
-            skin = SKIN * max(1.0, col.size)
+            skin = self.skins[ci]
             near = phi - col.thickness <= skin
             cand, n = cand[near], n[near]
             if cand.size == 0:
@@ -390,7 +400,7 @@ class ContactStage:
                     ev.append(self._events(idx[qq[rr[appr]]], ci, tm[real][appr], n[appr],
                                            (Wr - Wm[real])[appr], COLLISION))
                     # a rebound lower than the skin is contact for the rest of the step
-                    rests = self._rests(dot(Wr - vs, n), dot(acc[qq[rr]], n), SKIN * max(1.0, col.size))
+                    rests = self._rests(dot(Wr - vs, n), dot(acc[qq[rr]], n), self.skins[ci])
                     if np.any(rests):
                         j = rr[rests]
                         g = qq[j]

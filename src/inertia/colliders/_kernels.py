@@ -7,6 +7,7 @@ import math
 import numba
 import numpy as np
 
+from .._bounds import BOUND_SLICES, merge_bounds, reach_term
 from .._parallel import variant
 
 
@@ -15,9 +16,7 @@ def _reach(x0, x1, v0, v1, h, i):
     """sqrt(2 (|x1 - x0|^2 + h^2 |v1 - v0|^2)) >= |x1 - x0| + h |v1 - v0|: how far the path can get."""
     s = 0.0
     for j in range(x0.shape[1]):
-        dx = x1[i, j] - x0[i, j]
-        dv = v1[i, j] - v0[i, j]
-        s += dx * dx + h * h * dv * dv
+        s += reach_term(x0[i, j], x1[i, j], v0[i, j], v1[i, j], h)
     return math.sqrt(2.0 * s)
 
 @numba.njit(cache=True)
@@ -56,20 +55,14 @@ def path_bounds(x0, x1, v0, v1, h, lo, hi):
         hi0 = max(hi0, a0)
         lo1 = min(lo1, a1)
         hi1 = max(hi1, a1)
-        dx = x1[i, 0] - a0
-        dv = v1[i, 0] - v0[i, 0]
         s = 0.0
-        s += dx * dx + h * h * dv * dv
-        dx = x1[i, 1] - a1
-        dv = v1[i, 1] - v0[i, 1]
-        s += dx * dx + h * h * dv * dv
+        s += reach_term(a0, x1[i, 0], v0[i, 0], v1[i, 0], h)
+        s += reach_term(a1, x1[i, 1], v0[i, 1], v1[i, 1], h)
         if three:
             a2 = x0[i, 2]
             lo2 = min(lo2, a2)
             hi2 = max(hi2, a2)
-            dx = x1[i, 2] - a2
-            dv = v1[i, 2] - v0[i, 2]
-            s += dx * dx + h * h * dv * dv
+            s += reach_term(a2, x1[i, 2], v0[i, 2], v1[i, 2], h)
         s_max = max(s_max, s)
     lo[0], lo[1], hi[0], hi[1] = lo0, lo1, hi0, hi1
     if three:
@@ -77,15 +70,10 @@ def path_bounds(x0, x1, v0, v1, h, lo, hi):
     return math.sqrt(2.0 * s_max)
 
 
-#: the slices of the rows that path_bounds' parallel build bounds one each, before it merges them
-BOUND_SLICES = 64
-
-
 @numba.njit(parallel=True, cache=True)
 def _path_bounds_sliced(x0, x1, v0, v1, h, lo, hi):
     """path_bounds in parallel: path_bounds of BOUND_SLICES consecutive slices of the rows, merged in slice
-    order with the same min and max, which gives exactly path_bounds' result (NaN rows are ignored alike,
-    ties keep the first row's value, and the largest reach is the root of the largest sum)."""
+    order (merge_bounds), which gives exactly path_bounds' result."""
     n, dim = x0.shape
     k = BOUND_SLICES
     parts = np.empty((k, 2 * dim + 1))
@@ -94,16 +82,7 @@ def _path_bounds_sliced(x0, x1, v0, v1, h, lo, hi):
         b = (c + 1) * n // k
         parts[c, 2 * dim] = path_bounds(x0[a:b], x1[a:b], v0[a:b], v1[a:b], h, parts[c, :dim],
                                         parts[c, dim:2 * dim])
-    reach = 0.0
-    for j in range(dim):
-        lo[j] = math.inf
-        hi[j] = -math.inf
-    for c in range(k):
-        for j in range(dim):
-            lo[j] = min(lo[j], parts[c, j])
-            hi[j] = max(hi[j], parts[c, dim + j])
-        reach = max(reach, parts[c, 2 * dim])
-    return reach
+    return merge_bounds(parts, lo, hi)
 
 
 def step_bounds(x0, x1, v0, v1, h, lo, hi) -> float:

@@ -21,6 +21,12 @@ HIT_TOLERANCE = 1e-12
 MAX_ADVANCE = 100
 
 
+def active_colliders(colliders) -> list:
+    """The colliders the contact stage applies: those whose detection is not ``"none"`` (a ``"none"`` collider
+    acts through repulsion forces only)."""
+    return [c for c in colliders if c.detection != "none"]
+
+
 class Collider:
     """A signed-distance object that particles collide with: the material and motion every shape shares.
 
@@ -58,6 +64,8 @@ class Collider:
         self.detection = detection
         self.motion = Motion(dim, self.center, velocity, angular_velocity, keyframes)
         self.tolerance = HIT_TOLERANCE * max(1.0, self.size)
+        #: a static collider's centre as floats for far_from_corners (the geometry is fixed at construction)
+        self._center_floats = self.center.tolist() if self.motion.static else None
 
     # ---- geometry in world coordinates -----------------------------------------------------------------
     def _times(self, t, k):
@@ -180,8 +188,14 @@ class Collider:
         lo, hi = lo.tolist(), hi.tolist()  # a few numbers: Python floats cost less than NumPy calls
         if not math.isfinite(sum(lo) + sum(hi) + reach):  # any NaN or infinity
             return False
+        return self.far_from_corners(lo, hi, reach, h, t, skin)
+
+    def far_from_corners(self, lo: list, hi: list, reach: float, h: float, t: float, skin: float) -> bool:
+        """[``far_from``][inertia.colliders.base.Collider.far_from] for a box whose corners ``lo``, ``hi`` are
+        lists of finite floats and a finite ``reach``, as the stage converts and checks them once for all its
+        colliders."""
         c, margin = self._broad_phase(h, t, skin)
-        return self._far(lo, hi, reach, c.tolist(), margin)
+        return self._far(lo, hi, reach, self._center_floats or c.tolist(), margin)
 
     def _broad_phase(self, h: float, t: float, skin: float):
         """The centre at t and the margin (skin, thickness and the surface's motion over h) of near."""

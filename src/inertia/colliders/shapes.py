@@ -40,6 +40,7 @@ class Plane(Collider):
         if length == 0.0:
             raise SceneError("must not be the zero vector", key="normal")
         self.normal = normal / length
+        self._normal_floats = self.normal.tolist()  # for _far, which runs every step
         self.center, self.size = self.point, 1.0
         super().__init__(dim, **material)
 
@@ -83,7 +84,7 @@ class Plane(Collider):
             return False
         low = 0.0
         scale = 1.0
-        for a, b, ck, nk in zip(lo, hi, c, self.normal.tolist()):
+        for a, b, ck, nk in zip(lo, hi, c, self._normal_floats):
             low += min((a - ck) * nk, (b - ck) * nk)
             scale += max(abs(a), abs(b)) + abs(ck)
         return low - margin > reach * FAR_SLACK + 1e-12 * scale

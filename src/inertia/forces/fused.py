@@ -8,9 +8,12 @@ is shared), so the sum is the same to the bit; what the fusion saves is the pass
 (zeroing, the gravity, drag and update passes) and their thread starts."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
+from .._bounds import BOUND_SLICES, merge_bounds, reach_term
 from .._parallel import builds, variant
 from . import _kernels
 from .drag import Drag
@@ -77,8 +80,68 @@ def _symplectic_euler(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_ma
             x_out[i, 2] = x[i, 2] + h * vk
 
 
+@njit(cache=True, inline="always")
+def _bounded_update(x, v, x_out, v_out, i, k, w, fk, h):
+    """Coordinate k of particle i's update, v_out = v + w f and x_out = x + h v_out; returns x there and the
+    coordinate's term of the stage's reach sum (``_bounds.reach_term``)."""
+    p = x[i, k]
+    u = v[i, k]
+    vk = u + w * fk
+    v_out[i, k] = vk
+    q = p + h * vk
+    x_out[i, k] = q
+    return p, reach_term(p, q, u, vk, h)
+
+
+def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_mass, h, x_out, v_out,
+                              parts):
+    """_symplectic_euler in parts.shape[0] consecutive slices of the rows, each also writing the bounds of its
+    step into its row of parts, as ``colliders._kernels.path_bounds`` computes them from (x, x_out, v, v_out)
+    and lays them out for ``_bounds.merge_bounds``. Each slice indexes views of its rows from 0."""
+    n, dim = x.shape
+    three = dim == 3
+    k = parts.shape[0]
+    for c in prange(k):
+        a = c * n // k
+        b = (c + 1) * n // k
+        xs, vs, xo, vo, ws = x[a:b], v[a:b], x_out[a:b], v_out[a:b], inv_mass[a:b]
+        os = offsets[a:b + 1] if offsets.shape[0] > 1 else offsets
+        ms = mg[a:b] if mg.shape[0] else mg
+        cs = coeff[a:b] if coeff.shape[0] else coeff
+        lo0 = lo1 = lo2 = math.inf
+        hi0 = hi1 = hi2 = -math.inf
+        s_max = 0.0
+        for i in range(b - a):
+            f0, f1, f2 = _particle_force(i, vs, terms, f, os, incident, ms, cs, wind, three)
+            w = h * ws[i]
+            s = 0.0
+            p0, r = _bounded_update(xs, vs, xo, vo, i, 0, w, f0, h)
+            s += r
+            p1, r = _bounded_update(xs, vs, xo, vo, i, 1, w, f1, h)
+            s += r
+            lo0 = min(lo0, p0)
+            hi0 = max(hi0, p0)
+            lo1 = min(lo1, p1)
+            hi1 = max(hi1, p1)
+            if three:
+                p2, r = _bounded_update(xs, vs, xo, vo, i, 2, w, f2, h)
+                s += r
+                lo2 = min(lo2, p2)
+                hi2 = max(hi2, p2)
+            s_max = max(s_max, s)
+        parts[c, 0] = lo0
+        parts[c, 1] = lo1
+        parts[c, dim] = hi0
+        parts[c, dim + 1] = hi1
+        if three:
+            parts[c, 2] = lo2
+            parts[c, 5] = hi2
+        parts[c, 2 * dim] = math.sqrt(2.0 * s_max)
+
+
 _force_serial, _force_parallel = builds(_force, cache=True)
 _se_serial, _se_parallel = builds(_symplectic_euler, cache=True)
+_seb_serial, _seb_parallel = builds(_symplectic_euler_bounded, cache=True)
 
 
 class FusedForces:
@@ -151,7 +214,7 @@ class FusedForces:
         kernel(v, self.terms, *self._arguments(x, v, t), out)
         return out
 
-    def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out) -> None:
+    def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out, bounds=None) -> float | None:
         """Symplectic Euler's step with the total force at (x, v, t): v_out = v + h M^-1 F, x_out = x + h v_out.
 
         Args:
@@ -162,9 +225,20 @@ class FusedForces:
             inv_mass: inverse masses (N,), 1/kg (0 for pinned particles).
             x_out: the (N, dim) buffer for the new positions, m.
             v_out: the (N, dim) buffer for the new velocities, m/s.
+            bounds: None, or (lo, hi), two (dim,) arrays: the step's broad-phase bounds are computed in the
+                same loop, exactly as ``colliders._kernels.step_bounds(x, x_out, v, v_out, h, lo, hi)``: the
+                box of x into lo and hi, and the largest reach (m), returned.
+
+        Returns:
+            The largest reach with ``bounds``, else None.
         """
-        kernel = variant(self.work, _se_serial, _se_parallel)
-        kernel(x, v, self.terms, *self._arguments(x, v, t), inv_mass, h, x_out, v_out)
+        args = (x, v, self.terms, *self._arguments(x, v, t), inv_mass, h, x_out, v_out)
+        if bounds is None:
+            variant(self.work, _se_serial, _se_parallel)(*args)
+            return None
+        parts = np.empty((BOUND_SLICES, 2 * self.dim + 1))
+        variant(self.work, _seb_serial, _seb_parallel)(*args, parts)
+        return merge_bounds(parts, *bounds)
 
 
 __all__ = ["FusedForces"]

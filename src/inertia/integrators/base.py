@@ -30,7 +30,10 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    key listed in ``carried_velocities``, and then ``after_jump(self, stepper, state)`` recomputes what the method
    carries that is a function of the state (default: nothing; Newmark and central differencing re-evaluate
    their carried acceleration a(x, v), staggered symplectic Euler its a(x, v_half)). Carried data that only
-   warm-start a solve are left as they are.
+   warm-start a solve are left as they are. Where ``stepper.bounds_wanted`` (the stage applies colliders),
+   ``step`` may pass ``stepper.keep_bounds`` the [``StepBounds``][inertia.integrators.base.StepBounds] of its
+   step, computed in its own update (symplectic Euler's fused pass does); ``Stepper.path`` hands them to the
+   stage for that very step (the same arrays and h) only. A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
    [``make_integrator``][inertia.integrators.base.make_integrator].
 """
@@ -43,6 +46,7 @@ from typing import Any, Callable, ClassVar
 
 import numpy as np
 
+from ..colliders.base import active_colliders
 from ..errors import InertiaError, SceneError
 from ..solve import ImplicitProblem, ImplicitSolver, SolveSettings
 from ..stats import StepStats
@@ -85,9 +89,30 @@ class Parameter:
 
 
 @dataclass(frozen=True)
+class StepBounds:
+    """The broad-phase bounds of the step from (x0, v0) to (x1, v1) over h, computed by the method: the box
+    [lo, hi] of the x0 rows and the largest reach (m), the numbers of ``colliders._kernels.step_bounds``; they
+    hold for those very arrays and that h only."""
+
+    x0: np.ndarray
+    v0: np.ndarray
+    x1: np.ndarray
+    v1: np.ndarray
+    h: float
+    lo: np.ndarray
+    hi: np.ndarray
+    reach: float
+
+    def of(self, x0, v0, x1, v1, h) -> bool:
+        """Whether these are the bounds of the step through these arrays over h."""
+        return x0 is self.x0 and v0 is self.v0 and x1 is self.x1 and v1 is self.v1 and h == self.h
+
+
+@dataclass(frozen=True)
 class StepPath:
     """A step's ends as the contact stage sees them: positions x0, x1 and velocities v0, v1, where v0 is the
-    velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag)."""
+    velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag); ``bounds``:
+    the step's broad-phase bounds where the method computed them (None: the stage computes them)."""
 
     x0: np.ndarray
     v0: np.ndarray
@@ -95,6 +120,7 @@ class StepPath:
     v1: np.ndarray
     lag0: float = 0.0
     lag1: float = 0.0
+    bounds: StepBounds | None = None
 
 
 class _Frozen(type):
@@ -243,6 +269,8 @@ class Stepper:
         self.solver = None if integrator.family == "explicit" else \
             ImplicitSolver(self.system, integrator.solve_settings, self.stats)
         self._buffers: dict[str, np.ndarray] = {}
+        self.bounds_wanted = bool(active_colliders(self.system.colliders))  # module docstring, item 6
+        self._bounds: StepBounds | None = None  # those of the step returned last
 
     # ---- what step code uses ------------------------------------------------------------------------------
     def force(self, x, v, t, out=None) -> np.ndarray:
@@ -312,7 +340,12 @@ class Stepper:
         """
         if self.solver is not None:
             self.solver.begin_step(state.x, state.t)
+        self._bounds = None
         return self.integrator.step(self, state, h)
+
+    def keep_bounds(self, bounds: StepBounds) -> None:
+        """Called by a method's ``step``: the bounds of the step it is returning (module docstring, item 6)."""
+        self._bounds = bounds
 
     def synchronize(self, state: State) -> State:
         """The state with v at the whole step, for recording (staggered methods carry v at half steps).
@@ -330,7 +363,8 @@ class Stepper:
             s1: the state after it.
             h: the step, s.
         """
-        return self.integrator.path(s0, s1, h)
+        p, b = self.integrator.path(s0, s1, h), self._bounds
+        return StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b) if b and b.of(p.x0, p.v0, p.x1, p.v1, h) else p
 
     def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
         """``state`` with positions x and the velocity change dv (module docstring, item 6)."""

@@ -5,7 +5,7 @@ import numpy as np
 
 from ._kernels import symplectic_euler_update
 from ..system import State
-from .base import ACCELERATION, H_PREV, NEVER, V_HALF, Integrator, ModelProblemLimits, register
+from .base import ACCELERATION, H_PREV, NEVER, V_HALF, Integrator, ModelProblemLimits, StepBounds, register
 
 #: RK4's limits on the model problems, R(w) = 1 + w + w^2/2 + w^3/6 + w^4/24: |R(i z)| = 1 at z = 2 sqrt(2),
 #: R(-z) = 1 at z = 2.785293563405282
@@ -55,7 +55,13 @@ class SymplecticEuler(Integrator):
         system = stepper.system
         if system.fused is not None:  # forces and update in one compiled pass, the same arithmetic
             stepper.stats.force_evaluations += 1
-            system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1)
+            if stepper.bounds_wanted:  # and the contact stage's bounds of the step, in the same loop
+                lo, hi = np.empty(system.dim), np.empty(system.dim)
+                reach = system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1,
+                                                      bounds=(lo, hi))
+                stepper.keep_bounds(StepBounds(state.x, state.v, x1, v1, h, lo, hi, reach))
+            else:
+                system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1)
         else:
             f = stepper.force(state.x, state.v, state.t, out=stepper.buffer("force", state.x))
             symplectic_euler_update(state.x, state.v, f, system.inv_mass, h, x1, v1)
