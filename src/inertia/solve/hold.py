@@ -1,20 +1,30 @@
-"""Contact inside the implicit solve: particles resting on a collider solved on its tangent plane.
+"""Contact inside the implicit solve: the contacts of a step solved as bounds n . u >= b on the new velocity.
 
 The contact stage (inertia.contact) applies contact after the solve. An unconstrained solve moves resting
 particles into the collider and the stage pushes them back out against their neighbours, storing energy in
-the springs between. With ``contact_in_solve`` the solve restricts each particle touching a
-collider at the step's start (the stage's test: psi = phi - thickness <= skin, the first such collider) to
-n . u >= n . v_s (n the stage's outward normal at the particle, v_s the surface's velocity there: restitution
-0, the stage's meaning of resting contact). A held particle's normal velocity is n . v_s and its variable
-moves only on the tangent plane (Baraff and Witkin 1998's filtered solve, the direction projected by
-S = I - n n^T). The held particle's multiplier is lambda = n . R (the constraint's impulse, kg m/s): a
-particle whose lambda would be adhesive (lambda < 0) is released, one that the iterations move into the
-surface is held. At the solution R = lambda n with lambda >= 0 on the held particles and R = 0 elsewhere.
+the springs between. With ``contact_in_solve`` the solve bounds each candidate particle's normal velocity,
+n . u >= b (n the stage's outward normal at the particle's step-start position, separable half-spaces):
 
-The solve returns the held particles' velocities with - lambda / m n added: the velocity the contact force
-would cancel, so that the contact stage, which still runs after the solve, sees the pressing acceleration
-(a normal velocity change of lambda / m over the step) and applies friction and the projection onto the
-surface exactly as it does for every integrator."""
+- touching a collider at the step's start (the stage's test: psi = phi - thickness <= skin, the first such
+  collider): b = n . v_s (v_s the surface's velocity there: restitution 0, the stage's meaning of resting
+  contact);
+- speculative, for a collider of restitution 0: a particle not touching, within 2 alpha |v_N| of it
+  (v_N = n . (u_b - v_s)): b = n . v_s - (psi + n . (x_b - x_0)) / alpha, so that the solve's position
+  x_b + alpha u stops on the surface's tangent plane (for backward Euler, where the step ends). A collider
+  with restitution above 0 gets no speculative candidates: the bound is an inelastic landing, which the
+  stage's rebound would then contradict.
+
+A held candidate is on its bound (n . u = b) and moves only on its tangent plane (Baraff and Witkin 1998's
+filtered solve, the direction projected by S = I - n n^T). Its multiplier is lambda = n . R (the
+constraint's impulse, kg m/s): a held particle whose lambda would be adhesive (lambda < 0) is released, a
+candidate an iteration moves past its bound is put on it and held. At the solution R = lambda n with
+lambda >= 0 on the held candidates, n . u >= b on the others and R = 0 there and on every other particle.
+
+The solve returns the touching held particles' velocities with - lambda / m n added: the velocity the contact
+force would cancel, so that the contact stage, which still runs after the solve, sees the pressing
+acceleration (a normal velocity change of lambda / m over the step) and applies friction and the projection
+onto the surface exactly as it does for every integrator. A speculative one is returned as solved: it lands
+on the surface at the step's end, where the stage's impact response takes it."""
 from __future__ import annotations
 
 import numpy as np
@@ -45,64 +55,112 @@ class ContactHold:
     def clear(self) -> None:
         """No candidates: the next solve is unconstrained."""
         dim = self.dim
-        self.rows = np.zeros(0, np.int64)  # candidates, in the residual's (free) numbering
-        self.particles = np.zeros(0, np.int64)  # the same, as particle indices
-        self.normals = np.zeros((0, dim))
-        self.normal_speed = np.zeros(0)  # n . v_s (m/s)
-        self.held = np.zeros(0, bool)
+        self._x0 = None  # the step's start positions (m)
+        self._touch = (np.zeros(0, np.int64), np.zeros((0, dim)), np.zeros(0))  # rows, normals, n . v_s
+        self._near = []  # per collider of restitution 0: (rows, psi, normals, n . v_s) of those not touching
+        self._use(*self._touch, np.ones(0, bool))
+
+    def _use(self, rows, normals, bound, touching) -> None:
+        """The candidates of the coming solve, sorted by row, none held."""
+        order = np.argsort(rows, kind="stable")
+        self.rows = rows[order]  # candidates, in the residual's (free) numbering
+        self.particles = self.free[self.rows]  # the same, as particle indices
+        self.normals = normals[order]
+        self.bound = bound[order]  # b of n . u >= b (m/s)
+        self.touching = touching[order]  # touching at the step's start (the others are speculative)
+        self.held = np.zeros(len(self.rows), bool)
 
     def begin(self, x: np.ndarray, t: float) -> None:
-        """The candidates of the step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s):
-        the free particles touching a collider's offset surface, each with the first collider it touches."""
-        rows, normals, speeds = [], [], []
+        """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s): the free particles
+        touching a collider's offset surface, each with the first collider it touches, are the candidates;
+        for each collider of restitution 0, the others' distances and normals are kept for ``start``'s
+        speculative candidates."""
+        rows, normals, speeds, near = [], [], [], []
         taken = np.zeros(len(self.free), bool)
         for col in self.colliders:
             left = np.flatnonzero(~taken)
             if left.size == 0:
                 break
             phi, n = col.distance(x[self.free[left]], t)
-            touching = phi - col.thickness <= SKIN * max(1.0, col.size)
+            psi = phi - col.thickness
+            touching = psi <= SKIN * max(1.0, col.size)
+            speed = dot(col.surface_velocity(x[self.free[left]], t), n)
+            if col.restitution == 0.0:
+                away = ~touching
+                near.append((left[away], psi[away], n[away], speed[away]))
             if not np.any(touching):
                 continue
-            r = left[touching]
-            taken[r] = True
-            g = self.free[r]
-            rows.append(r)
+            taken[left[touching]] = True
+            rows.append(left[touching])
             normals.append(n[touching])
-            speeds.append(dot(col.surface_velocity(x[g], t), n[touching]))
-        if not rows:
-            self.clear()
-            return
-        order = np.argsort(np.concatenate(rows), kind="stable")
-        self.rows = np.concatenate(rows)[order]
-        self.particles = self.free[self.rows]
-        self.normals = np.concatenate(normals)[order]
-        self.normal_speed = np.concatenate(speeds)[order]
-        self.held = np.zeros(len(self.rows), bool)
+            speeds.append(speed[touching])
+        self.clear()
+        self._x0, self._near = x, near
+        if rows:
+            self._touch = (np.concatenate(rows), np.concatenate(normals), np.concatenate(speeds))
+            self._use(*self._touch, np.ones(len(self._touch[0]), bool))
 
-    def start(self, u: np.ndarray, active: bool = True) -> None:
-        """A solve from ``u`` begins: nothing held yet, then the candidates ``u`` moves into their surface held.
-        Inactive (a solve that holds nothing, or no candidates), the methods below leave everything as it is."""
+    def _speculative(self, p):
+        """The speculative candidates of problem ``p`` (module docstring): rows, normals, bounds."""
+        rows, normals, bounds = [], [], []
+        if p is None or p.alpha <= 0.0 or self._x0 is None:
+            return rows, normals, bounds
+        taken = np.zeros(len(self.free), bool)
+        taken[self._touch[0]] = True
+        for r, psi, n, speed in self._near:
+            keep = ~taken[r]
+            g = self.free[r]
+            approach = np.abs(dot(p.u_base[g], n) - speed)
+            keep &= psi <= 2.0 * p.alpha * approach
+            if not np.any(keep):
+                continue
+            r, g, n, speed, psi = r[keep], g[keep], n[keep], speed[keep], psi[keep]
+            taken[r] = True
+            rows.append(r)
+            normals.append(n)
+            bounds.append(speed - (psi + dot(p.x_base[g] - self._x0[g], n)) / p.alpha)
+        return rows, normals, bounds
+
+    def start(self, u: np.ndarray, p=None, active: bool = True) -> None:
+        """A solve of problem ``p`` (an ImplicitProblem; None: the touching candidates only) from ``u``
+        begins: its candidates gathered, nothing held yet, then the candidates ``u`` moves past their bound
+        put on it and held. Inactive (a solve that holds nothing, or no candidates), the methods below
+        leave everything as it is."""
+        rows, normals, bounds = self._speculative(p) if active else ([], [], [])
+        if rows:
+            touch = self._touch
+            self._use(np.concatenate([touch[0], *rows]), np.concatenate([touch[1], *normals]),
+                      np.concatenate([touch[2], *bounds]),
+                      np.concatenate([np.ones(len(touch[0]), bool), np.zeros(sum(map(len, rows)), bool)]))
+        elif len(self.rows) != len(self._touch[0]):
+            self._use(*self._touch, np.ones(len(self._touch[0]), bool))
         self.active = active and len(self.rows) > 0
         self.held[:] = False
         self.clamp(u)
 
     def gap(self, u: np.ndarray) -> np.ndarray:
-        """n . u - n . v_s of every candidate (m/s): negative moves into the surface."""
-        return dot(u[self.particles], self.normals) - self.normal_speed
+        """n . u - b of every candidate (m/s): negative is past the bound (into the surface)."""
+        return dot(u[self.particles], self.normals) - self.bound
 
-    def clamp(self, u: np.ndarray) -> bool:
-        """Candidates moving into the surface put on it and held (in place); True if the held set grew."""
+    def put_on(self, u: np.ndarray) -> np.ndarray:
+        """Candidates ``u`` moves past their bound put on it (in place); which were (the held set unchanged)."""
         if not self.active:
-            return False
+            return np.zeros(len(self.rows), bool)
         gap = self.gap(u)
         into = gap < 0.0
-        if not np.any(into):
-            return False
-        u[self.particles[into]] -= gap[into, None] * self.normals[into]
+        if np.any(into):
+            u[self.particles[into]] -= gap[into, None] * self.normals[into]
+        return into
+
+    def take(self, into: np.ndarray) -> bool:
+        """The candidates ``into`` (a mask) held; True if the held set grew."""
         grew = bool(np.any(into & ~self.held))
         self.held |= into
         return grew
+
+    def clamp(self, u: np.ndarray) -> bool:
+        """Candidates moving past their bound put on it and held (in place); True if the held set grew."""
+        return self.take(self.put_on(u))
 
     def multipliers(self, R: np.ndarray) -> np.ndarray:
         """lambda = n . R of every candidate (kg m/s), R on the free rows."""
@@ -127,14 +185,14 @@ class ContactHold:
         return w
 
     def finish(self, u: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """The held particles' velocities with -lambda/m n added (in place, module docstring)."""
+        """The touching held particles' velocities with -lambda/m n added (in place, module docstring)."""
         if not self.active:
             return u
-        r, g, n = self.rows[self.held], self.particles[self.held], self.normals[self.held]
+        back = self.held & self.touching
+        r, g, n = self.rows[back], self.particles[back], self.normals[back]
         lam = np.maximum(dot(R[r], n), 0.0)
         u[g] -= (lam / self.mass[g])[:, None] * n
         return u
-
     def restrict(self, J: sp.bsr_matrix) -> sp.bsr_matrix:
         """Newton's matrix on the free directions: S J S with S = I - n n^T on the held rows, plus m n n^T
         there (so the held normal components of the solution are 0), in J's block pattern.

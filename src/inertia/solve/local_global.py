@@ -14,8 +14,14 @@ each global step, s block-Jacobi sweeps u <- u - w D^-1 R(u) with D the diagonal
 definite Jacobian at the solve's first global iterate (each particle's own stiffness, direction by
 direction), a sweep kept only where it lowers |R|. The fixed point is still R(u) = 0.
 
-With ``contact_in_solve`` (inertia.solve.hold) the residual, the directions and the sweeps are projected onto
-the held particles' tangent planes; the L-BFGS history is kept when the held set changes."""
+With ``contact_in_solve`` (inertia.solve.hold) the solve is bound-constrained, n_i . u_i >= b_i per
+candidate particle, and each iteration is a projected search: the L-BFGS direction d on the free directions
+(the held particles' normal components removed from R, from d and from the history's pairs, a pair whose
+projected curvature is not positive dropped), trial(a) = P(u + a d) with P putting every candidate past its
+bound onto it, accepted on sufficient decrease of the incremental potential Phi (grad Phi = R), whose change
+along the chord u -> trial is estimated by the trapezoid rule of R (exact on a quadratic Phi, and the test
+the unconstrained secant cut makes: the slope at the end at most half the start's); otherwise a shortens to
+the secant estimate of the minimum. The residual stays the one R; the sweeps are projected like d."""
 from __future__ import annotations
 
 import collections
@@ -32,6 +38,9 @@ from .settings import SolverError
 BOUNDS_KEPT = 8
 #: the block-Jacobi sweeps' weight w: the diagonal blocks overestimate the step where neighbours pull alike
 SMOOTHING_WEIGHT = 0.3
+#: the constrained solve's sufficient decrease: Phi's estimated change at most this times its first-order
+#: change (0.25 is the unconstrained secant cut's test), and the trial step lengths of one search
+DECREASE, SEARCH_TRIALS = 0.25, 6
 
 
 class LocalGlobal:
@@ -127,7 +136,7 @@ class LocalGlobal:
         if len(residual.free) == 0:
             return u
         hold = self.hold
-        hold.start(u, active=not output)
+        hold.start(u, p, active=not output)
         rows = residual.rows
         chol = self.bound_solver(p.c, p.alpha)
         R = residual(p, u)
@@ -142,28 +151,8 @@ class LocalGlobal:
                 norms[-1] = float(np.linalg.norm(G))
             if norms[-1] <= target:
                 break
-            d = self._direction(G, history, chol, hold)
-            slope = float(np.vdot(d, G))
-            if slope >= 0.0:  # not a descent direction: the plain step, and the history starts again
-                history.clear()
-                d = self._direction(G, history, chol, hold)
-                slope = float(np.vdot(d, G))
-            trial, d = self._trial(u, d, hold)
-            R1 = residual(p, trial)
-            G1 = hold.project(R1)
-            self.stats.local_global_iterations += 1
-            self.stats.count_linear_solve(output)
-            if history.maxlen:
-                end = float(np.vdot(d, G1))
-                if end > -0.5 * slope and np.isfinite(end):
-                    trial, d = self._trial(u, d * (slope / (slope - end)), hold)
-                    R1 = residual(p, trial)
-                    G1 = hold.project(R1)
-                step, change = d, G1 - G
-                curvature = float(np.vdot(step, change))
-                if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
-                    history.append((step, change, 1.0 / curvature))
-            u, R, G = trial, R1, G1
+            step = self._projected_step if hold.active else self._global_step
+            u, R, G = step(p, u, R, G, history, chol, output)
             norms.append(float(np.linalg.norm(G)))
             kinds.append("global")
             if not np.all(np.isfinite(R)):
@@ -188,19 +177,82 @@ class LocalGlobal:
         self.last_residuals, self.last_kinds = norms, kinds
         return hold.finish(u, R)
 
-    @staticmethod
-    def _direction(G, history, chol, hold):
-        """L-BFGS's direction on the free directions: the held particles' normal components removed."""
+    def _global_step(self, p, u, R, G, history, chol, output):
+        """One unconstrained iteration (``solve``'s docstring): (u, R, G) after it; ``history`` holds
+        (s, y, 1 / y.s)."""
         d = lbfgs_direction(G, history, chol)
-        return hold.project(d)
+        slope = float(np.vdot(d, G))
+        if slope >= 0.0:  # not a descent direction: the plain step, and the history starts again
+            history.clear()
+            d = lbfgs_direction(G, history, chol)
+            slope = float(np.vdot(d, G))
+        trial = self._trial(u, d)
+        R1 = self.residual(p, trial)
+        G1 = self.hold.project(R1)
+        self.stats.local_global_iterations += 1
+        self.stats.count_linear_solve(output)
+        if history.maxlen:
+            end = float(np.vdot(d, G1))
+            if end > -0.5 * slope and np.isfinite(end):
+                d = d * (slope / (slope - end))
+                trial = self._trial(u, d)
+                R1 = self.residual(p, trial)
+                G1 = self.hold.project(R1)
+            step, change = d, G1 - G
+            curvature = float(np.vdot(step, change))
+            if curvature > 1e-12 * float(np.linalg.norm(step) * np.linalg.norm(change)):
+                history.append((step, change, 1.0 / curvature))
+        return trial, R1, G1
 
-    def _trial(self, u, d, hold):
-        """(u + d, the step taken): candidates the step moves into their surface are put on it and held."""
+    def _trial(self, u, d):
+        """u + d on the free rows."""
         trial = u.copy()
         trial[self.residual.rows] += d
-        if hold.clamp(trial):
-            d = (trial - u)[self.residual.rows]
-        return trial, d
+        return trial
+
+    def _projected_step(self, p, u, R, G, history, chol, output):
+        """One iteration of the bound-constrained solve (module docstring): (u, R, G) after it.
+
+        ``history`` holds the raw pairs (step, change of R); they are projected onto the current free
+        directions for the direction. A search that finds no sufficient decrease leaves u as it is and
+        clears the history (the next direction is the plain one)."""
+        hold, residual, rows = self.hold, self.residual, self.residual.rows
+        pairs = []
+        for s_, y_ in history:
+            s_, y_ = hold.project(s_), hold.project(y_)
+            curvature = float(np.vdot(s_, y_))
+            if curvature > 1e-12 * float(np.linalg.norm(s_) * np.linalg.norm(y_)):
+                pairs.append((s_, y_, 1.0 / curvature))
+        self.stats.local_global_iterations += 1
+        self.stats.count_linear_solve(output)
+        d = hold.project(lbfgs_direction(G, pairs, chol))
+        if not float(np.vdot(d, G)) < 0.0:  # not a descent direction: the plain one
+            history.clear()
+            d = hold.project(lbfgs_direction(G, [], chol))
+        a = 1.0
+        for _ in range(SEARCH_TRIALS):
+            trial = self._trial(u, a * d)
+            into = hold.put_on(trial)
+            step = (trial - u)[rows]
+            R1 = residual(p, trial)
+            # on the held set's free directions (a held particle's normal step is round-off only)
+            G1 = hold.project(R1)
+            first, end = float(np.vdot(step, G)), float(np.vdot(step, G1))
+            # the trapezoid estimate of Phi's change, (first + end) / 2, at most DECREASE times first
+            if first < 0.0 and end <= (1.0 - 2.0 * DECREASE) * -first:
+                break
+            if not (first < 0.0 and np.isfinite(end)):
+                a *= 0.5
+            else:  # the secant estimate of the minimum along the chord, kept within [0.1 a, 0.5 a]
+                a *= min(0.5, max(0.1, first / (first - end)))
+        else:
+            history.clear()
+            return u, R, G
+        if hold.take(into):
+            G1 = hold.project(R1)
+        if history.maxlen:
+            history.append((step, R1 - R))
+        return trial, R1, G1
 
 
 def lbfgs_direction(R, history, chol):

@@ -87,7 +87,7 @@ class Newton:
         free, dim = residual.free, self.assembler.dim
         affine = self.affine(p)
         hold = self.hold
-        hold.start(u, active=not output and not affine)
+        hold.start(u, p, active=not output and not affine)
         R = residual(p, u)
         scale = residual.scale(p, u)
         G = hold.project(R)  # the residual on the free directions
