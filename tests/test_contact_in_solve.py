@@ -147,6 +147,115 @@ def test_a_wavy_cloth_settling_on_the_ground_never_gains_energy():
     assert np.all(state.x[:, 1] == 0.0)
 
 
+def _cloth_falling_onto_sphere(n=6, damping=0.2, K=300.0):
+    """An n x n cloth (0.4 m square, springs K, K, K / 10) 2 mm above the top of a unit sphere, falling at
+    2 m/s: at 1/240 s its middle is within 2 h |v_N| of the sphere (speculative candidates) and moves past it
+    unconstrained."""
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [-0.2, 1.002, -0.2], [0.4, 0.4], [n, n], mass=0.2,
+                     stiffness={"structural": K, "shear": K, "bending": K / 10}, damping=damping)
+    s.add_force(inertia.Gravity())
+    s.add_collider(Sphere([0.0, 0.0, 0.0], 1.0, friction=0.3))
+    s.finalize()
+    return s, np.tile([0.0, -2.0, 0.0], (s.n, 1))
+
+
+def _kkt(solver, p, u):
+    """The constrained optimality conditions of the held solve's answer ``u`` (no touching candidate, so
+    nothing is handed back): feasibility n . u >= b on every candidate, R = lambda n with lambda >= 0 on the
+    held ones (on their bound), R = 0 on every other particle."""
+    hold = solver.hold
+    R = solver.residual(p, u)
+    scale = float(np.abs(R).max())
+    gap = hold.gap(u)
+    assert np.all(gap >= -1e-12)
+    held = hold.held
+    assert np.abs(gap[held]).max() <= 1e-12
+    lam = hold.multipliers(R)
+    assert np.all(lam[held] >= -1e-9 * scale)
+    g, n = hold.particles[held], hold.normals[held]
+    tangential = R[g] - lam[held][:, None] * n
+    others = np.setdiff1d(np.arange(len(u)), g)
+    assert np.abs(tangential).max() <= 1e-8 * scale
+    assert np.abs(R[others]).max() <= 1e-8 * scale
+
+
+@pytest.mark.parametrize("settings", [_held(iterations=5000, rtol=1e-12), SolveSettings(newton_rtol=1e-12,
+                                                                                       contact_in_solve=True)],
+                         ids=["local_global", "newton"])
+def test_speculative_contacts_satisfy_the_optimality_conditions(settings):
+    """A cloth falling onto a sphere, one backward Euler step solved to convergence: the particles within
+    2 h |v_N| of the sphere are candidates, those the unconstrained step would move past their bound end on
+    it (held, pressing: lambda > 0), and the answer satisfies the bound-constrained optimality conditions."""
+    s, v = _cloth_falling_onto_sphere()
+    h = 1 / 240
+    solver = ImplicitSolver(s, settings)
+    solver.begin_step(s.x0, 0.0)
+    p = ImplicitProblem(u_base=v, c=h, x_base=s.x0, alpha=h, t=h)
+    u = solver.solve(p, guess=v.copy())
+    hold = solver.hold
+    psi = np.linalg.norm(s.x0, axis=1) - 1.0
+    np.testing.assert_array_equal(hold.particles, np.flatnonzero(psi <= 2 * h * 2.0 * s.x0[:, 1] / (1 + psi)))
+    assert not np.any(hold.touching) and 0 < hold.held.sum() < len(hold.rows)
+    _kkt(solver, p, u)
+    # a held particle's solve position is on the tangent plane at its start's closest point: outside the sphere
+    g = hold.particles[hold.held]
+    x1 = s.x0[g] + h * u[g]
+    np.testing.assert_allclose(np.einsum("ij,ij->i", x1, hold.normals[hold.held]), 1.0, rtol=0, atol=1e-12)
+
+
+def test_the_projected_iterations_lower_the_incremental_potential():
+    """Undamped stiff cloth falling onto a sphere (speculative contacts), backward Euler at 1/60 s: after each
+    local/global iteration of the bound-constrained solve the step's incremental potential
+    Phi(u) = |u - u_b|_M^2 / 2 + V(x_b + h u) (springs and gravity) is no higher than before, and the iterate
+    stays feasible. (Taking every projected L-BFGS step whole raises Phi by 28 % at some iteration here.)"""
+    s, v = _cloth_falling_onto_sphere(n=10, damping=0.0, K=2000.0)
+    h = 1 / 60
+    p = ImplicitProblem(u_base=v, c=h, x_base=s.x0, alpha=h, t=h)
+
+    def phi(u):
+        return 0.5 * float(np.sum(s.mass[:, None] * (u - v) ** 2)) + s.potential_energy(s.x0 + h * u, h)
+
+    values = []
+    for k in range(1, 16):
+        solver = ImplicitSolver(s, _held(iterations=k, rtol=1e-14))
+        solver.begin_step(s.x0, 0.0)
+        u = solver.solve(p, guess=v.copy())
+        assert np.all(solver.hold.gap(u) >= -1e-12)
+        values.append(phi(u))
+    assert np.all(np.diff(values) <= 1e-12 * abs(values[0]))
+    assert values[-1] < values[0]
+
+
+@pytest.mark.parametrize("solver", ["local_global", "newton"])
+def test_a_falling_particle_lands_exactly_on_the_ground_in_one_step(solver):
+    """A particle 1 cm above the ground falling at 3 m/s, one backward Euler step of 1/240 s: within
+    2 h |v_N| = 2.5 cm it is a speculative candidate, and the unconstrained step would end 2.7 mm below the
+    ground, so the solve holds it on its bound n . u = -psi / h: it ends exactly on the ground (y = 0) with
+    u_y = -0.01 / h; the stage then leaves it there, slower. On a ground with restitution 0.5 it is no candidate."""
+    h, y0, v0 = 1 / 240, 0.01, -3.0
+    settings = _held(iterations=50, rtol=1e-14) if solver == "local_global" else SolveSettings(contact_in_solve=True)
+    for restitution in (0.0, 0.5):
+        s = inertia.System(3)
+        s.add_particles([[0.0, y0, 0.0]], mass=1.0)
+        s.add_force(inertia.Gravity())
+        s.add_collider(Plane([0, 0, 0], [0, 1, 0], restitution=restitution, friction=0.3))
+        s.finalize()
+        stepper = inertia.make_integrator("backward_euler").with_solve(settings).bind(s)
+        state = stepper.start(s.initial_state())
+        state = inertia.State(0.0, state.x, np.array([[0.0, v0, 0.0]]), {k: np.zeros((1, 3)) for k in state.carried})
+        new = stepper.step(state, h)
+        if restitution == 0.0:
+            assert stepper.solver.hold.particles.tolist() == [0] and stepper.solver.hold.held[0]
+            np.testing.assert_allclose(new.v[0], [0.0, -y0 / h, 0.0], rtol=0, atol=1e-12)
+            assert abs(new.x[0, 1]) <= 1e-15
+            after, _ = ContactStage(s).apply(stepper, state, new, h)
+            assert 0.0 <= after.x[0, 1] <= 1e-15 and after.v[0, 1] > -y0 / h
+        else:
+            assert len(stepper.solver.hold.rows) == 0
+            np.testing.assert_allclose(new.v[0, 1], v0 - h * G, rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("bad", [1, "yes", None])
 def test_contact_in_solve_must_be_a_boolean(bad):
     with pytest.raises(inertia.SceneError, match="contact_in_solve must be true or false"):
