@@ -10,6 +10,7 @@ Run it with the Python that has inertia installed (pip install -e . in the repos
     python bench/drape.py --n 32 64 --seconds 1 --solve contact_in_solve=true   # contacts held in the solve
     python bench/drape.py --n 32 --seconds 1 --energy [--solve ...]   # the energy the contact stage adds
     python bench/drape.py --n 32 --residuals 0.9   # one solve's |R| from BEST's state at 0.9 s, held or not
+    python bench/drape.py --n 128 --seconds 0.4 --trace --solve contact_in_solve=true   # energy: solve, stage
 
 Prints one JSON object per measurement. Throughput: wall_s is the median over --repeat runs of --steps steps,
 timed through the library's own step (forces, integration, the collision stage, divergence check),
@@ -140,6 +141,43 @@ def energy_trace(n, seconds, integrator, dt, solve):
             "energy_end": energy[-1], "every_0.05s": [round(e, 3) for e in energy[::max(1, round(0.05 / dt))]]}
 
 
+def step_trace(n, seconds, integrator, dt, solve, rise=0.2, every=20):
+    """Stepping by hand: per step the energy (J) at its start, of the solve's own answer (x + h u, u: before
+    the solve hands anything back to the contact stage; backward Euler's positions) and after the stage, the
+    solve's |R| (free directions) at its start and end, the candidate contacts (touching, held, held of the
+    speculative) and the max strain. A line for each step whose energy rose by more than ``rise`` J, and every
+    ``every`` steps."""
+    system = drape_scene(n).system
+    stepper, stage = _stepper(system, integrator, solve), ContactStage(system)
+    solver, answer = stepper.solver, {}
+    hold, finish = solver.hold, solver.hold.finish
+
+    def recording(u, R):  # the solve's answer, then the hold's own hand-back
+        answer["u"] = u.copy()
+        return finish(u, R)
+
+    hold.finish = recording
+    state = stepper.start(system.initial_state())
+
+    def energy(x, v):
+        return system.kinetic_energy(v) + system.potential_energy(x, 0.0)
+
+    for k in range(1, round(seconds / dt) + 1):
+        start = energy(state.x, state.v)
+        new = stepper.step(state, dt)
+        u = answer.get("u", new.v)
+        solved = energy(state.x + dt * u, u)
+        state = stage.apply(stepper, state, new, dt)[0]
+        end = energy(state.x, state.v)
+        if end - start > rise or k % every == 0:
+            norms = (solver.local_global or solver.newton).last_residuals
+            yield {"n": n, "step": k, "energy_start": round(start, 4), "energy_solved": round(solved, 4),
+                   "energy_after_stage": round(end, 4), "residual_start": norms[0], "residual_end": norms[-1],
+                   "candidates": len(hold.rows), "touching": int(hold.touching.sum()), "held": int(hold.held.sum()),
+                   "held_speculative": int((hold.held & ~hold.touching).sum()), "max_y": float(state.x[:, 1].max()),
+                   "max_strain": round(max_strain(system, state.x), 4)}
+
+
 def residual_histories(n, at, iterations=(10, 30, 100)):
     """BEST's state at ``at`` s, then one step's solve from it with and without contact_in_solve, K local/global
     iterations for each K of ``iterations``: |R| (on the free directions) at the start and the end."""
@@ -179,6 +217,8 @@ def main(argv=None):
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--energy", action="store_true",
                    help="--seconds: the energy after each step and its contact stage instead of the timing")
+    p.add_argument("--trace", action="store_true",
+                   help="--seconds: stepping by hand, the energy of each step's solve and stage (step_trace)")
     p.add_argument("--residuals", type=float, default=None, metavar="T",
                    help="|R| of one solve from BEST's state at T s, with and without contact_in_solve")
     p.add_argument("--solve", type=solve_setting, action="append", default=[], metavar="KEY=VALUE",
@@ -197,6 +237,10 @@ def main(argv=None):
         elif integrator is None:
             integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
+            if args.trace:
+                for line in step_trace(n, args.seconds, integrator, dt, solve):
+                    print(json.dumps(line), flush=True)
+                continue
             line = energy_trace(n, args.seconds, integrator, dt, solve) if args.energy else \
                 time_to_solution(n, args.seconds, integrator, dt, solve, args.jitter, args.seed)
             print(json.dumps(line), flush=True)

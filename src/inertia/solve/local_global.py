@@ -152,7 +152,10 @@ class LocalGlobal:
             if norms[-1] <= target:
                 break
             step = self._projected_step if hold.active else self._global_step
-            u, R, G = step(p, u, R, G, history, chol, output)
+            result = step(p, u, R, G, history, chol, output)
+            if result is None:  # no decrease even along the plain direction: u is as good as it gets
+                break
+            u, R, G = result
             norms.append(float(np.linalg.norm(G)))
             kinds.append("global")
             if not np.all(np.isfinite(R)):
@@ -215,7 +218,8 @@ class LocalGlobal:
 
         ``history`` holds the raw pairs (step, change of R); they are projected onto the current free
         directions for the direction. A search that finds no sufficient decrease leaves u as it is and
-        clears the history (the next direction is the plain one)."""
+        clears the history (the next direction is the plain one), or returns None if the direction was the
+        plain one already."""
         hold, residual, rows = self.hold, self.residual, self.residual.rows
         pairs = []
         for s_, y_ in history:
@@ -226,9 +230,10 @@ class LocalGlobal:
         self.stats.local_global_iterations += 1
         self.stats.count_linear_solve(output)
         d = hold.project(lbfgs_direction(G, pairs, chol))
-        if not float(np.vdot(d, G)) < 0.0:  # not a descent direction: the plain one
+        if pairs and not float(np.vdot(d, G)) < 0.0:  # not a descent direction: the plain one
+            pairs = []
             history.clear()
-            d = hold.project(lbfgs_direction(G, [], chol))
+            d = hold.project(lbfgs_direction(G, pairs, chol))
         a = 1.0
         for _ in range(SEARCH_TRIALS):
             trial = self._trial(u, a * d)
@@ -246,6 +251,8 @@ class LocalGlobal:
             else:  # the secant estimate of the minimum along the chord, kept within [0.1 a, 0.5 a]
                 a *= min(0.5, max(0.1, first / (first - end)))
         else:
+            if not pairs:
+                return None
             history.clear()
             return u, R, G
         if hold.take(into):
