@@ -227,6 +227,27 @@ def test_the_projected_iterations_lower_the_incremental_potential():
     assert values[-1] < values[0]
 
 
+def test_a_cloth_falling_onto_a_sphere_never_gains_energy_with_the_contacts_in_the_solve():
+    """A cloth falling at 2 m/s onto a sphere (friction 0.3), backward Euler at 1/240 s solved to convergence,
+    the contact stage after each step: with the contacts in the solve (speculative at the impact, then
+    touching) its energy (kinetic + gravity + springs) never rises from one step to the next over the impact
+    and the settling. (Without the speculative candidates, or unconstrained, the stage's pushes at the impact
+    make it rise.)"""
+    s, v = _cloth_falling_onto_sphere()
+    settings = _held(iterations=3000, rtol=1e-12)
+    stepper = inertia.make_integrator("backward_euler").with_solve(settings).bind(s)
+    stage = ContactStage(s)
+    state = stepper.start(s.initial_state())
+    state = inertia.State(0.0, state.x, v, {k: np.zeros_like(v) for k in state.carried})
+    energy = [s.kinetic_energy(state.v) + s.potential_energy(state.x, 0.0)]
+    h = 1 / 240
+    for _ in range(60):
+        state, _ = stage.apply(stepper, state, stepper.step(state, h), h)
+        energy.append(s.kinetic_energy(state.v) + s.potential_energy(state.x, 0.0))
+    assert stage.counts["contacts"] + stage.counts["collisions"] > 0
+    assert np.all(np.diff(energy) <= 1e-12 * energy[0])
+
+
 @pytest.mark.parametrize("solver", ["local_global", "newton"])
 def test_a_falling_particle_lands_exactly_on_the_ground_in_one_step(solver):
     """A particle 1 cm above the ground falling at 3 m/s, one backward Euler step of 1/240 s: within
