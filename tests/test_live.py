@@ -560,3 +560,13 @@ def test_a_branch_of_a_saved_live_run_starts_with_the_scene_and_method_in_force_
     assert late.settings["integrator"] == "newmark" and late.settings["integrator_params"]["beta"] == 0.3
     assert late.scene["forces"][1]["D"] == 0.2 and late.scene["chain"][0]["pinned"][1]["index"] == 5
     assert np.array_equal(late.x[:, 5], np.broadcast_to(live.x[9, 5], late.x[:, 5].shape))
+
+
+def test_a_short_key_set_on_the_page_is_recorded_with_its_value_before():
+    """``fps`` is ``run.fps``: the session reads it as the scene's 30 and records the change from 30, so a branch
+    that undoes it sets the scene's value back instead of removing it."""
+    s = LiveSession(_rope())
+    assert s.get("fps") == 30 == s.get("run.fps")
+    s.step()
+    s.set("fps", 60)
+    assert s.history.changes[-1] == {"t": 1 / 30, "key": "fps", "before": 30, "value": 60}

@@ -275,14 +275,8 @@ class LiveSession:
 
     def get(self, key: str):
         """The current value of the scene key ``key`` (None where it is not set)."""
-        from ..sweeps.grid import key_parts
-        node = self.data
-        for part in key_parts(key):
-            try:
-                node = node[part]
-            except (KeyError, IndexError, TypeError):
-                return None
-        return node
+        from ..sweeps.grid import get_key
+        return get_key(self.data, key)
 
     def grab(self, i: int, target) -> None:
         """Attach the mouse spring (zero rest length, stiffness ``mouse_k``) from particle ``i`` (a global

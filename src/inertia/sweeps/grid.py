@@ -54,6 +54,18 @@ def key_parts(key: str) -> list[str | int]:
     return parts
 
 
+def get_key(data: dict, key: str):
+    """The value of ``key`` (a key path or a short key, as ``set_key`` spells them) in the scene dict ``data``;
+    None where it is not set."""
+    node = data
+    for part in key_parts(SHORT_KEYS.get(key, key)):
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return node
+
+
 def set_key(data: dict, key: str, value) -> None:
     """Set ``key`` (a key path) in the scene dict ``data``.
 
