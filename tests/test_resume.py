@@ -352,3 +352,15 @@ def test_a_changed_solver_array_replaces_the_kept_one_once_no_complete_slot_name
         assert cp.frame == 4 and cp.solver["order"] == 4
         np.testing.assert_array_equal(cp.solver["m"], second["m"])
         np.testing.assert_array_equal(cp.state.x, np.full((2, 3), 4.0))
+
+
+def test_a_checkpoint_of_another_layout_is_named_not_called_missing(tmp_path):
+    """A file whose complete checkpoints are of an older layout: resume says which layout, not that there is none."""
+    import h5py
+    inertia.run("rope", tmp_path, duration=0.1)
+    with h5py.File(tmp_path / "trajectory.h5", "r+") as f:
+        for slot in ("a", "b"):
+            if slot in f["checkpoint"]:
+                f[f"checkpoint/{slot}"].attrs["version"] = 1
+    with pytest.raises(inertia.InertiaError, match="layout 1, which this inertia does not read"):
+        inertia.resume(tmp_path, until=0.2)

@@ -213,7 +213,7 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
     """
     import h5py
 
-    from .checkpoint import latest
+    from .checkpoint import CHECKPOINT_VERSION, latest, older_layouts
     from .trajectory_read import FORMAT, VERSION
     path = Path(path)
     source = _source(path)
@@ -223,11 +223,14 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
             if f.attrs.get("format") != FORMAT or f.attrs.get("version") != VERSION:
                 raise InertiaError(f"{source}: not an inertia trajectory of format version {VERSION}")
             data, settings = json.loads(f.attrs["scene"]), json.loads(f.attrs["settings"])
-            checkpoint = latest(f)
+            checkpoint, older = latest(f), older_layouts(f)
     except OSError as exc:
         raise InertiaError(f"{source}: not a readable HDF5 file ({exc})") from None
     if not data:
         raise InertiaError(f"{source}: a run of a System built in Python: it holds no scene to resume from")
+    if checkpoint is None and older:
+        raise InertiaError(f"{source}: its checkpoints are of layout {older[-1]}, which this inertia does not read "
+                           f"(it writes layout {CHECKPOINT_VERSION}); run the scene again")
     if checkpoint is None:
         raise InertiaError(f"{source}: it holds no complete checkpoint to resume from")
     if settings.get("inertia_version") != __version__:

@@ -149,22 +149,29 @@ def _forget_unnamed(parent) -> None:
     if "kept" not in parent:
         return
     named = set()
-    for slot in ("a", "b"):
-        g = parent.get(slot)
-        if g is not None and g.attrs.get("complete", False) and g.attrs.get("version") == CHECKPOINT_VERSION:
-            named.update(_meta(g)["kept"].values())
+    for g in _complete_slots(parent):
+        named.update(_meta(g)["kept"].values())
     for digest in list(parent["kept"]):
         if digest not in named:
             del parent[f"kept/{digest}"]
 
 
+def _complete_slots(parent, version: int = CHECKPOINT_VERSION) -> list:
+    """The slots of the checkpoint group ``parent`` that are complete and of layout ``version``."""
+    slots = [parent.get(slot) for slot in ("a", "b")]
+    return [g for g in slots if g is not None and g.attrs.get("complete", False) and g.attrs.get("version") == version]
+
+
+def older_layouts(file) -> list[int]:
+    """The layouts of an open trajectory file's complete checkpoints that this inertia does not read."""
+    slots = [file.get(f"checkpoint/{slot}") for slot in ("a", "b")]
+    return sorted({int(g.attrs.get("version", 0)) for g in slots if g is not None and g.attrs.get("complete", False)
+                   and g.attrs.get("version") != CHECKPOINT_VERSION})
+
+
 def latest(file) -> Checkpoint | None:
     """The complete checkpoint of the latest frame in an open trajectory file (two slots, written in turn, so
     that one is always complete), or None."""
-    best = None
-    for slot in ("a", "b"):
-        g = file.get(f"checkpoint/{slot}")
-        if g is not None and g.attrs.get("complete", False) and g.attrs.get("version") == CHECKPOINT_VERSION:
-            if best is None or g.attrs["frame"] > best.attrs["frame"]:
-                best = g
+    slots = _complete_slots(file["checkpoint"]) if "checkpoint" in file else []
+    best = max(slots, key=lambda g: g.attrs["frame"], default=None)
     return None if best is None else Checkpoint.read(best)
