@@ -364,3 +364,11 @@ def test_a_checkpoint_of_another_layout_is_named_not_called_missing(tmp_path):
                 f[f"checkpoint/{slot}"].attrs["version"] = 1
     with pytest.raises(inertia.InertiaError, match="layout 1, which this inertia does not read"):
         inertia.resume(tmp_path, until=0.2)
+
+
+def test_a_system_run_of_absurdly_many_steps_is_refused_before_it_starts():
+    """inertia.run of a System checks the step count as a scene's run table is checked."""
+    s = inertia.System(2)
+    s.add_particles([[0.0, 1.0]], mass=1.0)
+    with pytest.raises(inertia.SceneError, match="more than 1e\\+09"):
+        inertia.run(s, dt=1e-12, duration=10.0)

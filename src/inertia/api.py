@@ -12,7 +12,7 @@ import numpy as np
 from ._version import __version__
 from .errors import DivergenceError, InertiaError
 from .output._atomic import atomic_path
-from .scene import RUN_DEFAULTS, Scene, load_scene
+from .scene import RUN_DEFAULTS, Scene, check_steps, load_scene
 from .simulation import Simulation
 from .solve import SOLVE_KEYS
 from .system import State, System
@@ -300,6 +300,7 @@ def run(scene, out=None, *, integrator=None, dt=None, duration=None, fps=None, p
         # a System is its own scene: no data to record or rebuild it from, the run settings given or the defaults
         given = {key: value for key, value in overrides.items() if value is not None}
         loaded, every = Scene("system", {}, scene, {**RUN_DEFAULTS, **given}), 0
+        check_steps(loaded.run)
     else:
         loaded, every = load_scene(scene, overrides, allow_python=allow_python), 1
     traj, _, failure = simulate(loaded, out, progress=progress, preview=out is not None, checkpoint_every=every)

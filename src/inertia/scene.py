@@ -37,7 +37,7 @@ MEMORY_FRACTION = 0.8  # a scene may take at most this share of the machine's ph
 
 @dataclass
 class Scene:
-    """A validated scene: the resolved data (defaults filled in), the System built from it, run settings."""
+    """A scene to run: its System, run settings and the validated data it was built from (none for a System)."""
 
     name: str
     data: dict
@@ -323,7 +323,7 @@ def _particle_counts(data: dict):
             yield f"{table}[{i}].count", spec["count"]
 
 
-def _check_sizes(data: dict, family: str) -> None:
+def _check_sizes(data: dict, family: str | None) -> None:
     """SceneError for a scene whose estimated memory exceeds the machine's or whose step count is absurd,
     before any memory is taken."""
     counts = list(_particle_counts(data))
@@ -332,11 +332,16 @@ def _check_sizes(data: dict, family: str) -> None:
     memory = physical_memory()
     if memory is not None and n * per > MEMORY_FRACTION * memory:
         key = max(counts, key=lambda kc: kc[1])[0]
+        method = f"{family} integrators" if family else "the most demanding integrators"
         raise SceneError(f"{n:,} particles need about {_bytes(n * per)} ({_bytes(per)} per particle with "
-                         f"{family} integrators), more than {MEMORY_FRACTION:.0%} of this machine's "
-                         f"{_bytes(memory)}", key=key)
-    run = data["run"]
-    if run["dt"] != "auto":
+                         f"{method}), more than {MEMORY_FRACTION:.0%} of this machine's {_bytes(memory)}",
+                         key=key)
+    check_steps(data["run"])
+
+
+def check_steps(run: dict) -> None:
+    """SceneError for a ``[run]`` table whose dt, duration and fps (positive numbers) take absurdly many steps."""
+    if all(isinstance(run[k], (int, float)) and run[k] > 0 for k in ("dt", "duration", "fps")):
         steps = max(run["duration"] / run["dt"], run["duration"] * run["fps"])
         if not steps <= MAX_STEPS:
             key = "run.dt" if run["duration"] / run["dt"] >= run["duration"] * run["fps"] else "run.fps"
