@@ -33,7 +33,6 @@ in one step outnumber ``MAX_PASSES``.
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -42,7 +41,7 @@ import numpy as np
 from ._vec import dot, norm
 from .colliders import Collider
 from .colliders._kernels import step_bounds
-from .colliders.base import active_colliders
+from .colliders.base import active_colliders, finite_corners
 from .events import COLLISION, CONTACT, INTERFERENCE, Events
 from .system import State, System
 
@@ -229,10 +228,9 @@ class ContactStage:
         else:
             lo, hi = np.empty(dim), np.empty(dim)
             reach = step_bounds(x0, x1, v0, v1, h, lo, hi)  # one pass: most steps touch no collider
-        corners = lo.tolist(), hi.tolist()  # Python floats for every collider's whole-step test
-        finite = math.isfinite(sum(corners[0]) + sum(corners[1]) + reach)  # else undecidable: test them all
+        corners = finite_corners(lo, hi, reach)  # once for every collider's whole-step test (None: test them all)
         for col, skin in zip(self.colliders, self.skins):
-            if not (finite and col.far_from_corners(*corners, reach, h, t, skin)):
+            if not (corners and col.far_from_corners(*corners, reach, h, t, skin)):
                 mask = col.near(x0, x1, v0, v1, h, t, skin)
                 near = mask if near is None else near | mask
         if near is None:

@@ -21,6 +21,13 @@ HIT_TOLERANCE = 1e-12
 MAX_ADVANCE = 100
 
 
+def finite_corners(lo: np.ndarray, hi: np.ndarray, reach: float):
+    """The box [lo, hi]'s corners as lists of Python floats (a few numbers: they cost less than NumPy calls), or
+    None where a corner or ``reach`` is NaN or infinite and the whole-step test cannot tell."""
+    lo, hi = lo.tolist(), hi.tolist()
+    return (lo, hi) if math.isfinite(sum(lo) + sum(hi) + reach) else None
+
+
 def active_colliders(colliders) -> list:
     """The colliders the contact stage applies: those whose detection is not ``"none"`` (a ``"none"`` collider
     acts through repulsion forces only)."""
@@ -185,10 +192,8 @@ class Collider:
         per-particle test. Conservative, with a margin above rounding; False where it cannot tell. ``h``, ``t``
         and ``skin`` are as for ``near``; lengths in m.
         """
-        lo, hi = lo.tolist(), hi.tolist()  # a few numbers: Python floats cost less than NumPy calls
-        if not math.isfinite(sum(lo) + sum(hi) + reach):  # any NaN or infinity
-            return False
-        return self.far_from_corners(lo, hi, reach, h, t, skin)
+        corners = finite_corners(lo, hi, reach)
+        return corners is not None and self.far_from_corners(*corners, reach, h, t, skin)
 
     def far_from_corners(self, lo: list, hi: list, reach: float, h: float, t: float, skin: float) -> bool:
         """[``far_from``][inertia.colliders.base.Collider.far_from] for a box whose corners ``lo``, ``hi`` are
