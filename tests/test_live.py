@@ -570,3 +570,22 @@ def test_a_short_key_set_on_the_page_is_recorded_with_its_value_before():
     s.step()
     s.set("fps", 60)
     assert s.history.changes[-1] == {"t": 1 / 30, "key": "fps", "before": 30, "value": 60}
+
+
+def test_a_branch_before_a_key_was_first_set_on_the_page_runs_without_it():
+    """The drag's ``wind`` is not in the scene until the page sets it at frame 6: a branch from frame 3 runs
+    with no wind key (its default), one from frame 9 with the wind."""
+    s = LiveSession(_rope())
+    for _ in range(6):
+        s.step()
+    s.set("forces[1].wind", [2.0, 0.0, 0.0])
+    for _ in range(6):
+        s.step()
+    assert s.history.changes[-1]["before"] is None
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as tmp:
+        _, saved = s.save(Path(tmp) / "kept")
+        early = inertia.branch(saved, 3 / 30, {}, Path(tmp) / "early", until=4 / 30, preview=False)
+        late = inertia.branch(saved, 9 / 30, {}, Path(tmp) / "late", until=10 / 30, preview=False)
+    assert "wind" not in early.scene["forces"][1] and late.scene["forces"][1]["wind"] == [2.0, 0.0, 0.0]

@@ -19,7 +19,12 @@ from .system import State, System
 from .trajectory import H5Recorder, MemoryRecorder, Trajectory
 
 
-def _settings(scene: Scene, sim: Simulation) -> dict:
+#: the pictures a run's folder can get, and the file each is drawn into
+PICTURES = {"preview": "preview.png", "movie": "movie.mp4"}
+
+
+def _settings(sim: Simulation) -> dict:
+    """The run settings recorded in trajectory.h5 and summary.json."""
     return {"integrator": sim.integrator.name, "integrator_params": sim.integrator.params, "dt": sim.dt,
             "duration": sim.duration, "fps": sim.fps, "inertia_version": __version__}
 
@@ -49,7 +54,7 @@ def simulate(scene: Scene, out: str | os.PathLike | None = None, progress: bool 
         (Trajectory, summary dict, DivergenceError or None): a run that blew up returns its frames so far and
         the error instead of raising it.
     """
-    return _execute(scene, out, progress, ("preview",) if preview else (), checkpoint_every=checkpoint_every)
+    return _execute(scene, out, progress, _preview(preview), checkpoint_every=checkpoint_every)
 
 
 def _execute(scene: Scene, out, progress, pictures=(), *, worker=None, checkpoint=None, source=None,
@@ -70,7 +75,7 @@ def _execute(scene: Scene, out, progress, pictures=(), *, worker=None, checkpoin
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
-    settings = _settings(scene, sim)
+    settings = _settings(sim)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -108,6 +113,11 @@ def _execute(scene: Scene, out, progress, pictures=(), *, worker=None, checkpoin
     return traj, summary, failure
 
 
+def _preview(wanted: bool) -> tuple:
+    """The pictures of simulate, resume and branch: preview.png where ``wanted``."""
+    return ("preview",) if wanted else ()
+
+
 def _draw(traj: Trajectory, out: Path, pictures, worker, progress) -> None:
     """Draw a run's ``pictures`` ("preview", "movie") into the folder ``out`` by ``worker`` (None: here), and
     wait for them; the first picture's error is raised once every one has ended."""
@@ -118,9 +128,9 @@ def _draw(traj: Trajectory, out: Path, pictures, worker, progress) -> None:
     drawing = worker if worker is not None else DrawingWorker(process=False)
     for name in pictures:
         if name == "preview":
-            drawing.submit("preview", traj, out / "preview.png", title=run_title(traj.summary))
+            drawing.submit("preview", traj, out / PICTURES[name], title=run_title(traj.summary))
         else:
-            drawing.submit("movie", traj, out / "movie.mp4", progress=progress)
+            drawing.submit("movie", traj, out / PICTURES[name], progress=progress)
     drawing.results()
 
 
@@ -185,7 +195,7 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
         raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
     scene = load_scene(data, {"duration": duration}, allow_python=allow_python)
     start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
-    result, _, failure = _execute(scene, Path(out), progress, ("preview",) if preview else (), state=start)
+    result, _, failure = _execute(scene, Path(out), progress, _preview(preview), state=start)
     if failure is not None:
         raise failure
     return result
@@ -243,7 +253,7 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
     spec = {"name": settings["integrator"], **settings["integrator_params"]}
     scene = load_scene(data, {"integrator": spec, "dt": settings["dt"], "duration": duration,
                               "fps": settings["fps"]}, allow_python=allow_python)
-    traj, _, failure = _execute(scene, folder, progress, ("preview",) if preview else (), checkpoint=checkpoint,
+    traj, _, failure = _execute(scene, folder, progress, _preview(preview), checkpoint=checkpoint,
                                 source=source)
     if failure is not None:
         raise failure

@@ -37,7 +37,7 @@ def cmd_run(args) -> int:
     drawn = [name for name, skip in (("preview", args.no_preview), ("movie", args.no_movie)) if not skip]
     # the pictures are drawn by a process started now, which loads matplotlib while this one simulates
     with DrawingWorker() if drawn else contextlib.nullcontext() as worker:
-        from ..api import _execute
+        from ..api import PICTURES, _execute
         from ..scene import DEFAULT_SCENE, load_scene
         integrator = _parse_integrator(args.integrator, "--integrator") if args.integrator else None
         scene = load_scene(args.scene or DEFAULT_SCENE,
@@ -54,8 +54,7 @@ def cmd_run(args) -> int:
         print(f"{scene.name}: {summary['particles']} particles, {summary['steps']} steps of "
               f"{summary['integrator']} (dt {summary['dt']:g} s) in {summary['wall_s']:.2f} s; "
               f"{summary['frames']} frames")
-        files = ["trajectory.h5", "summary.json"] + ([] if args.no_preview else ["preview.png"]) \
-            + ([] if args.no_movie else ["movie.mp4"])
+        files = ["trajectory.h5", "summary.json"] + [PICTURES[name] for name in drawn]
         print("wrote " + ", ".join(str(out / f) for f in files))
     return EXIT_OK
 

@@ -74,7 +74,7 @@ def save(session, folder) -> tuple[Path, Path]:
         frames = list(zip(rec.t, rec.x, rec.v, rec.ke, rec.pe))
         events = list(rec.events)
         system = build_system(data, session.base_dir, allow_python=session.allow_python)
-        settings = {**_settings(None, session.sim), **session.history.since(rec.t[0])}
+        settings = {**_settings(session.sim), **session.history.since(rec.t[0])}
     scene_path = write_scene(data, folder / "scene.toml")
     out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
     try:
