@@ -67,17 +67,15 @@ def _here(job) -> tuple:
 
 
 def _reply(job) -> tuple:
-    """Run a job: ``("ok", value)``, or the error as ``(kind, message)``."""
-    name, args, kwargs = job
-    try:
-        return "ok", _job(name)(*args, **kwargs)
-    except InertiaError as exc:
-        return "InertiaError", str(exc)
-    except OSError as exc:
-        return "OSError", str(exc)
-    except Exception:  # noqa: BLE001  (a bug: its traceback goes back to the caller)
-        import traceback
-        return "Exception", traceback.format_exc()
+    """Run a job (``_here``) for the worker's pipe: ``("ok", value)``, or the error as ``(kind, message)``."""
+    kind, value = _here(job)
+    if kind == "ok":
+        return kind, value
+    for known in (InertiaError, OSError):
+        if isinstance(value, known):
+            return known.__name__, str(value)
+    import traceback  # a bug: its traceback goes back to the caller
+    return "Exception", "".join(traceback.format_exception(value))
 
 
 def serve() -> None:
