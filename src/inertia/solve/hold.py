@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._vec import dot
+from ..colliders.base import active_colliders
 from ..contact import SKIN
 
 
@@ -46,7 +47,7 @@ class ContactHold:
     def __init__(self, system, free: np.ndarray, enabled: bool = True):
         self.enabled = enabled
         self.active = False  # holding in the current solve (``start``)
-        self.colliders = [c for c in system.colliders if c.detection != "none"] if enabled else []
+        self.colliders = active_colliders(system.colliders) if enabled else []
         self.free = free
         self.mass = system.mass
         self.dim = system.dim
@@ -81,19 +82,23 @@ class ContactHold:
             left = np.flatnonzero(~taken)
             if left.size == 0:
                 break
-            phi, n = col.distance(x[self.free[left]], t)
+            xl = x[self.free[left]]
+            phi, n = col.distance(xl, t)
             psi = phi - col.thickness
             touching = psi <= SKIN * max(1.0, col.size)
-            speed = dot(col.surface_velocity(x[self.free[left]], t), n)
-            if col.restitution == 0.0:
+            if col.restitution == 0.0:  # the others are speculative candidates: n . v_s of all
+                speed = dot(col.surface_velocity(xl, t), n)
                 away = ~touching
                 near.append((left[away], psi[away], n[away], speed[away]))
+                speed = speed[touching]
+            elif np.any(touching):
+                speed = dot(col.surface_velocity(xl[touching], t), n[touching])
             if not np.any(touching):
                 continue
             taken[left[touching]] = True
             rows.append(left[touching])
             normals.append(n[touching])
-            speeds.append(speed[touching])
+            speeds.append(speed)
         self.clear()
         self._x0, self._near = x, near
         if rows:
@@ -193,6 +198,7 @@ class ContactHold:
         lam = np.maximum(dot(R[r], n), 0.0)
         u[g] -= (lam / self.mass[g])[:, None] * n
         return u
+
     def restrict(self, J: sp.bsr_matrix) -> sp.bsr_matrix:
         """Newton's matrix on the free directions: S J S with S = I - n n^T on the held rows, plus m n n^T
         there (so the held normal components of the solution are 0), in J's block pattern.
