@@ -142,7 +142,10 @@ class LocalGlobal:
         R = residual(p, u)
         G = hold.project(R)  # the residual on the free directions
         target = s.newton_rtol * residual.scale(p, u)
-        history = collections.deque(maxlen=s.local_global_history)  # (s, y, 1 / y.s) of the last steps
+        if hold.active:  # the raw pairs, projected onto the held set's free directions (ProjectedPairs)
+            step, history = self._projected_step, ProjectedPairs(s.local_global_history, hold)
+        else:  # the L-BFGS pairs (s, y, 1 / y.s) of the last steps
+            step, history = self._global_step, collections.deque(maxlen=s.local_global_history)
         smoother = None  # D^-1, made when the first global step has not converged
         norms, kinds = [float(np.linalg.norm(G))], ["start"]
         for _ in range(s.local_global_iterations):
@@ -151,7 +154,6 @@ class LocalGlobal:
                 norms[-1] = float(np.linalg.norm(G))
             if norms[-1] <= target:
                 break
-            step = self._projected_step if hold.active else self._global_step
             result = step(p, u, R, G, history, chol, output)
             if result is None:  # no decrease even along the plain direction: u is as good as it gets
                 break
@@ -213,20 +215,27 @@ class LocalGlobal:
         trial[self.residual.rows] += d
         return trial
 
+    def _projected_trial(self, p, u, G, d):
+        """trial = P(u + d) (P putting every candidate past its bound onto it, ``d`` on the free rows): (trial,
+        the candidates P put on their bounds, step = trial - u on the free rows, R1 = R(trial), R1 on the held
+        set's free directions G1, step . G, step . G1), the last two ``sufficient_decrease``'s test."""
+        hold, residual = self.hold, self.residual
+        trial = self._trial(u, d)
+        into = hold.put_on(trial)
+        step = (trial - u)[residual.rows]
+        R1 = residual(p, trial)
+        G1 = hold.project(R1)  # on the held set's free directions (a held particle's normal step is round-off only)
+        return trial, into, step, R1, G1, float(np.vdot(step, G)), float(np.vdot(step, G1))
+
     def _projected_step(self, p, u, R, G, history, chol, output):
         """One iteration of the bound-constrained solve (module docstring): (u, R, G) after it.
 
-        ``history`` holds the raw pairs (step, change of R); they are projected onto the current free
-        directions for the direction. A search that finds no sufficient decrease leaves u as it is and
-        clears the history (the next direction is the plain one), or returns None if the direction was the
-        plain one already."""
-        hold, residual, rows = self.hold, self.residual, self.residual.rows
-        pairs = []
-        for s_, y_ in history:
-            s_, y_ = hold.project(s_), hold.project(y_)
-            curvature = float(np.vdot(s_, y_))
-            if curvature > 1e-12 * float(np.linalg.norm(s_) * np.linalg.norm(y_)):
-                pairs.append((s_, y_, 1.0 / curvature))
+        ``history`` (ProjectedPairs) holds the raw pairs (step, change of R) and gives them projected onto the
+        current free directions for the direction. A search that finds no sufficient decrease leaves u as it
+        is and clears the history (the next direction is the plain one), or returns None if the direction was
+        the plain one already."""
+        hold = self.hold
+        pairs = history.pairs()
         self.stats.local_global_iterations += 1
         self.stats.count_linear_solve(output)
         d = hold.project(lbfgs_direction(G, pairs, chol))
@@ -236,15 +245,8 @@ class LocalGlobal:
             d = hold.project(lbfgs_direction(G, pairs, chol))
         a = 1.0
         for _ in range(SEARCH_TRIALS):
-            trial = self._trial(u, a * d)
-            into = hold.put_on(trial)
-            step = (trial - u)[rows]
-            R1 = residual(p, trial)
-            # on the held set's free directions (a held particle's normal step is round-off only)
-            G1 = hold.project(R1)
-            first, end = float(np.vdot(step, G)), float(np.vdot(step, G1))
-            # the trapezoid estimate of Phi's change, (first + end) / 2, at most DECREASE times first
-            if first < 0.0 and end <= (1.0 - 2.0 * DECREASE) * -first:
+            trial, into, step, R1, G1, first, end = self._projected_trial(p, u, G, a * d)
+            if sufficient_decrease(first, end):
                 break
             if not (first < 0.0 and np.isfinite(end)):
                 a *= 0.5
@@ -257,9 +259,68 @@ class LocalGlobal:
             return u, R, G
         if hold.take(into):
             G1 = hold.project(R1)
-        if history.maxlen:
-            history.append((step, R1 - R))
+        history.append(step, R1 - R)
         return trial, R1, G1
+
+
+class ProjectedPairs:
+    """The bound-constrained solve's L-BFGS memory: the raw pairs (step, change of R) of its last steps, and
+    the same pairs projected onto the held set's free directions as (s, y, 1 / y.s), a pair whose projected
+    curvature is not positive dropped; projected again only when the held set changes.
+
+    Args:
+        maxlen: The pairs kept (local_global_history); the oldest goes first.
+        hold: The solve's ContactHold, whose held set projects.
+    """
+
+    def __init__(self, maxlen: int, hold):
+        self.hold = hold
+        self._raw = collections.deque(maxlen=maxlen)
+        self._projected = collections.deque(maxlen=maxlen)  # aligned with _raw; None: a dropped pair
+        self._held = None  # the held set _projected was made on (None: to be made again)
+
+    def _project(self, s_, y_):
+        """One raw pair projected: (s, y, 1 / y.s), or None where its projected curvature is not positive."""
+        s_, y_ = self.hold.project(s_), self.hold.project(y_)
+        curvature = float(np.vdot(s_, y_))
+        if curvature > 1e-12 * float(np.linalg.norm(s_) * np.linalg.norm(y_)):
+            return s_, y_, 1.0 / curvature
+        return None
+
+    def _current(self) -> bool:
+        """Whether the projected pairs were made on the current held set."""
+        return self._held is not None and np.array_equal(self._held, self.hold.held)
+
+    def append(self, s_: np.ndarray, y_: np.ndarray) -> None:
+        """The pair of a step taken (step on the free rows, m/s; change of R, kg m/s)."""
+        if not self._raw.maxlen:
+            return
+        self._raw.append((s_, y_))
+        if self._current():
+            self._projected.append(self._project(s_, y_))
+        else:
+            self._held = None
+
+    def clear(self) -> None:
+        """No pairs: the next direction is the plain one."""
+        self._raw.clear()
+        self._projected.clear()
+        self._held = None
+
+    def pairs(self) -> list:
+        """The kept pairs projected onto the current held set's free directions, oldest first."""
+        if not self._current():
+            self._projected.clear()
+            self._projected.extend(self._project(s_, y_) for s_, y_ in self._raw)
+            self._held = self.hold.held.copy()
+        return [pair for pair in self._projected if pair is not None]
+
+
+def sufficient_decrease(first: float, end: float) -> bool:
+    """The bound-constrained solve's acceptance of a step along the chord u -> trial, ``first`` = step . G(u)
+    and ``end`` = step . G(trial): the trapezoid estimate of Phi's change, (first + end) / 2, at most DECREASE
+    times first (exact on a quadratic Phi; NaN fails)."""
+    return first < 0.0 and end <= (1.0 - 2.0 * DECREASE) * -first
 
 
 def lbfgs_direction(R, history, chol):
