@@ -147,12 +147,12 @@ def test_a_wavy_cloth_settling_on_the_ground_never_gains_energy():
     assert np.all(state.x[:, 1] == 0.0)
 
 
-def _cloth_falling_onto_sphere(n=6, damping=0.2, K=300.0):
-    """An n x n cloth (0.4 m square, springs K, K, K / 10) 2 mm above the top of a unit sphere, falling at
-    2 m/s: at 1/240 s its middle is within 2 h |v_N| of the sphere (speculative candidates) and moves past it
-    unconstrained."""
+def _cloth_falling_onto_sphere(n=6, damping=0.2, K=300.0, height=0.002):
+    """An n x n cloth (0.4 m square, springs K, K, K / 10) ``height`` (m; 2 mm) above the top of a unit sphere,
+    falling at 2 m/s: at 1/240 s its middle is within 2 h |v_N| of the sphere (speculative candidates) and
+    moves past it unconstrained."""
     s = inertia.System(3)
-    inertia.add_grid(s, "c", [-0.2, 1.002, -0.2], [0.4, 0.4], [n, n], mass=0.2,
+    inertia.add_grid(s, "c", [-0.2, 1.0 + height, -0.2], [0.4, 0.4], [n, n], mass=0.2,
                      stiffness={"structural": K, "shear": K, "bending": K / 10}, damping=damping)
     s.add_force(inertia.Gravity())
     s.add_collider(Sphere([0.0, 0.0, 0.0], 1.0, friction=0.3))
@@ -225,6 +225,32 @@ def test_the_projected_iterations_lower_the_incremental_potential():
         values.append(phi(u))
     assert np.all(np.diff(values) <= 1e-12 * abs(values[0]))
     assert values[-1] < values[0]
+
+
+def test_the_smoothing_sweeps_keep_every_candidate_on_or_above_its_bound():
+    """A stiff wavy cloth falling onto a sphere (speculative candidates only), backward Euler at 1/60 s, one
+    local/global iteration and two block-Jacobi sweeps with the contacts in the solve: every candidate ends on
+    or above its bound (unprojected, a sweep moves candidates 0.04 m/s past theirs here), and a kept sweep
+    lowers the incremental potential Phi(u) = |u - u_b|_M^2 / 2 + V(x_b + h u) (springs and gravity)."""
+    s, v = _cloth_falling_onto_sphere(n=8, K=2000.0, height=0.006)
+    s.x0 = s.x0 + 0.004 * np.sin(17 * s.x0[:, [0]] + 11 * s.x0[:, [2]]) * np.array([0.0, 1.0, 0.0])
+    h = 1 / 60
+    p = ImplicitProblem(u_base=v, c=h, x_base=s.x0, alpha=h, t=h)
+
+    def phi(u):
+        return 0.5 * float(np.sum(s.mass[:, None] * (u - v) ** 2)) + s.potential_energy(s.x0 + h * u, h)
+
+    values = []
+    for smoothing in (0, 2):
+        solver = ImplicitSolver(s, _held(iterations=1, rtol=1e-14, local_global_smoothing=smoothing))
+        solver.begin_step(s.x0, 0.0)
+        u = solver.solve(p, guess=v.copy())
+        hold = solver.hold
+        assert len(hold.rows) > 0 and not np.any(hold.touching)
+        assert np.all(hold.gap(u) >= -1e-12)
+        values.append(phi(u))
+    assert "sweep" in solver.local_global.last_kinds
+    assert values[1] < values[0]
 
 
 def test_a_cloth_falling_onto_a_sphere_never_gains_energy_with_the_contacts_in_the_solve():

@@ -12,7 +12,7 @@ A only bounds each spring isotropically, so it is far too stiff across the sprin
 a sphere moves across its springs): those errors barely move. ``local_global_smoothing = s`` adds, after
 each global step, s block-Jacobi sweeps u <- u - w D^-1 R(u) with D the diagonal 3 x 3 blocks of the
 definite Jacobian at the solve's first global iterate (each particle's own stiffness, direction by
-direction), a sweep kept only where it lowers |R|. The fixed point is still R(u) = 0.
+direction), a sweep kept only where it lowers |R| (unconstrained). The fixed point is still R(u) = 0.
 
 With ``contact_in_solve`` (inertia.solve.hold) the solve is bound-constrained, n_i . u_i >= b_i per
 candidate particle, and each iteration is a projected search: the L-BFGS direction d on the free directions
@@ -21,7 +21,8 @@ projected curvature is not positive dropped), trial(a) = P(u + a d) with P putti
 bound onto it, accepted on sufficient decrease of the incremental potential Phi (grad Phi = R), whose change
 along the chord u -> trial is estimated by the trapezoid rule of R (exact on a quadratic Phi, and the test
 the unconstrained secant cut makes: the slope at the end at most half the start's); otherwise a shortens to
-the secant estimate of the minimum. The residual stays the one R; the sweeps are projected like d."""
+the secant estimate of the minimum. The residual stays the one R. A sweep is projected like d, put on the
+bounds by P and kept on the same sufficient decrease (not on |R| falling), the candidates P moved held."""
 from __future__ import annotations
 
 import collections
@@ -137,7 +138,6 @@ class LocalGlobal:
             return u
         hold = self.hold
         hold.start(u, p, active=not output)
-        rows = residual.rows
         chol = self.bound_solver(p.c, p.alpha)
         R = residual(p, u)
         G = hold.project(R)  # the residual on the free directions
@@ -169,15 +169,11 @@ class LocalGlobal:
                 if smoother is None:
                     smoother = inverse_diagonal_blocks(self.system, p, u, residual.free)
                 sweep = SMOOTHING_WEIGHT * np.einsum("nij,nj->ni", smoother, G)
-                trial = u.copy()
-                trial[rows] -= hold.project(sweep)
-                R1 = residual(p, trial)
-                G1 = hold.project(R1)
-                norm = float(np.linalg.norm(G1))
-                if not norm < norms[-1]:  # kept only where it lowers |R| (NaN included)
+                result = self._projected_sweep(p, u, G, sweep) if hold.active else self._sweep(p, u, sweep, norms[-1])
+                if result is None:
                     break
-                u, R, G = trial, R1, G1
-                norms.append(norm)
+                u, R, G = result
+                norms.append(float(np.linalg.norm(G)))
                 kinds.append("sweep")
         self.last_residuals, self.last_kinds = norms, kinds
         return hold.finish(u, R)
@@ -214,6 +210,27 @@ class LocalGlobal:
         trial = u.copy()
         trial[self.residual.rows] += d
         return trial
+
+    def _sweep(self, p, u, sweep, norm):
+        """One unconstrained block-Jacobi sweep u - ``sweep`` on the free rows: (u, R, G) after it, or None
+        where it does not lower |R| below ``norm`` (NaN included)."""
+        trial = u.copy()
+        trial[self.residual.rows] -= sweep
+        R1 = self.residual(p, trial)
+        if not float(np.linalg.norm(R1)) < norm:
+            return None
+        return trial, R1, R1
+
+    def _projected_sweep(self, p, u, G, sweep):
+        """One block-Jacobi sweep of the bound-constrained solve: the sweep on the free directions, projected
+        onto the bounds and accepted by the global steps' sufficient decrease (``_projected_trial``), the
+        candidates it put on their bounds held: (u, R, G) after it, or None where it is not accepted."""
+        trial, into, _, R1, G1, first, end = self._projected_trial(p, u, G, -self.hold.project(sweep))
+        if not sufficient_decrease(first, end):
+            return None
+        if self.hold.take(into):
+            G1 = self.hold.project(R1)
+        return trial, R1, G1
 
     def _projected_trial(self, p, u, G, d):
         """trial = P(u + d) (P putting every candidate past its bound onto it, ``d`` on the free rows): (trial,
