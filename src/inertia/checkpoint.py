@@ -108,6 +108,13 @@ def _meta(group) -> dict:
 _digests: dict[int, tuple[weakref.ref, str]] = {}
 
 
+def freeze(a: np.ndarray) -> None:
+    """Make ``a`` and every array it views read-only, so that a checkpoint may store it once (``_frozen``)."""
+    while isinstance(a, np.ndarray):
+        a.flags.writeable = False
+        a = a.base
+
+
 def _frozen(a: np.ndarray) -> bool:
     """Whether ``a`` and every array it views are read-only, so that its values cannot change."""
     while isinstance(a, np.ndarray):

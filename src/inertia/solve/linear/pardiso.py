@@ -104,10 +104,9 @@ class PardisoFactor:
         self.solver.iparm[7] = 0  # no iterative refinement in the solves: Newton needs no 1e-11 residual
         self.pattern = (A.indptr.copy(), A.indices.copy())
         self.analysed = A.copy()
+        from ...checkpoint import freeze
         for a in (self.analysed.data, self.analysed.indices, self.analysed.indptr):
-            while isinstance(a, np.ndarray):  # read-only with the private copies it views: a checkpoint stores it once
-                a.flags.writeable = False
-                a = a.base
+            freeze(a)  # read-only with the private copies it views: a checkpoint stores it once
         self.analyses += 1
 
     def solve(self, r: np.ndarray) -> np.ndarray:
