@@ -352,6 +352,9 @@ def test_a_changed_solver_array_replaces_the_kept_one_once_no_complete_slot_name
         assert cp.frame == 4 and cp.solver["order"] == 4
         np.testing.assert_array_equal(cp.solver["m"], second["m"])
         np.testing.assert_array_equal(cp.state.x, np.full((2, 3), 4.0))
+        assert len(f["checkpoint/kept"]) == 2  # the interrupted write's array, which no complete slot names
+        _checkpoint(6, second).write(slots[0])  # the next complete write deletes it
+        assert len(f["checkpoint/kept"]) == 1 and latest(f).frame == 6
 
 
 def test_a_checkpoint_of_another_layout_is_named_not_called_missing(tmp_path):
