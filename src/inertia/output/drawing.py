@@ -77,7 +77,6 @@ class Scenery:
     span: float = field(init=False)
     _box: tuple | None = field(init=False, default=None, repr=False)
     _shapes: list | None = field(init=False, default=None, repr=False)
-    _planes: list = field(init=False, default_factory=list, repr=False)  # the colliders that are planes
 
     def __post_init__(self):
         t = self.traj
@@ -93,13 +92,12 @@ class Scenery:
         self.lo, self.hi = (pts.min(0), pts.max(0)) if len(pts) else (np.zeros(t.dim), np.ones(t.dim))
         self.colliders = []
         if t.colliders:  # their module loads Numba and SciPy: only for a run that has colliders
-            from ..colliders import Plane, build_collider
+            from ..colliders import build_collider
             for spec in t.colliders:
                 try:
                     self.colliders.append(build_collider(spec, t.dim))
                 except InertiaError:  # a mesh file that is not on this machine: not drawn
                     continue
-            self._planes = [col for col in self.colliders if isinstance(col, Plane)]
         self.span = float(np.max(self.hi - self.lo)) or 1.0
 
     def bounds(self, pad: float = 0.05):
@@ -115,8 +113,9 @@ class Scenery:
                         np.array([col.center - R, col.center + R])
                     lo = np.minimum(lo, pts.min(axis=0))
                     hi = np.maximum(hi, pts.max(axis=0))
-            for col in self._planes:
-                lo, hi = reach_plane(lo, hi, col.point, col.normal, 2.0 * self.span)
+            for col in self.colliders:
+                if col.type_name == "plane":
+                    lo, hi = reach_plane(lo, hi, col.point, col.normal, 2.0 * self.span)
             self._box = fill_aspect(lo, hi, MIN_ASPECT)
         lo, hi = self._box
         size = hi - lo
