@@ -49,6 +49,13 @@ from .system import State, System
 MAX_PASSES = 8
 #: contact skin (times the collider's size, at least 1 m): a particle this close to a surface is touching it
 SKIN = 1e-9
+
+
+def contact_skin(collider: Collider) -> float:
+    """The collider's contact skin, m: SKIN times its size, at least 1 m."""
+    return SKIN * max(1.0, collider.size)
+
+
 #: particle indices a warning names before it says how many there are in all
 NAMED = 5
 
@@ -127,7 +134,7 @@ class ContactStage:
     def __post_init__(self):
         self.colliders = active_colliders(self.system.colliders)
         self.index = [self.system.colliders.index(c) for c in self.colliders]
-        self.skins = [SKIN * max(1.0, c.size) for c in self.colliders]  # each collider's contact skin, m
+        self.skins = [contact_skin(c) for c in self.colliders]  # each collider's contact skin, m
         self.counts = {"collisions": 0, "contacts": 0, "interference": 0, "split_paths": 0,
                        "unresolved_impacts": 0}
         self.mass = self.system.mass

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from .._vec import dot
 from ..colliders.base import active_colliders
-from ..contact import SKIN
+from ..contact import contact_skin
 
 
 class ContactHold:
@@ -85,7 +85,7 @@ class ContactHold:
             xl = x[self.free[left]]
             phi, n = col.distance(xl, t)
             psi = phi - col.thickness
-            touching = psi <= SKIN * max(1.0, col.size)
+            touching = psi <= contact_skin(col)
             if col.restitution == 0.0:  # the others are speculative candidates: n . v_s of all
                 speed = dot(col.surface_velocity(xl, t), n)
                 away = ~touching
