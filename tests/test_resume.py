@@ -369,9 +369,12 @@ def test_a_checkpoint_of_another_layout_is_named_not_called_missing(tmp_path):
         inertia.resume(tmp_path, until=0.2)
 
 
-def test_a_system_run_of_absurdly_many_steps_is_refused_before_it_starts():
-    """inertia.run of a System checks the step count as a scene's run table is checked."""
+def test_a_system_run_of_absurdly_many_steps_is_refused_before_it_starts(monkeypatch):
+    """inertia.run of a System checks the step count as a scene's run table is checked (the limit lowered to
+    100 so that a run that is not refused ends quickly and fails here)."""
+    monkeypatch.setattr("inertia.scene.MAX_STEPS", 100)
     s = inertia.System(2)
     s.add_particles([[0.0, 1.0]], mass=1.0)
-    with pytest.raises(inertia.SceneError, match="more than 1e\\+09"):
-        inertia.run(s, dt=1e-12, duration=10.0)
+    with pytest.raises(inertia.SceneError, match="about 1e\\+03 steps, more than 1e\\+02"):
+        inertia.run(s, dt=1e-3, duration=1.0, fps=10)
+    assert inertia.run(s, dt=0.02, duration=1.0, fps=10).frames == 11
