@@ -195,6 +195,30 @@ def test_anchor_follows_keyframed_target_with_its_velocity():
     assert np.abs(s.force(x, v, 1.0)).max() == 0.0
 
 
+def test_a_windowed_anchor_on_a_stepping_path_acts_just_after_its_times_and_jumps_just_after_each_key():
+    """between = (1, 3) and keys at 1 and 2: no force up to t = 1 (a step ending there sees none) and after 3;
+    -K (x - p) with p the key before t in between, the first key's point at t = 2 itself; zero blocks off."""
+    path = inertia.Keyframes([1.0, 2.0], [[0.0, 1.0], [3.0, 1.0]], interpolation="step")
+    s = inertia.System(2)
+    s.add_particles([[1.0, 0.0]])
+    a = s.add_force(inertia.Anchor([0], K=2.0, keyframes=path, damping=0.5, damping_model="simple",
+                                    between=(1.0, 3.0)))
+    s.finalize()
+    x, v = s.x0, np.array([[0.5, 0.0]])
+    for t, p in ((1.0 + 1e-12, [0.0, 1.0]), (2.0, [0.0, 1.0]), (2.0 + 1e-12, [3.0, 1.0]), (3.0, [3.0, 1.0])):
+        np.testing.assert_array_equal(s.force(x, v, t), -2.0 * (x - p) - 0.5 * v, err_msg=str(t))
+        assert a.energy(x, t) == pytest.approx(0.5 * 2.0 * np.sum((x - p) ** 2))
+    for t in (0.0, 1.0, 3.0 + 1e-12, 9.0):
+        assert not np.any(s.force(x, v, t)) and a.energy(x, t) == 0.0
+        rows, cols, jx, jv = a.jacobian_blocks(x, v, t)
+        assert list(rows) == list(cols) == [0] and not np.any(jx) and not np.any(jv)
+    assert np.array_equal(path.rate(1.5), [0.0, 0.0])
+    with pytest.raises(inertia.SceneError, match="between"):
+        inertia.Anchor([0], K=1.0, target=[0.0, 0.0], between=(2.0, 2.0))
+    with pytest.raises(inertia.SceneError, match="interpolation"):
+        inertia.Keyframes([0.0], [[0.0, 0.0]], interpolation="cubic")
+
+
 def test_point_gravity_inverse_square():
     s = inertia.System(3)
     s.add_particles([[2.0, 0, 0]], mass=3.0)

@@ -103,6 +103,20 @@ K = 1.0
 target = [0.0, 0.0, 0.0]
 particles = [ "ball [1] # not a comment", "b" ]
 """, "forces[0].particles[1]", '"b" ]'),
+    ("an anchor's window that ends before it starts", HEAD + """[[forces]]
+type = "anchor"
+particles = ["ball"]
+K = 1.0
+keyframes = [[0.0, 0.0, 0.0, 0.0]]
+between = [0.5, 0.2]
+""", "forces[0].between", "between"),
+    ("interpolation of an anchor's fixed target", HEAD + """[[forces]]
+type = "anchor"
+particles = ["ball"]
+K = 1.0
+target = [0.0, 0.0, 0.0]
+interpolation = "step"
+""", "forces[0].interpolation", "interpolation"),
 ]
 
 

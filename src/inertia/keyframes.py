@@ -7,15 +7,24 @@ from ._checks import finite_vector
 from .errors import SceneError
 
 
+#: how a path goes from one key to the next: "linear", or "step" (each key's value holds from just after its
+#: time to the next key's: a pointer sampled at frames, as inertia live's mouse spring moves)
+INTERPOLATIONS = ("linear", "step")
+
+
 class Keyframes:
-    """A path through (t_k, value_k), linear between keys and held constant outside them.
+    """A path through (t_k, value_k), linear between keys (or stepping, ``interpolation = "step"``) and held
+    constant outside them.
 
     ``value(t)`` is the interpolated position; ``rate(t)`` its time derivative (the velocity of a moving
-    target), piecewise constant, zero outside the keyed range.
+    target), piecewise constant, zero outside the keyed range (and everywhere for a stepping path). A stepping
+    path's value at t is that of the last key before t (the first key's at and before the first time): it
+    jumps just after each key time, so a step that ends at a key time still sees the value before.
 
     Args:
         times: the key times, s, strictly increasing.
         values: one value per time (a vector each, or a number).
+        interpolation: "linear" or "step" (``INTERPOLATIONS``).
 
     Example:
         ```python
@@ -24,7 +33,11 @@ class Keyframes:
         ```
     """
 
-    def __init__(self, times, values):
+    def __init__(self, times, values, interpolation: str = "linear"):
+        if interpolation not in INTERPOLATIONS:
+            raise SceneError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}",
+                             key="interpolation")
+        self.interpolation = interpolation
         times = np.asarray(times, dtype=float)
         values = np.asarray(values, dtype=float)
         if times.ndim != 1 or len(times) == 0:
@@ -41,12 +54,12 @@ class Keyframes:
         self.values = values
 
     @classmethod
-    def from_rows(cls, rows, dim: int) -> "Keyframes":
-        """From scene rows ``[[t, x, y(, z)], ...]`` of ``dim`` + 1 numbers each."""
+    def from_rows(cls, rows, dim: int, interpolation: str = "linear") -> "Keyframes":
+        """From scene rows ``[[t, x, y(, z)], ...]`` of ``dim`` + 1 numbers each, with ``interpolation``."""
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != dim + 1:
             raise SceneError(f"keyframes must be rows [t, {', '.join('xyz'[:dim])}]")
-        return cls(rows[:, 0], rows[:, 1:])
+        return cls(rows[:, 0], rows[:, 1:], interpolation)
 
     @property
     def dim(self) -> int:
@@ -58,6 +71,8 @@ class Keyframes:
 
     def value(self, t: float) -> np.ndarray:
         """The interpolated value at time t (s)."""
+        if self.interpolation == "step":
+            return self.values[max(int(np.searchsorted(self.times, t, side="left")) - 1, 0)].copy()
         if len(self.times) == 1 or t <= self.times[0]:
             return self.values[0].copy()
         if t >= self.times[-1]:
@@ -68,7 +83,7 @@ class Keyframes:
 
     def rate(self, t: float) -> np.ndarray:
         """The value's time derivative at time t (s): piecewise constant, zero outside the keyed range."""
-        if len(self.times) == 1 or t < self.times[0] or t >= self.times[-1]:
+        if len(self.times) == 1 or t < self.times[0] or t >= self.times[-1] or self.interpolation == "step":
             return np.zeros(self.dim)
         k = self._segment(t)
         return (self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k])

@@ -12,6 +12,7 @@ from .errors import SceneError
 from .forces.gravity import GRAVITY_METHODS, TREE_FROM
 from .forces.repulsion import LAWS
 from .forces.springs import DAMPING_MODELS
+from .keyframes import INTERPOLATIONS
 from .solve import SOLVE_SCHEMA
 
 NUM = {"type": "number"}
@@ -80,6 +81,12 @@ FORCE_PARAMS = {
                      "damping_model": DAMPING_MODEL}, ["pairs", "K"]),
     "anchor": _obj({"particles": {"type": "array", "items": REF, "minItems": 1}, "K": NUM_OR_LIST,
                     "target": {"oneOf": [VEC, VECS]}, "keyframes": KEYFRAMES,
+                    "interpolation": {"enum": list(INTERPOLATIONS),
+                                      "description": "of keyframes: linear (default), or step (each key's "
+                                                     "point holds from just after its time to the next key's)"},
+                    "between": {"type": "array", "items": NUM, "minItems": 2, "maxItems": 2,
+                                "description": "[t_on, t_off], s: the springs act for t_on < t <= t_off "
+                                               "(default: always)"},
                     "rest_length": {"oneOf": [{"const": "initial"}, NUM_OR_LIST]},
                     "damping": NUM_OR_LIST, "damping_ratio": {**NUM_OR_LIST, **DAMPING_RATIO},
                     "damping_model": DAMPING_MODEL}, ["particles", "K"]),

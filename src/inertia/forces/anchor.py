@@ -2,6 +2,8 @@
 springs' law (``.springs``)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import SceneError, under_key
@@ -44,14 +46,25 @@ class Anchor(_SpringLaw):
         damping: D (default 0): N s/m, or N s for along damping with L > 0.
         damping_model: "along" (damps only the rate of stretching) or "simple" (-D (v - v_target)).
         damping_ratio: instead of ``damping``: 1 = critical (critical_damping with each particle's mass).
+        between: (t_on, t_off), s: the springs act for t_on < t <= t_off only (t_off may be inf), switching on
+            and off just after those times as a stepping keyframed path moves (inertia live's drags); None:
+            always.
     """
 
     type_name = "anchor"
 
     def __init__(self, particles, K, target=None, keyframes: Keyframes | None = None, rest_length=0.0,
-                 damping=None, damping_model="along", damping_ratio=None):
+                 damping=None, damping_model="along", damping_ratio=None, between=None):
         if (target is None) == (keyframes is None):
             raise SceneError("an anchor needs exactly one of target or keyframes", key="target")
+        if between is not None:
+            if not (isinstance(between, (list, tuple)) and len(between) == 2
+                    and all(isinstance(c, (int, float)) for c in between)
+                    and math.isfinite(between[0]) and between[0] < between[1]):
+                raise SceneError(f"between must be [t_on, t_off] with t_on < t_off, s, got {between!r}",
+                                 key="between")
+            between = (float(between[0]), float(between[1]))
+        self.between = between
         self._target = target
         self.path = keyframes
         self._law = (K, rest_length, damping, damping_model, damping_ratio)
@@ -67,11 +80,15 @@ class Anchor(_SpringLaw):
     def from_scene(cls, spec, system, base_dir=None):
         """A ``type = "anchor"`` table: ``particles`` group references, ``keyframes`` rows [t, x, y(, z)]."""
         path = None
+        if "interpolation" in spec and "keyframes" not in spec:
+            raise SceneError("interpolation is that of keyframes; a fixed target has none", key="interpolation")
         if "keyframes" in spec:
             with under_key("keyframes"):
                 path = Keyframes.from_rows(spec["keyframes"], system.dim)
+            path = Keyframes(path.times, path.values, spec.get("interpolation", "linear"))
         return cls(spec["particles"], spec["K"], spec.get("target"), path, spec.get("rest_length", 0.0),
-                   spec.get("damping"), spec.get("damping_model", "along"), spec.get("damping_ratio"))
+                   spec.get("damping"), spec.get("damping_model", "along"), spec.get("damping_ratio"),
+                   spec.get("between"))
 
     def _endpoints(self):
         return (self.particles,)
@@ -108,23 +125,39 @@ class Anchor(_SpringLaw):
         return (np.ascontiguousarray(np.broadcast_to(self.path.value(t), shape)),
                 np.ascontiguousarray(np.broadcast_to(self.path.rate(t), shape)))
 
+    def acts(self, t: float) -> bool:
+        """Whether the springs act at time t, s (``between``)."""
+        return self.between is None or self.between[0] < t <= self.between[1]
+
     def add_forces(self, x, v, t, out):
-        """Add each particle's spring force toward its target at t (see Force.add_forces)."""
+        """Add each particle's spring force toward its target at t, while it acts (see Force.add_forces)."""
+        if not self.acts(t):
+            return
         xt, vt = self.target(t)
         _kernels.anchor_add(x, v, self.particles, xt, vt, self._Kl, self._invL, self._Kz, self._dL,
                             self.simple, out)
 
     def energy(self, x, t):
-        """The springs' potential, J, with the targets at t (see Force.energy)."""
+        """The springs' potential, J, with the targets at t; 0 while they do not act (see Force.energy)."""
+        if not self.acts(t):
+            return 0.0
         xt, _ = self.target(t)
         return spring_energy(np.linalg.norm(x[self.particles] - xt, axis=1), self.K, self.L)
 
     def jacobian_blocks(self, x, v, t, mode="exact"):
-        """One diagonal block per particle (see Force.jacobian_blocks)."""
-        xt, vt = self.target(t)
+        """One diagonal block per particle, zero while the springs do not act (see Force.jacobian_blocks)."""
         p = self.particles
+        if not self.acts(t):
+            zero = np.zeros((len(p), x.shape[1], x.shape[1]))
+            return p, p, zero, (zero if np.any(self.D) else None)
+        xt, vt = self.target(t)
         jx, jv = spring_jacobian_blocks(x[p] - xt, v[p] - vt, self.K, self.L, self.D, self.simple, mode)
         return p, p, jx, (jv if np.any(self.D) else None)
+
+    def scatter_jacobian(self, data, pos, x, v, t, cx, cv, mode="exact"):
+        """Nothing while the springs do not act, else Force.scatter_jacobian's blocks."""
+        if self.acts(t):
+            super().scatter_jacobian(data, pos, x, v, t, cx, cv, mode)
 
     def hessian_bound(self):
         """Each spring's linear_coefficients k and c on its particle (see Force.hessian_bound)."""
