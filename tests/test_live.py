@@ -140,9 +140,13 @@ def test_the_mouse_spring_pulls_the_grabbed_particle_to_the_pointer_and_lets_go_
     moved = mean_path(held)
     assert abs(pulled[2]) < 0.02 and moved[2] > 0.6 * 0.3  # it followed the pointer sideways
     held.release()
-    assert len(held.system.forces) == len(free.system.forces)
     assert held.frame().grabbed is None
-    assert "anchor" not in str(held.scene_data()["forces"])  # the mouse is not part of the scene
+    for _ in range(2):
+        held.step()
+    held.grab(i, target)  # a new System: the drag let go two frames ago acts no more and is left out
+    assert len(held.system.forces) == len(free.system.forces) + 1
+    drags = [f for f in held.scene_data()["forces"] if f["type"] == "anchor"]
+    assert [d["between"] for d in drags] == [[0.0, 60 / 30]]  # the scene repeats the drag let go, not this one
 
 
 def test_pinning_holds_a_particle_where_it_is_and_unpinning_frees_it():
@@ -446,6 +450,9 @@ def test_a_drag_on_a_particle_pulls_it_toward_the_pointer(served):
     assert np.linalg.norm(now.x[j] - now.target) < 0.5 * gap0
     page.mouse.up()
     assert _wait(lambda: app.session.frame().grabbed is None, 20)
+    drag = app.session.history.drags[-1]  # recorded, and in the scene the page keeps
+    assert drag["particle"] == j and drag["t_release"] > drag["t_grab"]
+    assert app.session.scene_data()["forces"][-1]["between"] == [drag["t_grab"], drag["t_release"]]
     page.context.close()
 
 
@@ -560,6 +567,94 @@ def test_a_branch_of_a_saved_live_run_starts_with_the_scene_and_method_in_force_
     assert late.settings["integrator"] == "newmark" and late.settings["integrator_params"]["beta"] == 0.3
     assert late.scene["forces"][1]["D"] == 0.2 and late.scene["chain"][0]["pinned"][1]["index"] == 5
     assert np.array_equal(late.x[:, 5], np.broadcast_to(live.x[9, 5], late.x[:, 5].shape))
+
+
+def _dragged(integrator: str):
+    """The rope's free end grabbed at frame 3 with K = 20 N/m, the pointer moved at frames 4 to 8, K set to 40 at
+    frame 6 (a drag of its own from there) and let go at frame 9; particle 5 grabbed at frame 12, held at frame 14.
+    Returns the session and the pointer's points (the grab's first)."""
+    s = LiveSession(_rope(integrator=integrator))
+    for _ in range(3):
+        s.step()
+    s.set_mouse_k(20.0)
+    points = [s.state.x[9] + [0.0, 0.3, 0.0]]
+    s.grab(9, points[0])
+    for k in range(6):
+        s.step()
+        if k < 5:
+            points.append(points[-1] + [0.02, 0.0, 0.03])
+            s.move(points[-1])
+        if k == 2:
+            s.set_mouse_k(40.0)
+    s.release()
+    for _ in range(3):
+        s.step()
+    points.append(s.state.x[5] + [0.0, -0.2, 0.0])
+    s.grab(5, points[-1])
+    for _ in range(2):
+        s.step()
+    return s, points
+
+
+@pytest.mark.parametrize("integrator", ["staggered_symplectic_euler", "rk4", "newmark"])
+def test_a_saved_dragged_run_records_its_drags_and_its_scene_repeats_them_bit_for_bit(integrator, tmp_path):
+    """The history lists each drag (which particle, K, when grabbed and let go, the pointer's points from the frames
+    at which it moved); scene.toml holds each as an anchor acting just after its grab to its release (the held one:
+    to the last frame) on a stepping path of those points, and ``inertia run`` of it from t = 0 gives the live
+    frames to the bit: the session stepped on through every grab, move and release with the same forces."""
+    s, p = _dragged(integrator)
+    scene, saved = s.save(tmp_path / "kept")
+    live = inertia.read_trajectory(saved)
+
+    def rows(*keys):
+        return [[k / 30, *p[j]] for k, j in keys]
+    assert live.settings["drags"] == [
+        {"particle": 9, "group": "rope", "index": 9, "K": 20.0, "t_grab": 3 / 30, "t_release": 6 / 30,
+         "keyframes": rows((3, 0), (4, 1), (5, 2), (6, 3))},
+        {"particle": 9, "group": "rope", "index": 9, "K": 40.0, "t_grab": 6 / 30, "t_release": 9 / 30,
+         "keyframes": rows((6, 3), (7, 4), (8, 5))},
+        {"particle": 5, "group": "rope", "index": 5, "K": 40.0, "t_grab": 12 / 30, "t_release": None,
+         "keyframes": rows((12, 6))}]
+    forces = inertia.load_scene(scene).data["forces"]
+    assert [f["type"] for f in forces] == ["gravity", "drag", "anchor", "anchor", "anchor"]
+    assert forces[2] == {"type": "anchor", "particles": [["rope", 9]], "K": 20.0, "keyframes": rows((3, 0), (4, 1),
+                         (5, 2), (6, 3)), "interpolation": "step", "between": [3 / 30, 6 / 30]}
+    assert forces[4]["between"] == [12 / 30, 14 / 30]
+    rerun = inertia.run(str(scene), duration=14 / 30)
+    assert rerun.frames == live.frames == 15
+    np.testing.assert_array_equal(rerun.x, live.x)
+    np.testing.assert_array_equal(rerun.v, live.v)
+    free = inertia.run(_rope(integrator=integrator), duration=14 / 30)
+    assert np.abs(free.x - live.x).max() > 0.1  # the drags moved the rope
+
+
+@pytest.mark.parametrize("integrator,atol", [("rk4", 0.0), ("staggered_symplectic_euler", 2e-4)])
+def test_a_branch_of_a_dragged_run_before_during_and_after_a_drag_repeats_what_followed(integrator, atol, tmp_path):
+    """From frames before the first drag, in each, at a release, between and in the held one: the branch runs
+    the saved drags from its frame on. RK4 carries nothing from step to step: bit for bit. Staggered symplectic
+    Euler starts afresh at the frame (v_half from the frame's v, as every branch does): the damping's share of
+    that start, about h^2/4 times its rate times the drag's acceleration, grows to 1.1e-4 m here (1.8e-6 m with
+    dt = 3e-4), against the drags' 0.1 m and more."""
+    s, _ = _dragged(integrator)
+    _, saved = s.save(tmp_path / "kept")
+    live = inertia.read_trajectory(saved)
+    for k in (1, 5, 7, 9, 11, 13):
+        b = inertia.branch(saved, k / 30, {}, tmp_path / f"from{k}", until=14 / 30, preview=False)
+        np.testing.assert_allclose(b.x, live.x[k:], rtol=0, atol=atol, err_msg=f"from frame {k}")
+
+
+def test_reset_forgets_the_drags_and_one_let_go_at_once_is_no_drag(tmp_path):
+    s = LiveSession(_rope())
+    s.step()
+    s.grab(9, [1.0, 1.5, 0.0])
+    s.release()  # at the frame it was grabbed: it never pulled
+    assert s.history.drags == [] and s.scene_data()["forces"] == s.data["forces"]
+    s.grab(9, [1.0, 1.5, 0.0])
+    s.step()
+    assert len(s.history.drags) == 1 and s.scene_data()["forces"][-1]["between"] == [1 / 30, 2 / 30]
+    s.reset()
+    assert s.history.drags == [] and s.frame().grabbed is None
+    assert [type(f).__name__ for f in s.system.forces] == ["Springs", "Gravity", "Drag"]
 
 
 def test_a_short_key_set_on_the_page_is_recorded_with_its_value_before():

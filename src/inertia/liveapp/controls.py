@@ -17,7 +17,8 @@ COLLIDER_KEYS = {"restitution": (0.0, 1.0), "friction": (0.0, 2.0)}
 BODY_KEYS = ("damping", "damping_ratio")
 DAMPING_MODELS = ("along", "simple")
 #: force keys that are not parameters to slide
-FIXED_KEYS = {"type", "group", "particles", "pairs", "collider", "keyframes", "class", "params", "rest_length"}
+FIXED_KEYS = {"type", "group", "particles", "pairs", "collider", "keyframes", "class", "params", "rest_length",
+              "between", "interpolation"}
 
 
 def _user(event) -> bool:

@@ -5,8 +5,9 @@ tested without a browser.
 Every parameter the page changes is a key of the scene dict (the key paths of ``inertia sweep --set``): the
 session sets it, rebuilds the System from the scene (forces bind afresh, so their index arrays, rest lengths
 and Jacobians follow) and binds the integrator to it again from the current state. The mouse spring is an
-``anchor`` force of zero rest length to a one-key path moved with the pointer; it is not part of the scene and
-is left out of what [``LiveSession.save``][inertia.liveapp.session.LiveSession.save] writes."""
+``anchor`` of zero rest length to a stepping path of the pointer's points, acting from just after the grab: no
+force changes at a time already stepped, so the run steps on (nothing restarts) as through that force in a scene
+file, which [``LiveSession.save``][inertia.liveapp.session.LiveSession.save] writes (``history.drag_force``)."""
 from __future__ import annotations
 
 import copy
@@ -29,7 +30,7 @@ from ..stability import eigen_rates, step_limits
 from ..sweeps.grid import read_scene, set_key
 from ..system import State
 from ..trajectory import MemoryRecorder
-from .history import History
+from .history import History, drag_force
 
 #: the mouse spring's default angular frequency on the grabbed particle alone, as a share of the scene's
 #: stiffest omega (well inside every explicit method's limit), and where the scene has no springs, rad/s
@@ -109,7 +110,7 @@ class LiveSession:
         self.clock = clock
         self.lock = threading.RLock()
         self.mouse_k = None  # N/m; None: default_mouse_k of the grabbed particle
-        self._grab: tuple[int, np.ndarray] | None = None
+        self._grab: dict | None = None  # the held drag's History.drags entry
         run = self.data["run"]
         self.fps = float(run["fps"])
         self.integrator = make_integrator(run["integrator"])
@@ -118,13 +119,11 @@ class LiveSession:
 
     # ---- building -----------------------------------------------------------------------------------------
     def _scene_with_mouse(self) -> dict:
+        """The scene and the drags that act at the current time or later, the held one last (open-ended)."""
         data = copy.deepcopy(self.data)
-        if self._grab is not None:
-            i, target = self._grab
-            group, local = self._where(i)
-            data.setdefault("forces", []).append(
-                {"type": "anchor", "particles": [[group, local]], "K": self._mouse_stiffness(i),
-                 "keyframes": [[0.0, *map(float, target)]]})
+        drags = [d for d in self.history.drags if d["t_release"] is None or d["t_release"] >= self.state.t]
+        if drags:
+            data.setdefault("forces", []).extend(drag_force(d, math.inf) for d in drags)
         return data
 
     def _rebuild(self, state: State | None) -> None:
@@ -136,8 +135,19 @@ class LiveSession:
                              f"{system.n} after)")
         self.system = system
         self.mouse = self.system.forces[-1] if self._grab is not None else None
-        self.rates = eigen_rates(self.system)
+        self.rates = eigen_rates(self.system)  # at t = 0, where no drag acts: the scene's own
         self._bind(state)
+
+    def _swap(self) -> None:
+        """A new System from the scene and its drags, stepping on from the state as it is (its carried keys, the
+        solver's warm starts and counters, the contact counts and the step control kept), as a resumed run does."""
+        stepper, stage, control = self.sim.stepper, self.sim.contact_stage, self.control
+        memory, stats = stepper.memory(), stepper.statistics().as_dict()
+        self._rebuild(None)
+        self.sim.stepper.restore(memory, stats)
+        if stage:
+            self.sim.contact_stage.counts.update(stage.counts)
+        self.control = control
 
     def _bind(self, state: State | None) -> None:
         with warnings.catch_warnings():  # the page marks the stability limit on the dt slider instead
@@ -194,6 +204,7 @@ class LiveSession:
         """Back to the scene's initial state (the parameters changed so far stay), the recording restarted."""
         with self.lock:
             self._grab = None
+            self.history = History()
             self._rebuild(None)
             start = self.sim.stepper.start(self.system.initial_state())
             self.state = self.sim.stepper.synchronize(start)
@@ -208,7 +219,6 @@ class LiveSession:
             self._speed = (self.clock(), 0.0, 1.0)
             self._origin = (self.clock(), 0.0)
             self.recorder = MemoryRecorder(self.system, self.data, {})
-            self.history = History()
             self.history.segment(0.0, self.integrator, self.dt)
             self._record(self.state, ke, pe, None, first=True)
 
@@ -280,35 +290,45 @@ class LiveSession:
 
     def grab(self, i: int, target) -> None:
         """Attach the mouse spring (zero rest length, stiffness ``mouse_k``) from particle ``i`` (a global
-        index) to the point ``target``, m."""
+        index) to the point ``target``, m: it pulls from just after the current time (``History.drags``)."""
         with self.lock:
-            state = self._frame_state()
-            self._grab = (int(i), np.asarray(target, dtype=float))
-            self._rebuild(state)
+            if self._grab is not None:
+                self.history.release(self._grab, self.state.t)
+            group, local = self._where(int(i))
+            self._grab = self.history.grab(self.state.t, int(i), group, local, self._mouse_stiffness(int(i)),
+                                           np.asarray(target, dtype=float))
+            self._swap()
 
     def move(self, target) -> None:
-        """Move the mouse spring's end to ``target``, m (nothing while no particle is grabbed)."""
+        """Move the mouse spring's end to ``target``, m, from just after the current time (nothing while no
+        particle is grabbed)."""
         with self.lock:
-            if self._grab is None:
-                return
-            point = np.asarray(target, dtype=float)
-            self._grab = (self._grab[0], point)
-            self.mouse.path = Keyframes([self.state.t], [point])
+            if self._grab is not None:
+                self.history.move(self._grab, self.state.t, np.asarray(target, dtype=float))
+                self.mouse.path = Keyframes.from_rows(self._grab["keyframes"], self.system.dim, "step")
 
     def release(self) -> None:
-        """Detach the mouse spring."""
+        """Detach the mouse spring: it pulls up to the current time (and at it)."""
         with self.lock:
             if self._grab is not None:
-                state = self._frame_state()
+                self.history.release(self._grab, self.state.t)
                 self._grab = None
-                self._rebuild(state)
+                self._swap()
 
     def set_mouse_k(self, K: float) -> None:
-        """Set the mouse spring's stiffness ``K``, N/m (it applies to the next grab and to one held now)."""
+        """Set the mouse spring's stiffness ``K``, N/m (it applies to the next grab and, from just after the
+        current time, to one held now: that drag ends and one with the new K goes on from its point)."""
         with self.lock:
             self.mouse_k = float(K)
-            if self._grab is not None:
-                self._rebuild(self._frame_state())
+            drag = self._grab
+            if drag is not None:
+                if drag["t_grab"] == self.state.t:
+                    drag["K"] = self.mouse_k
+                else:
+                    self.history.release(drag, self.state.t)
+                    self._grab = self.history.grab(self.state.t, drag["particle"], drag["group"], drag["index"],
+                                                   self.mouse_k, drag["keyframes"][-1][1:])
+                self._swap()
 
     def toggle_pin(self, i: int) -> bool:
         """Pin particle ``i`` where it is now (v = 0), or free it if it was pinned; True when it is now
@@ -349,8 +369,6 @@ class LiveSession:
             self.divergence = str(self.sim.divergence(state, self.steps, message, self.control))
             self.playing = False
             return
-        if self._grab is not None:
-            self.mouse.path = Keyframes([state.t], [self._grab[1]])
         self._record(state, ke, pe, events)
 
     def tick(self, budget_s: float = 1.0 / 30.0) -> None:
@@ -397,8 +415,8 @@ class LiveSession:
             energy = (tuple(rec.t[-history:]), tuple(rec.ke[-history:]), tuple(rec.pe[-history:]))
             return Frame(self.state.t, self.state.x.copy(), ke, pe, self.lag_s, self.behind_s,
                          self._speed[2], self.playing, self.divergence, self.system.pinned.copy(),
-                         None if self._grab is None else self._grab[0],
-                         None if self._grab is None else self._grab[1].copy(), energy)
+                         None if self._grab is None else self._grab["particle"],
+                         None if self._grab is None else np.array(self._grab["keyframes"][-1][1:]), energy)
 
     def describe_limits(self) -> dict:
         """The advisor's step limits of the current integrator on the scene (seconds; inf where none)."""
@@ -412,11 +430,16 @@ class LiveSession:
 
     # ---- keeping what was found ---------------------------------------------------------------------------
     def scene_data(self) -> dict:
-        """The scene as tuned now: its keys with the current integrator (and parameters) and dt."""
+        """The scene as tuned now: its keys with the current integrator (and parameters) and dt, and after its
+        forces one ``anchor`` per drag that has acted since the last reset (``history.drag_force``; one still
+        held ends now)."""
         with self.lock:
             data = copy.deepcopy(self.data)
             data["run"]["integrator"] = {"name": self.integrator.name, **self.integrator.params}
             data["run"]["dt"] = self.dt
+            drags = self.history.acted(self.state.t)
+            if drags:
+                data.setdefault("forces", []).extend(drag_force(d, self.state.t) for d in drags)
             return data
 
     def save(self, folder) -> tuple[Path, Path]:
