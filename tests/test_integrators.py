@@ -136,6 +136,14 @@ def test_integrator_rejects_unknown_parameter():
         inertia.make_integrator({"name": "rk4", "beta": 0.25})
 
 
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+def test_a_method_is_rebuilt_from_its_name_and_params(name):
+    # resume, branch and a live session's saved scene rebuild the method from what the run recorded
+    method = INTEGRATORS[name]()
+    again = inertia.make_integrator({"name": method.name, **method.params})
+    assert again.params == method.params and again.describe() == method.describe()
+
+
 def test_step_does_not_mutate_its_input():
     system = analysis.model_problem("spring", 4.0)
     for name in EXPLICIT:

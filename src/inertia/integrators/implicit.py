@@ -82,13 +82,14 @@ class Newmark(Integrator):
                 raise SceneError("give either preset or beta/gamma", key="run.integrator.preset")
             beta, gamma = NEWMARK_PRESETS[preset]
         self._set_coefficients(float(beta), float(gamma))
+        # the preset resolved: what a run records rebuilds the same method
+        self._params = {"beta": self.beta, "gamma": self.gamma}
 
     def _set_coefficients(self, beta: float, gamma: float) -> None:
         if not (0.0 <= beta <= 0.5) or not (0.0 < gamma <= 1.0):
             raise SceneError(f"Newmark needs 0 <= beta <= 1/2 and 0 < gamma <= 1, got beta = {beta}, "
                              f"gamma = {gamma}", key="run.integrator")
         self.beta, self.gamma = beta, gamma
-        self._params = {"beta": beta, "gamma": gamma}
 
     @property
     def order(self) -> int:
