@@ -6,7 +6,9 @@ and models the motion within the step as the path of constant acceleration throu
     x(tau) = x0 + u tau + a tau^2 / 2,   a = (v1 - v0) / h,   u = (x1 - x0) / h - a h / 2,
 
 whose velocity u + a tau is the particle's velocity within the step (exact for every method that is exact on
-constant acceleration, staggered ones included). Per particle, in this order:
+constant acceleration, staggered ones included), except for the particles the method declares on the straight
+chord (``StepPath.chord``: the implicit solve moved them along it, on or above a collider's tangent plane),
+whose path is x0 + (x1 - x0) tau / h. Per particle, in this order:
 
 1. **Contact** (velocity continuous, not a stream of collisions): a particle on a collider's offset surface
    (psi = phi - thickness <= skin), not separating, whose acceleration presses into it (a . n < 0) is held on
@@ -188,7 +190,7 @@ class ContactStage:
             (the corrected end state, the step's events).
         """
         p = stepper.path(s0, s1, h)
-        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1), p.bounds)
+        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1), p.bounds, p.chord)
         if x is p.x1:
             return s1, events
         return stepper.with_velocity_change(s1, x, v - p.v1), events
@@ -214,7 +216,7 @@ class ContactStage:
                 v[g[inward]] -= vn[inward, None] * n[touching][inward]
         return state if v is None else State(state.t, state.x, v, state.carried)
 
-    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0), bounds=None):
+    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0), bounds=None, chord=None):
         """(x, v, events) at the end of the step [t, t + h]; x is x1 itself when nothing touched anything.
 
         Args:
@@ -227,6 +229,7 @@ class ContactStage:
             lags: (l0, l1) in s: the velocities given are those at t - l0 and t + h - l1 (a staggered method's
                 half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1).
             bounds: the step's broad-phase bounds from the method (``StepPath.bounds``), or None.
+            chord: particles whose path is the straight chord x0 -> x1 (``StepPath.chord``), or None.
         """
         dim = x0.shape[1]
         near = None
@@ -247,6 +250,10 @@ class ContactStage:
             return x1, v1, Events.empty(dim)
         a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
         u = (x1[idx] - x0[idx]) / h - 0.5 * h * a
+        if chord is not None:
+            line = np.isin(idx, chord)
+            a[line] = 0.0
+            u[line] = (x1[idx[line]] - x0[idx[line]]) / h
         # the end velocity's offset from the path velocity there (-h/2 a for a half-step velocity, else ~0)
         delta = v1[idx] - u - a * h
         # the velocity contact starts from: the state's (u differs from it for methods not exact on a = g; a

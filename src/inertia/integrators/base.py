@@ -33,7 +33,8 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    warm-start a solve are left as they are. Where ``stepper.bounds_wanted`` (the stage applies colliders),
    ``step`` may pass ``stepper.keep_bounds`` the [``StepBounds``][inertia.integrators.base.StepBounds] of its
    step, computed in its own update (symplectic Euler's fused pass does); ``Stepper.path`` hands them to the
-   stage for that very step (the same arrays and h) only. A State's arrays are never written once made.
+   stage for that very step (the same arrays and h) only, and so the particles its solve kept on the chord x0 -> x1
+   ([``StepPath.chord``][inertia.integrators.base.StepPath]). A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
    [``make_integrator``][inertia.integrators.base.make_integrator].
 """
@@ -112,7 +113,8 @@ class StepBounds:
 class StepPath:
     """A step's ends as the contact stage sees them: positions x0, x1 and velocities v0, v1, where v0 is the
     velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag); ``bounds``:
-    the step's broad-phase bounds where the method computed them (None: the stage computes them)."""
+    the step's broad-phase bounds where the method computed them (None: the stage computes them); ``chord``:
+    the particles whose path is the line x0 -> x1 (``ImplicitSolver.chord``; None: none)."""
 
     x0: np.ndarray
     v0: np.ndarray
@@ -121,6 +123,7 @@ class StepPath:
     lag0: float = 0.0
     lag1: float = 0.0
     bounds: StepBounds | None = None
+    chord: np.ndarray | None = None
 
 
 class _Frozen(type):
@@ -271,6 +274,7 @@ class Stepper:
         self._buffers: dict[str, np.ndarray] = {}
         self.bounds_wanted = bool(active_colliders(self.system.colliders))  # module docstring, item 6
         self._bounds: StepBounds | None = None  # those of the step returned last
+        self._chord: tuple[np.ndarray, np.ndarray] | None = None  # (x1, StepPath.chord) of the step returned last
 
     # ---- what step code uses ------------------------------------------------------------------------------
     def force(self, x, v, t, out=None) -> np.ndarray:
@@ -341,7 +345,10 @@ class Stepper:
         if self.solver is not None:
             self.solver.begin_step(state.x, state.t)
         self._bounds = None
-        return self.integrator.step(self, state, h)
+        new = self.integrator.step(self, state, h)
+        chord = None if self.solver is None else self.solver.chord
+        self._chord = (new.x, chord) if chord is not None and chord.size else None
+        return new
 
     def keep_bounds(self, bounds: StepBounds) -> None:
         """Called by a method's ``step``: the bounds of the step it is returning (module docstring, item 6)."""
@@ -363,8 +370,10 @@ class Stepper:
             s1: the state after it.
             h: the step, s.
         """
-        p, b = self.integrator.path(s0, s1, h), self._bounds
-        return StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b) if b and b.of(p.x0, p.v0, p.x1, p.v1, h) else p
+        p, b, c = self.integrator.path(s0, s1, h), self._bounds, self._chord
+        b = b if b and b.of(p.x0, p.v0, p.x1, p.v1, h) else None
+        c = c[1] if c and c[0] is p.x1 else None
+        return p if b is None and c is None else StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b, c)
 
     def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
         """``state`` with positions x and the velocity change dv (module docstring, item 6)."""

@@ -24,7 +24,16 @@ The solve returns the touching held particles' velocities with - lambda / m n ad
 force would cancel, so that the contact stage, which still runs after the solve, sees the pressing
 acceleration (a normal velocity change of lambda / m over the step) and applies friction and the projection
 onto the surface exactly as it does for every integrator. A speculative one is returned as solved: it lands
-on the surface at the step's end, where the stage's impact response takes it."""
+on its tangent plane at the step's end, where the stage's impact response takes it.
+
+Where the solve's position is a straight line from the step's start, x_b = x_0 (backward Euler: x1 = x0 + h u),
+every candidate returned as solved (all but the touching held ones) moves along the chord x0 -> x1 and ends
+on or above its tangent plane, so the chord never enters a convex collider: the solve names them
+(``chord``, ``StepPath.chord``) and the stage follows them along it, not along its curved path through the
+step's ends, which for backward Euler starts at (v0 + v1) / 2 and dips below the plane the solve stopped
+them on (the stage would resolve that impact a second time and throw the particle up). Other methods'
+solves name none: their path is not the chord (the trapezoidal rule's end velocity after such a landing
+points away from the surface, a rebound the stage's curved path catches)."""
 from __future__ import annotations
 
 import numpy as np
@@ -60,6 +69,10 @@ class ContactHold:
         self._touch = (np.zeros(0, np.int64), np.zeros((0, dim)), np.zeros(0))  # rows, normals, n . v_s
         self._near = []  # per collider of restitution 0: (rows, psi, normals, n . v_s) of those not touching
         self._use(*self._touch, np.ones(0, bool))
+        #: the candidates the step's last active solve returned as solved (not handed back), where its position
+        #: is x0 + alpha u (module docstring): particle indices
+        self.chord = np.zeros(0, np.int64)
+        self.straight = False
 
     def _use(self, rows, normals, bound, touching) -> None:
         """The candidates of the coming solve, sorted by row, none held."""
@@ -140,6 +153,7 @@ class ContactHold:
         elif len(self.rows) != len(self._touch[0]):
             self._use(*self._touch, np.ones(len(self._touch[0]), bool))
         self.active = active and len(self.rows) > 0
+        self.straight = p is not None and p.x_base is self._x0  # the solve's x_b + alpha u is x0 + alpha u
         self.held[:] = False
         self.clamp(u)
 
@@ -190,9 +204,11 @@ class ContactHold:
         return w
 
     def finish(self, u: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """The touching held particles' velocities with -lambda/m n added (in place, module docstring)."""
+        """The touching held particles' velocities with -lambda/m n added (in place), the other candidates
+        kept as ``chord`` (module docstring)."""
         if not self.active:
             return u
+        self.chord = self.particles[~(self.held & self.touching)] if self.straight else self.particles[:0]
         back = self.held & self.touching
         r, g, n = self.rows[back], self.particles[back], self.normals[back]
         lam = np.maximum(dot(R[r], n), 0.0)

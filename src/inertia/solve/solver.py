@@ -53,6 +53,14 @@ class ImplicitSolver:
         if self.hold.enabled:
             self.hold.begin(x, t)
 
+    @property
+    def chord(self) -> np.ndarray:
+        """The particles (indices) whose step the step's last solve kept on the chord x0 -> x1, on or above a
+        collider's tangent plane (contact_in_solve's candidates but the touching held ones, where the solve's
+        position is x0 + alpha u; empty otherwise): the contact stage follows them along the chord
+        (``StepPath.chord``, inertia.solve.hold)."""
+        return self.hold.chord
+
     def memory(self) -> dict:
         """What the solver carries from one step to the next (its warm starts), for a checkpoint: flat, of
         scalars and arrays. Caches that are functions of the system alone (the Jacobian's pattern, PARDISO's
