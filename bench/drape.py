@@ -34,6 +34,7 @@ import inertia
 from inertia.benchmarks import drape_scene
 from inertia.colliders import Sphere
 from inertia.contact import ContactStage
+from inertia.events import COLLISION
 from inertia.solve import SOLVE_KEYS
 from inertia.stability import stiffness_rates
 
@@ -145,7 +146,8 @@ def step_trace(n, seconds, integrator, dt, solve, rise=0.2, every=20):
     """Stepping by hand: per step the energy (J) at its start, of the solve's own answer (x + h u, u: before
     the solve hands anything back to the contact stage; backward Euler's positions) and after the stage, the
     solve's |R| (free directions) at its start and end, the candidate contacts (touching, held, held of the
-    speculative) and the max strain. A line for each step whose energy rose by more than ``rise`` J, and every
+    speculative), how many of those held speculative particles the stage recorded a collision for
+    (impacted_again, and so far in the run) and the max strain. A line for each step whose energy rose by more than ``rise`` J, and every
     ``every`` steps."""
     system = drape_scene(n).system
     stepper, stage = _stepper(system, integrator, solve), ContactStage(system)
@@ -162,19 +164,25 @@ def step_trace(n, seconds, integrator, dt, solve, rise=0.2, every=20):
     def energy(x, v):
         return system.kinetic_energy(v) + system.potential_energy(x, 0.0)
 
+    again_total = 0
     for k in range(1, round(seconds / dt) + 1):
         start = energy(state.x, state.v)
         new = stepper.step(state, dt)
         u = answer.get("u", new.v)
         solved = energy(state.x + dt * u, u)
-        state = stage.apply(stepper, state, new, dt)[0]
+        landed = hold.particles[hold.held & ~hold.touching]  # the speculative particles the solve held
+        state, events = stage.apply(stepper, state, new, dt)
+        hit = np.unique(events.particle[events.kind == COLLISION])
+        again = int(np.isin(landed, hit).sum())
+        again_total += again
         end = energy(state.x, state.v)
         if end - start > rise or k % every == 0:
             norms = (solver.local_global or solver.newton).last_residuals
             yield {"n": n, "step": k, "energy_start": round(start, 4), "energy_solved": round(solved, 4),
                    "energy_after_stage": round(end, 4), "residual_start": norms[0], "residual_end": norms[-1],
                    "candidates": len(hold.rows), "touching": int(hold.touching.sum()), "held": int(hold.held.sum()),
-                   "held_speculative": int((hold.held & ~hold.touching).sum()), "max_y": float(state.x[:, 1].max()),
+                   "held_speculative": int((hold.held & ~hold.touching).sum()), "impacted_again": again,
+                   "impacted_again_so_far": again_total, "max_y": float(state.x[:, 1].max()),
                    "max_strain": round(max_strain(system, state.x), 4)}
 
 
