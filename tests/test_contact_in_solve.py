@@ -321,7 +321,8 @@ def test_a_particle_the_solve_landed_is_not_impacted_a_second_time_by_the_stage(
     tau^2, starts at (v0 + v1)/2 and dips 0.5 mm below that plane; the stage follows the chord the solve
     declares instead (StepPath.chord): its one impact is the landing at the step's end, which stops it on
     the surface, and no energy is gained (along the curved path the stage would stop it at the dip and throw
-    it up with the path's acceleration). Unconstrained, the same step has no chord."""
+    it up with the path's acceleration). Unconstrained, or by the trapezoidal rule (whose position is not
+    x0 + alpha u), the same step has no chord."""
     h, y0, v0 = 1 / 240, 0.002, -3.0
     s = inertia.System(3)
     s.add_particles([[0.0, y0, 0.0]], mass=1.0)
@@ -345,7 +346,9 @@ def test_a_particle_the_solve_landed_is_not_impacted_a_second_time_by_the_stage(
     np.testing.assert_allclose(after.v[0], [0.0, 0.0, 0.0], rtol=0, atol=1e-12)
     energy = [s.kinetic_energy(x.v) + s.potential_energy(x.x, 0.0) for x in (state, after)]
     assert energy[1] < energy[0]
-    free = inertia.make_integrator("backward_euler").with_solve(SolveSettings(nonlinear_solver="local_global")).bind(s)
-    s0 = free.start(s.initial_state())
-    s0 = inertia.State(0.0, s0.x, np.array([[0.0, v0, 0.0]]), {k: np.zeros((1, 3)) for k in s0.carried})
-    assert free.path(s0, free.step(s0, h), h).chord is None
+    for other in (inertia.make_integrator("backward_euler").with_solve(SolveSettings(nonlinear_solver="local_global")),
+                  inertia.make_integrator("trapezoidal").with_solve(_held(iterations=50, rtol=1e-14))):
+        free = other.bind(s)
+        s0 = free.start(s.initial_state())
+        s0 = inertia.State(0.0, s0.x, np.array([[0.0, v0, 0.0]]), {k: np.zeros((1, 3)) for k in s0.carried})
+        assert free.path(s0, free.step(s0, h), h).chord is None
