@@ -346,6 +346,9 @@ def test_a_particle_the_solve_landed_is_not_impacted_a_second_time_by_the_stage(
     np.testing.assert_allclose(after.v[0], [0.0, 0.0, 0.0], rtol=0, atol=1e-12)
     energy = [s.kinetic_energy(x.v) + s.potential_energy(x.x, 0.0) for x in (state, after)]
     assert energy[1] < energy[0]
+    # the next step, the particle far above the ground: no candidates, so no chord (not the last step's)
+    high = inertia.State(after.t, after.x + [0.0, 1.0, 0.0], after.v, after.carried)
+    assert stepper.path(high, stepper.step(high, h), h).chord is None
     for other in (inertia.make_integrator("backward_euler").with_solve(SolveSettings(nonlinear_solver="local_global")),
                   inertia.make_integrator("trapezoidal").with_solve(_held(iterations=50, rtol=1e-14))):
         free = other.bind(s)
