@@ -219,6 +219,24 @@ def test_a_windowed_anchor_on_a_stepping_path_acts_just_after_its_times_and_jump
         inertia.Keyframes([0.0], [[0.0, 0.0]], interpolation="cubic")
 
 
+def test_an_anchor_acting_later_counts_in_the_step_limits():
+    """A 1e6 N/m anchor on a 1 kg particle acting from t = 0.1 s: the limits (and dt = "auto") are those of
+    the anchor acting from the start, omega = 1000 rad/s, not the free particle's at t = 0."""
+    from inertia.simulation import Simulation
+    from inertia.stability import eigen_rates
+
+    def system(between):
+        s = inertia.System(2)
+        s.add_particles([[0.1, 0.0]], mass=1.0)
+        s.add_force(inertia.Anchor([0], K=1e6, target=[0.0, 0.0], between=between))
+        return s.finalize()
+
+    windowed = system((0.1, 1.0))
+    assert eigen_rates(windowed) == eigen_rates(system(None))
+    assert eigen_rates(windowed)[0] == pytest.approx(1000.0)
+    assert Simulation(windowed, "symplectic_euler", "auto", 1.0, 30).dt < 2.0 / 1000.0
+
+
 def test_point_gravity_inverse_square():
     s = inertia.System(3)
     s.add_particles([[2.0, 0, 0]], mass=3.0)

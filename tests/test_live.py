@@ -633,8 +633,8 @@ def test_a_branch_of_a_dragged_run_before_during_and_after_a_drag_repeats_what_f
     """From frames before the first drag, in each, at a release, between and in the held one: the branch runs
     the saved drags from its frame on. RK4 carries nothing from step to step: bit for bit. Staggered symplectic
     Euler starts afresh at the frame (v_half from the frame's v, as every branch does): the damping's share of
-    that start, about h^2/4 times its rate times the drag's acceleration, grows to 1.1e-4 m here (1.8e-6 m with
-    dt = 3e-4), against the drags' 0.1 m and more."""
+    that start, about h^2/4 times its rate times the drag's acceleration, stays far below the drags' 0.1 m and
+    more."""
     s, _ = _dragged(integrator)
     _, saved = s.save(tmp_path / "kept")
     live = inertia.read_trajectory(saved)

@@ -410,3 +410,12 @@ def test_malformed_references_fail_at_construction(make, key):
     with pytest.raises(inertia.SceneError) as exc:
         make()
     assert exc.value.key == key
+
+
+def test_a_collider_refuses_a_stepping_path():
+    # a collider's motion and surface velocity are linear between its keys
+    from inertia.colliders import Sphere
+    path = inertia.Keyframes([0.0, 1.0], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], interpolation="step")
+    with pytest.raises(inertia.SceneError, match="linearly") as exc:
+        Sphere([0.0, 0.0, 0.0], 0.5, keyframes=path)
+    assert exc.value.key == "keyframes"

@@ -82,7 +82,8 @@ class Keyframes:
         return (1.0 - s) * self.values[k] + s * self.values[k + 1]
 
     def rate(self, t: float) -> np.ndarray:
-        """The value's time derivative at time t (s): piecewise constant, zero outside the keyed range."""
+        """The value's time derivative at time t (s): piecewise constant, zero outside the keyed range (and
+        everywhere on a stepping path)."""
         if len(self.times) == 1 or t < self.times[0] or t >= self.times[-1] or self.interpolation == "step":
             return np.zeros(self.dim)
         k = self._segment(t)

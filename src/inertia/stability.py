@@ -37,17 +37,19 @@ def stiffness_rates(system: System) -> tuple[float, float]:
     return omega, rate
 
 
-def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, float]:
+def eigen_rates(system: System, x=None, v=None, t: float = 0.0, forces=None) -> tuple[float, float]:
     """(omega_max, damping_rate_max) at a state, in rad/s and 1/s: the largest eigenvalues of M^-1 K and M^-1 C.
 
-    By Lanczos on the forces' analytic Jacobians; the per-particle estimate (``stiffness_rates``) where Lanczos
-    fails or the Jacobian is not finite.
+    By Lanczos on the forces' analytic Jacobians, each force as it acts whenever it does
+    (``Force.acting_always``: an anchor acting later counts, so that the limits hold over the whole run); the
+    per-particle estimate (``stiffness_rates``) where Lanczos fails or the Jacobian is not finite.
 
     Args:
         system: a finalized System.
         x: positions (N, dim), m (default the initial state's).
         v: velocities (N, dim), m/s (default the initial state's).
         t: time, s.
+        forces: the forces counted (default all of the system's).
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
@@ -57,7 +59,7 @@ def eigen_rates(system: System, x=None, v=None, t: float = 0.0) -> tuple[float, 
     x = system.x0 if x is None else x
     v = system.v0 if v is None else v
     try:
-        asm = Assembler(system)
+        asm = Assembler(system, [f.acting_always() for f in (system.forces if forces is None else forces)])
     except SceneError:  # a force without analytic Jacobians: the per-particle estimate
         return stiffness_rates(system)
     if asm.nf == 0:

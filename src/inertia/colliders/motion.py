@@ -66,6 +66,9 @@ class Motion:
             self.path = keyframes if isinstance(keyframes, Keyframes) else Keyframes.from_rows(keyframes, dim)
             if self.path.dim != dim:
                 raise SceneError(f"keyframes must be rows [t, {', '.join('xyz'[:dim])}]", key="keyframes")
+            if self.path.interpolation != "linear":  # the motion's path and velocity are linear between keys
+                raise SceneError(f"a collider moves linearly between its keyframes, not "
+                                 f"{self.path.interpolation!r}", key="keyframes")
         if angular_velocity is None:
             self.omega = None
         elif dim == 2:

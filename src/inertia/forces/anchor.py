@@ -2,7 +2,9 @@
 springs' law (``.springs``)."""
 from __future__ import annotations
 
+import copy
 import math
+import numbers
 
 import numpy as np
 
@@ -59,7 +61,7 @@ class Anchor(_SpringLaw):
             raise SceneError("an anchor needs exactly one of target or keyframes", key="target")
         if between is not None:
             if not (isinstance(between, (list, tuple)) and len(between) == 2
-                    and all(isinstance(c, (int, float)) for c in between)
+                    and all(isinstance(c, numbers.Real) and not isinstance(c, bool) for c in between)
                     and math.isfinite(between[0]) and between[0] < between[1]):
                 raise SceneError(f"between must be [t_on, t_off] with t_on < t_off, s, got {between!r}",
                                  key="between")
@@ -124,6 +126,14 @@ class Anchor(_SpringLaw):
         shape = (self.count, self.path.dim)
         return (np.ascontiguousarray(np.broadcast_to(self.path.value(t), shape)),
                 np.ascontiguousarray(np.broadcast_to(self.path.rate(t), shape)))
+
+    def acting_always(self) -> "Anchor":
+        """This anchor without its window (see Force.acting_always)."""
+        if self.between is None:
+            return self
+        other = copy.copy(self)
+        other.between = None
+        return other
 
     def acts(self, t: float) -> bool:
         """Whether the springs act at time t, s (``between``)."""

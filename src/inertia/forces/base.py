@@ -87,6 +87,11 @@ class Force:
         NotImplementedError."""
         raise NotImplementedError(f"{type(self).__name__} gives no constant Hessian bound")
 
+    def acting_always(self) -> "Force":
+        """This force as it acts whenever it does, for step limits that hold over the whole run: itself (an
+        Anchor with a ``between`` window gives a copy without it)."""
+        return self
+
     def per_particle_rates(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
         """For the cheap stability estimate (inertia.stability.stiffness_rates): the sums over each of the
         n particles of this force's linear stiffness (N/m) and damping coefficient (N s/m), or None when it

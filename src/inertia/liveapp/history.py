@@ -27,7 +27,7 @@ class History:
         pins: the particles pinned or freed by a click: ``{"t": s, "particle": global index, "group": name,
             "index": index in the group, "x": [m, m, m] where it was, "pinned": True when pinned}``.
         drags: the mouse spring's drags, in order: ``{"particle": global index, "group": name, "index": index
-            in the group, "K": N/m, "t_grab": s, "t_release": s (None: still held), "keyframes": [[t, x, y, z],
+            in the group, "K": N/m, "t_grab": s, "t_release": s (None: still held), "keyframes": [[t, x, y(, z)],
             ...]}``, the pointer's point from each time on (the frame at which it moved), the first at the grab.
     """
 
@@ -79,7 +79,7 @@ class History:
         if t > drag["t_grab"]:
             drag["t_release"] = float(t)
         else:
-            self.drags.remove(drag)
+            self.drags = [d for d in self.drags if d is not drag]  # this entry, not an equal one
 
     def acted(self, now: float) -> list[dict]:
         """The drags that have acted by time ``now``, s (one grabbed at ``now`` and held has not yet)."""

@@ -129,13 +129,15 @@ class LiveSession:
     def _rebuild(self, state: State | None) -> None:
         """A new System from the scene (and the mouse spring), the integrator bound to it, continuing from
         ``state`` (its t, x and v; the method starts afresh there) or, with None, only built."""
-        system = build_system(self._scene_with_mouse(), self.base_dir, allow_python=self.allow_python)
+        data = self._scene_with_mouse()
+        system = build_system(data, self.base_dir, allow_python=self.allow_python)
         if state is not None and system.n != len(state.x):
             raise SceneError(f"a live change cannot add or remove particles ({len(state.x)} before, "
                              f"{system.n} after)")
         self.system = system
         self.mouse = self.system.forces[-1] if self._grab is not None else None
-        self.rates = eigen_rates(self.system)  # at t = 0, where no drag acts: the scene's own
+        drags = len(data.get("forces", [])) - len(self.data.get("forces", []))  # the last forces
+        self.rates = eigen_rates(self.system, forces=self.system.forces[:len(self.system.forces) - drags])
         self._bind(state)
 
     def _swap(self) -> None:

@@ -16,10 +16,12 @@ class Assembler:
     Args:
         system: The particle system; its forces give the block pattern (a SceneError names one without
             ``jacobian_blocks``).
+        forces: The forces assembled, default the system's.
     """
 
-    def __init__(self, system):
+    def __init__(self, system, forces=None):
         self.system = system
+        self.forces = list(system.forces if forces is None else forces)
         n, dim = system.n, system.dim
         self.dim = dim
         self.free = np.flatnonzero(system.free)
@@ -28,7 +30,7 @@ class Assembler:
         fidx[self.free] = np.arange(self.nf)
         x, v = system.x0, system.v0
         keys, per_force = [np.arange(self.nf) * (self.nf + 1)], []
-        for f in system.forces:
+        for f in self.forces:
             if f.treated_explicitly:  # held fixed in the solve (Residual.held): no blocks
                 per_force.append(np.zeros(0, dtype=np.int64))
                 continue
@@ -69,7 +71,7 @@ class Assembler:
         """
         data = np.zeros((self.nnzb, self.dim, self.dim))
         data[self.diag_pos] += self.mass_blocks
-        for f, pos in zip(self.system.forces, self.pos):
+        for f, pos in zip(self.forces, self.pos):
             if f.treated_explicitly:
                 continue
             f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
