@@ -284,6 +284,14 @@ class Simulation:
         return Checkpoint(frame, state.copy(), asdict(control), steps, self.stepper.statistics().as_dict(),
                           dict(stage.counts) if stage else None, (monitor.e0, monitor.scale), self.stepper.memory())
 
+    def take_over(self, other: "Simulation") -> None:
+        """Continue what ``other`` (a simulation of the same particles) accumulated: the stepper's warm starts
+        and counters, the contact stage's counts and the warnings it gave (inertia live's change of System)."""
+        self.stepper.restore(other.stepper.memory(), other.stepper.statistics().as_dict())
+        if self.contact_stage and other.contact_stage:
+            self.contact_stage.counts.update(other.contact_stage.counts)
+            self.contact_stage.warned |= other.contact_stage.warned
+
     def _restore(self, cp: Checkpoint):
         """(frame, steps, control, state, monitor) of a checkpoint, with the stepper and the contact stage
         taken back to it."""

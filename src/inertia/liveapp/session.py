@@ -143,12 +143,9 @@ class LiveSession:
     def _swap(self) -> None:
         """A new System from the scene and its drags, stepping on from the state as it is (its carried keys, the
         solver's warm starts and counters, the contact counts and the step control kept), as a resumed run does."""
-        stepper, stage, control = self.sim.stepper, self.sim.contact_stage, self.control
-        memory, stats = stepper.memory(), stepper.statistics().as_dict()
+        sim, control = self.sim, self.control
         self._rebuild(None)
-        self.sim.stepper.restore(memory, stats)
-        if stage:
-            self.sim.contact_stage.counts.update(stage.counts)
+        self.sim.take_over(sim)
         self.control = control
 
     def _bind(self, state: State | None) -> None:
