@@ -1,5 +1,6 @@
 """Contact inside the implicit solve (contact_in_solve, inertia.solve.hold): the held particles' optimality
-conditions, the release rule, resting exactly on the surface, energy on a sphere, and the setting."""
+conditions, the release rule, resting exactly on the surface, energy on a sphere, the setting, the solve's
+start (u_b, pressing candidates held) and the impulse handed back to the contact stage."""
 import numpy as np
 import pytest
 
@@ -7,6 +8,8 @@ import inertia
 from inertia.colliders import Plane, Sphere
 from inertia.contact import ContactStage
 from inertia.solve import ImplicitProblem, ImplicitSolver, SolveSettings
+from inertia.solve.hold import handed_back
+from inertia.integrators.base import ACCELERATION
 from inertia.simulation import Simulation
 from inertia.trajectory import MemoryRecorder
 
@@ -16,6 +19,16 @@ G = 9.81
 def _held(iterations=10, rtol=1e-8, **more):
     return SolveSettings(nonlinear_solver="local_global", local_global_iterations=iterations, newton_rtol=rtol,
                          contact_in_solve=True, **more)
+
+
+def _cloth_over_ground(height):
+    """A 6 x 6 cloth (0.5 m square) flat at ``height`` (m) over the ground (friction 0.3), not finalized."""
+    s = inertia.System(3)
+    inertia.add_grid(s, "c", [0, height, 0], [0.5, 0.5], [6, 6], mass=0.2,
+                     stiffness={"structural": 300, "shear": 300, "bending": 30}, damping=0.2)
+    s.add_force(inertia.Gravity())
+    s.add_collider(Plane([0, 0, 0], [0, 1, 0], friction=0.3))
+    return s
 
 
 def _cloth_on_sphere(n=8):
@@ -64,8 +77,10 @@ def test_the_converged_held_solve_satisfies_the_constrained_optimality_condition
     others = np.setdiff1d(np.arange(s.n), g)
     assert np.abs(tangential).max() <= 1e-9 * scale
     assert np.abs(R[others]).max() <= 1e-9 * scale
-    # the returned velocity: -lambda/m n on the held particles
-    np.testing.assert_allclose(u[g], w[g] - (lam / s.mass[g])[:, None] * n, rtol=0, atol=1e-12)
+    # the returned velocity: -lambda/m n on the held particles, lambda less the (vanishing) tangential residual
+    given = handed_back(R[g], n)
+    np.testing.assert_allclose(given, lam, rtol=1e-8, atol=0)
+    np.testing.assert_allclose(u[g], w[g] - (given / s.mass[g])[:, None] * n, rtol=0, atol=1e-12)
     x1 = s.x0[g] + h * w[g]  # on the tangent planes of a convex surface: outside it
     assert np.all(np.linalg.norm(x1, axis=1) >= 1.0 - 1e-12)
 
@@ -106,11 +121,7 @@ def test_a_particle_pulled_away_is_released_and_leaves_the_surface():
 def test_a_cloth_dropped_on_the_ground_rests_exactly_on_it(spec, solver):
     """A cloth falls onto the ground and settles: at the end every particle is exactly on it (y = 0) with
     zero normal velocity, none below it at any frame; with the solve holding the contacts."""
-    s = inertia.System(3)
-    inertia.add_grid(s, "c", [0, 0.05, 0], [0.5, 0.5], [6, 6], mass=0.2,
-                     stiffness={"structural": 300, "shear": 300, "bending": 30}, damping=0.2)
-    s.add_force(inertia.Gravity())
-    s.add_collider(Plane([0, 0, 0], [0, 1, 0], friction=0.3))
+    s = _cloth_over_ground(0.05)
     settings = _held(iterations=20) if solver == "local_global" else SolveSettings(contact_in_solve=True)
     integ = inertia.make_integrator(spec).with_solve(settings)
     sim = Simulation(s, integ, 1 / 240, 1.0, 20)
@@ -127,11 +138,7 @@ def test_a_wavy_cloth_settling_on_the_ground_never_gains_energy():
     """A wavy cloth settles on the ground (friction 0.3), backward Euler with the contacts held in the solve,
     iterated to convergence: its energy (kinetic + gravity + springs) never rises from one step to the next,
     and it ends flat on the ground."""
-    s = inertia.System(3)
-    inertia.add_grid(s, "c", [0, 0.05, 0], [0.5, 0.5], [6, 6], mass=0.2,
-                     stiffness={"structural": 300, "shear": 300, "bending": 30}, damping=0.2)
-    s.add_force(inertia.Gravity())
-    s.add_collider(Plane([0, 0, 0], [0, 1, 0], friction=0.3))
+    s = _cloth_over_ground(0.05)
     s.finalize()
     s.x0 = s.x0 + 0.01 * np.sin(7 * s.x0[:, [0]] + 3 * s.x0[:, [2]]) * np.array([0.0, 1.0, 0.0])
     stepper = inertia.make_integrator("backward_euler").with_solve(_held(iterations=500, rtol=1e-10)).bind(s)
@@ -355,3 +362,86 @@ def test_a_particle_the_solve_landed_is_not_impacted_a_second_time_by_the_stage(
         s0 = free.start(s.initial_state())
         s0 = inertia.State(0.0, s0.x, np.array([[0.0, v0, 0.0]]), {k: np.zeros((1, 3)) for k in s0.carried})
         assert free.path(s0, free.step(s0, h), h).chord is None
+
+
+@pytest.mark.parametrize("settings", [_held(), SolveSettings(contact_in_solve=True)], ids=["local_global", "newton"])
+def test_a_cloth_resting_on_the_ground_after_a_landing_stays_at_rest(settings):
+    """A cloth at rest on the ground whose backward Euler step carries a landing's deceleration (320 m/s^2
+    upward, which the method's guess v + h/2 a extrapolates): the solve starts from u_b = 0 with every
+    particle on its bound and pressed (lambda = m g h) held, so its answer is exact at once, u = 0 on the
+    plane, and it hands back -g h n; the stage then leaves the cloth exactly where it was, at rest (no energy)."""
+    s = _cloth_over_ground(0.0)
+    s.finalize()
+    h = 1 / 240
+    stepper = inertia.make_integrator("backward_euler").with_solve(settings).bind(s)
+    state = stepper.start(s.initial_state())
+    landing = np.tile([0.0, 320.0, 0.0], (s.n, 1))
+    state = inertia.State(0.0, state.x, np.zeros_like(state.x), {ACCELERATION: landing})
+    new = stepper.step(state, h)
+    hold = stepper.solver.hold
+    assert len(hold.rows) == s.n and np.all(hold.held) and np.all(hold.touching)
+    np.testing.assert_allclose(new.v, np.tile([0.0, -G * h, 0.0], (s.n, 1)), rtol=0, atol=1e-12)
+    after, _ = ContactStage(s).apply(stepper, state, new, h)
+    np.testing.assert_array_equal(after.x, state.x)
+    np.testing.assert_allclose(after.v, 0.0, rtol=0, atol=1e-12)
+
+
+def test_the_solve_with_candidates_does_not_depend_on_the_methods_guess():
+    """A cloth falling onto a sphere (speculative candidates), one step of 3 local/global iterations: the
+    answer is the same from the guess u_b and from a guess far off (the start is u_b either way); without
+    contact_in_solve the guess changes the unconverged answer."""
+    s, v = _cloth_falling_onto_sphere()
+    h = 1 / 240
+    p = ImplicitProblem(u_base=v, c=h, x_base=s.x0, alpha=h, t=h)
+    off = v + 0.7 * np.sin(9 * s.x0[:, [0]] + 5 * s.x0[:, [2]]) * np.array([0.0, 1.0, 0.0])
+    answers = {}
+    for held in (True, False):
+        solver = ImplicitSolver(s, SolveSettings(nonlinear_solver="local_global", local_global_iterations=3,
+                                                 newton_rtol=1e-14, contact_in_solve=held))
+        for name, guess in (("base", v), ("off", off)):
+            solver.begin_step(s.x0, 0.0)
+            answers[held, name] = solver.solve(p, guess=guess.copy())
+        if held:
+            assert len(solver.hold.rows) > 0
+    np.testing.assert_array_equal(answers[True, "base"], answers[True, "off"])
+    assert np.abs(answers[False, "base"] - answers[False, "off"]).max() > 1e-6
+
+
+def test_the_hand_back_is_the_multiplier_less_the_tangential_residual():
+    """handed_back: n . R less |R - (n . R) n|, never below 0 (closed forms)."""
+    n = np.array([[0.0, 1.0, 0.0]] * 4)
+    R = np.array([[0.0, 2.0, 0.0], [0.3, 2.0, 0.4], [0.0, 0.3, 1.0], [0.0, -1.0, 0.0]])
+    np.testing.assert_allclose(handed_back(R, n), [2.0, 1.5, 0.0, 0.0], rtol=0, atol=1e-15)
+
+
+def test_a_cloth_on_a_sphere_is_handed_back_a_bounded_non_negative_impulse():
+    """An 8 x 8 cloth laid over a sphere, one backward Euler step of 1/60 s: converged (5000 iterations) the
+    touching held particles are handed back their multiplier n . R (the tangential residual vanishes);
+    unconverged (2 iterations) n . R is above that multiplier on every one of them (mostly the solve's
+    error), and the hand-back, exactly handed_back of their residual, lies between 0 and the converged
+    multiplier."""
+    s = _cloth_on_sphere()
+    h = 1 / 60
+    v = np.zeros_like(s.x0)
+    p = ImplicitProblem(u_base=v, c=h, x_base=s.x0, alpha=h, t=h)
+    out = {}
+    for iterations, rtol in ((5000, 1e-13), (2, 1e-14)):
+        solver = ImplicitSolver(s, _held(iterations=iterations, rtol=rtol))
+        solver.begin_step(s.x0, 0.0)
+        u = solver.solve(p, guess=v.copy())
+        hold = solver.hold
+        back = hold.held & hold.touching
+        g, n = hold.particles[back], hold.normals[back]
+        w = u.copy()  # the solve's own iterate: the hand-back removed
+        w[g] -= np.einsum("ij,ij->i", w[g], n)[:, None] * n
+        R = solver.residual(p, w)
+        given = -s.mass[g] * np.einsum("ij,ij->i", u[g] - w[g], n)
+        np.testing.assert_allclose(given, handed_back(R[g], n), rtol=0, atol=1e-12)
+        out[iterations] = g, given, np.einsum("ij,ij->i", R[g], n)
+    g, given, lam = out[5000]
+    assert len(g) > 0 and np.all(lam > 0.0)
+    np.testing.assert_allclose(given, lam, rtol=1e-9, atol=0)
+    g2, given2, lam2 = out[2]
+    np.testing.assert_array_equal(g2, g)
+    assert np.all(lam2 > lam)
+    assert np.all(given2 >= -1e-15) and np.all(given2 <= lam + 1e-15)

@@ -20,11 +20,19 @@ constraint's impulse, kg m/s): a held particle whose lambda would be adhesive (l
 candidate an iteration moves past its bound is put on it and held. At the solution R = lambda n with
 lambda >= 0 on the held candidates, n . u >= b on the others and R = 0 there and on every other particle.
 
+A solve with candidates starts from u_b, not from the method's guess (backward Euler's v + h/2 a carries
+the last step's acceleration, which after a landing is the landing's deceleration away from the surface),
+and holds at once the candidates on their bound whose multiplier presses (``press``): a particle resting on
+its surface starts on its bound, the first direction points into the surface, and unheld the projection
+would cancel that step and the search find no decrease.
+
 The solve returns the touching held particles' velocities with - lambda / m n added: the velocity the contact
 force would cancel, so that the contact stage, which still runs after the solve, sees the pressing
 acceleration (a normal velocity change of lambda / m over the step) and applies friction and the projection
-onto the surface exactly as it does for every integrator. A speculative one is returned as solved: it lands
-on its tangent plane at the step's end, where the stage's impact response takes it.
+onto the surface exactly as it does for every integrator. lambda there is the multiplier less the particle's
+tangential residual, at least 0 (``handed_back``): unconverged, n . R is mostly the solve's error, which the
+stage's friction would read as a pressing force. A speculative one is returned as solved: it lands on its
+tangent plane at the step's end, where the stage's impact response takes it.
 
 Where the solve's position is a straight line from the step's start, x_b = x_0 (backward Euler: x1 = x0 + h u),
 every candidate returned as solved (all but the touching held ones) moves along the chord x0 -> x1 and ends
@@ -42,6 +50,9 @@ import scipy.sparse as sp
 from .._vec import dot
 from ..colliders.base import active_colliders
 from ..contact import contact_skin
+
+#: a candidate within this many times the round-off of n . u and b of its bound is on it (``press``)
+ON_BOUND = 64.0 * np.finfo(float).eps
 
 
 class ContactHold:
@@ -155,7 +166,18 @@ class ContactHold:
         self.active = active and len(self.rows) > 0
         self.straight = p is not None and p.x_base is self._x0  # the solve's x_b + alpha u is x0 + alpha u
         self.held[:] = False
+        if self.active and p is not None:  # the method's guess may carry the last step's contact deceleration
+            u[self.free] = p.u_base[self.free]
         self.clamp(u)
+
+    def press(self, u: np.ndarray, R: np.ndarray) -> bool:
+        """At the solve's start (``u``, its residual ``R`` on the free rows): the candidates on their bound (to
+        round-off) whose multiplier presses (n . R > 0) held, so that the first direction, which points into
+        their surface, moves them on their tangent plane (an active-set start); True if any was."""
+        if not self.active:
+            return False
+        on = self.gap(u) <= ON_BOUND * (np.abs(dot(u[self.particles], self.normals)) + np.abs(self.bound))
+        return self.take(on & (self.multipliers(R) > 0.0))
 
     def gap(self, u: np.ndarray) -> np.ndarray:
         """n . u - b of every candidate (m/s): negative is past the bound (into the surface)."""
@@ -204,14 +226,15 @@ class ContactHold:
         return w
 
     def finish(self, u: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """The touching held particles' velocities with -lambda/m n added (in place), the other candidates
-        kept as ``chord`` (module docstring)."""
+        """The touching held particles' velocities with -lambda/m n added (in place; lambda the multiplier's
+        part the solve's error at the particle does not explain, ``handed_back``), the other candidates kept
+        as ``chord`` (module docstring)."""
         if not self.active:
             return u
         self.chord = self.particles[~(self.held & self.touching)] if self.straight else self.particles[:0]
         back = self.held & self.touching
         r, g, n = self.rows[back], self.particles[back], self.normals[back]
-        lam = np.maximum(dot(R[r], n), 0.0)
+        lam = handed_back(R[r], n)
         u[g] -= (lam / self.mass[g])[:, None] * n
         return u
 
@@ -246,3 +269,15 @@ class ContactHold:
         i = row[diagonal]
         data[diagonal] += self.mass[self.free[i], None, None] * outer[where[i]]
         return sp.bsr_matrix((data, J.indices, J.indptr), shape=J.shape)
+
+
+def handed_back(R: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The impulse (kg m/s) handed back to held particles with residual rows ``R`` and normals ``normals``
+    (k, dim each): their multiplier n . R less their residual on the tangent plane |R - (n . R) n|, at least 0.
+
+    At the solution a held particle's residual is lambda n, so this is lambda; an unconverged solve leaves an
+    error in R of which the tangential part is seen and the normal part is not, and the normal part is taken
+    to be as large, so that the solve's error is not handed to the contact stage as a pressing force (which
+    the stage's friction reads)."""
+    lam = dot(R, normals)
+    return np.maximum(lam - np.linalg.norm(R - lam[:, None] * normals, axis=1), 0.0)

@@ -140,6 +140,7 @@ class LocalGlobal:
         hold.start(u, p, active=not output)
         chol = self.bound_solver(p.c, p.alpha)
         R = residual(p, u)
+        hold.press(u, R)
         G = hold.project(R)  # the residual on the free directions
         target = s.newton_rtol * residual.scale(p, u)
         if hold.active:  # the raw pairs, projected onto the held set's free directions (ProjectedPairs)

@@ -89,6 +89,7 @@ class Newton:
         hold = self.hold
         hold.start(u, p, active=not output and not affine)
         R = residual(p, u)
+        hold.press(u, R)
         scale = residual.scale(p, u)
         G = hold.project(R)  # the residual on the free directions
         norms = [float(np.linalg.norm(G))]
