@@ -9,6 +9,7 @@ from inertia.colliders import Plane, Sphere
 from inertia.contact import ContactStage
 from inertia.solve import ImplicitProblem, ImplicitSolver, SolveSettings
 from inertia.solve.hold import handed_back
+from inertia.integrators import INTEGRATORS
 from inertia.integrators.base import ACCELERATION
 from inertia.simulation import Simulation
 from inertia.trajectory import MemoryRecorder
@@ -445,3 +446,27 @@ def test_a_cloth_on_a_sphere_is_handed_back_a_bounded_non_negative_impulse():
     np.testing.assert_array_equal(g2, g)
     assert np.all(lam2 > lam)
     assert np.all(given2 >= -1e-15) and np.all(given2 <= lam + 1e-15)
+
+
+class _GravityNotLinearInV(inertia.Gravity):
+    """Gravity, undeclared linear in v: every method's solve is a nonlinear one (as a python force's is)."""
+
+    linear_in_v = False
+
+
+@pytest.mark.parametrize("name", sorted(n for n, c in INTEGRATORS.items() if c().family != "explicit"))
+def test_only_a_method_that_declares_the_chord_names_one(name):
+    """A particle on the ground leaving it (a candidate the solve does not hold): only backward Euler, which
+    declares its solve's position the step's end (ImplicitProblem.chord), names it on the chord; no other
+    implicit or mixed method does, whatever its problem looks like (staggered implicit/explicit solves with
+    x_base = x0 too)."""
+    h = 1 / 240
+    s = inertia.System(3)
+    s.add_particles([[0.0, 0.0, 0.0]], [[1.0, 1.0, 0.0]], mass=1.0)
+    s.add_force(_GravityNotLinearInV())
+    s.add_collider(Plane([0, 0, 0], [0, 1, 0], friction=0.3))
+    s.finalize()
+    stepper = inertia.make_integrator(name).with_solve(_held(iterations=50, rtol=1e-14)).bind(s)
+    state = stepper.start(s.initial_state())
+    chord = stepper.path(state, stepper.step(state, h), h).chord
+    assert (chord.tolist() if chord is not None else None) == ([0] if name == "backward_euler" else None)

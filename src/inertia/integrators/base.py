@@ -33,8 +33,10 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    warm-start a solve are left as they are. Where ``stepper.bounds_wanted`` (the stage applies colliders),
    ``step`` may pass ``stepper.keep_bounds`` the [``StepBounds``][inertia.integrators.base.StepBounds] of its
    step, computed in its own update (symplectic Euler's fused pass does); ``Stepper.path`` hands them to the
-   stage for that very step (the same arrays and h) only, and so the particles its solve kept on the chord x0 -> x1
-   ([``StepPath.chord``][inertia.integrators.base.StepPath]). A State's arrays are never written once made.
+   stage for that very step (the same arrays and h) only. A method whose solve's position is the step's end,
+   x0 + alpha u, declares it (``ImplicitProblem(chord=True)``, backward Euler); with contact_in_solve the
+   particles that solve kept on their bounds reach the stage the same way, as
+   [``StepPath.chord``][inertia.integrators.base.StepPath]. A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
    [``make_integrator``][inertia.integrators.base.make_integrator].
 """
@@ -344,7 +346,7 @@ class Stepper:
         """
         if self.solver is not None:
             self.solver.begin_step(state.x, state.t)
-        self._bounds = None
+        self._bounds = self._chord = None
         new = self.integrator.step(self, state, h)
         chord = None if self.solver is None else self.solver.chord
         self._chord = (new.x, chord) if chord is not None and chord.size else None

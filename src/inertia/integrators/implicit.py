@@ -41,7 +41,7 @@ class BackwardEuler(Integrator):
     def step(self, stepper, state, h):
         # u = v1, x1 = x + h u:  M (v1 - v) - h F(x + h v1, v1) = 0
         """One step of ``state`` by ``h`` (s), one implicit solve by ``stepper`` (see Integrator.step)."""
-        problem = ImplicitProblem(u_base=state.v, c=h, x_base=state.x, alpha=h, t=state.t + h)
+        problem = ImplicitProblem(u_base=state.v, c=h, x_base=state.x, alpha=h, t=state.t + h, chord=True)
         v1 = stepper.solve(problem, guess=state.v + 0.5 * h * state.carried[ACCELERATION])
         return State(state.t + h, state.x + h * v1, v1, {ACCELERATION: (v1 - state.v) / h})
 

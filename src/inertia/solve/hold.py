@@ -34,8 +34,8 @@ tangential residual, at least 0 (``handed_back``): unconverged, n . R is mostly 
 stage's friction would read as a pressing force. A speculative one is returned as solved: it lands on its
 tangent plane at the step's end, where the stage's impact response takes it.
 
-Where the solve's position is a straight line from the step's start, x_b = x_0 (backward Euler: x1 = x0 + h u),
-every candidate returned as solved (all but the touching held ones) moves along the chord x0 -> x1 and ends
+Where the method declares that the solve's position is the step's end on a straight line from its start
+(``ImplicitProblem.chord``: x_b = x_0, backward Euler's x1 = x0 + h u), every candidate returned as solved (all but the touching held ones) moves along the chord x0 -> x1 and ends
 on or above its tangent plane, so the chord never enters a convex collider: the solve names them
 (``chord``, ``StepPath.chord``) and the stage follows them along it, not along its curved path through the
 step's ends, which for backward Euler starts at (v0 + v1) / 2 and dips below the plane the solve stopped
@@ -164,7 +164,7 @@ class ContactHold:
         elif len(self.rows) != len(self._touch[0]):
             self._use(*self._touch, np.ones(len(self._touch[0]), bool))
         self.active = active and len(self.rows) > 0
-        self.straight = p is not None and p.x_base is self._x0  # the solve's x_b + alpha u is x0 + alpha u
+        self.straight = p is not None and p.chord and p.x_base is self._x0  # declared by the method (problem.py)
         self.held[:] = False
         if self.active and p is not None:  # the method's guess may carry the last step's contact deceleration
             u[self.free] = p.u_base[self.free]

@@ -22,6 +22,9 @@ class ImplicitProblem:
     x_base: np.ndarray
     alpha: float
     t: float
+    #: declared by the method: x_base is the step's start and x_base + alpha u its end (backward Euler), so the
+    #: particles the solve keeps on their bounds move along the chord between them (inertia.solve.hold)
+    chord: bool = False
 
     def position(self, u: np.ndarray) -> np.ndarray:
         """x = x_base + alpha u (x_base itself when alpha = 0)."""
