@@ -261,7 +261,7 @@ def test_the_smoothing_sweeps_keep_every_candidate_on_or_above_its_bound():
     assert values[1] < values[0]
 
 
-def test_a_cloth_falling_onto_a_sphere_never_gains_energy_with_the_contacts_in_the_solve():
+def test_a_cloth_falling_onto_a_sphere_gains_no_energy_over_the_impact_with_the_contacts_in_the_solve():
     """A cloth falling at 2 m/s onto a sphere (friction 0.3), backward Euler at 1/240 s solved to convergence,
     the contact stage after each step: with the contacts in the solve (speculative at the impact, then
     touching) its energy (kinetic + gravity + springs) never rises from one step to the next over the impact
