@@ -188,22 +188,35 @@ def step_trace(n, seconds, integrator, dt, solve, rise=0.2, every=20):
 
 def residual_histories(n, at, iterations=(10, 30, 100)):
     """BEST's state at ``at`` s, then one step's solve from it with and without contact_in_solve, K local/global
-    iterations for each K of ``iterations``: |R| (on the free directions) at the start and the end."""
+    iterations for each K of ``iterations``: |R| (on the free directions) at the start and the end, and for
+    the first particle of the most strained spring (``worst``) its strain, the solve's velocity into the sphere
+    and along it, and its speed after the contact stage (0: the stage's friction holds it where it was)."""
     integrator, dt, solve = BEST
     system = drape_scene(n).system
     stepper, stage = _stepper(system, integrator, solve), ContactStage(system)
     state = stepper.start(system.initial_state())
     for _ in range(round(at / dt)):
         state = _step(stepper, stage, state, dt)
+    springs = next(f for f in system.forces if isinstance(f, inertia.Springs))
+    strain = springs.strain(state.x)
+    worst = int(springs.pairs[int(np.argmax(np.abs(strain))), 0])
+    sphere = next(c for c in system.colliders if isinstance(c, Sphere))
+    normal = (state.x[worst] - sphere.center) / np.linalg.norm(state.x[worst] - sphere.center)
     for held in (False, True):
         for k in iterations:
             other = _stepper(system, integrator, {**solve, "contact_in_solve": held, "local_global_iterations": k,
                                                   "newton_rtol": 1e-14})
-            other.step(state, dt)
+            new = other.step(state, dt)
             hold, norms = other.solver.hold, other.solver.local_global.last_residuals
+            after = ContactStage(system).apply(other, state, new, dt)[0]
+            inward = float(new.v[worst] @ normal)
             yield {"scene": "drape", "n": n, "t": state.t, "contact_in_solve": held, "iterations": k,
                    "residual_start": norms[0], "residual_end": norms[-1],
-                   "candidates": len(hold.rows) if hold else 0, "held": int(hold.held.sum()) if hold else 0}
+                   "candidates": len(hold.rows) if hold else 0, "held": int(hold.held.sum()) if hold else 0,
+                   "worst": worst, "worst_strain": float(strain[np.argmax(np.abs(strain))]),
+                   "worst_normal_speed": inward,
+                   "worst_tangential_speed": float(np.linalg.norm(new.v[worst] - inward * normal)),
+                   "worst_speed_after_stage": float(np.linalg.norm(after.v[worst]))}
 
 
 def main(argv=None):
