@@ -378,3 +378,37 @@ def test_a_system_run_of_absurdly_many_steps_is_refused_before_it_starts(monkeyp
     with pytest.raises(inertia.SceneError, match="about 1e\\+03 steps, more than 1e\\+02"):
         inertia.run(s, dt=1e-3, duration=1.0, fps=10)
     assert inertia.run(s, dt=0.02, duration=1.0, fps=10).frames == 11
+
+
+def test_a_run_with_a_mesh_and_a_python_force_resumes_and_branches_from_another_folder(tmp_path, monkeypatch):
+    """A mesh's path and a python force's module are looked up beside the scene file: resume and branch look
+    there too, whatever the working folder (they had looked in it, and failed elsewhere)."""
+    import sys
+
+    import trimesh
+    scene_dir, elsewhere = tmp_path / "scene", tmp_path / "elsewhere"
+    scene_dir.mkdir()
+    elsewhere.mkdir()
+    trimesh.creation.box([1.0, 1.0, 1.0]).export(scene_dir / "cube.obj")
+    (scene_dir / "qa_resume_well.py").write_text(
+        "import inertia\n\n\nclass Well(inertia.Force):\n"
+        "    def __init__(self, k):\n        self.k = float(k)\n\n"
+        "    def add_forces(self, x, v, t, out):\n        out -= self.k * x\n")
+    (scene_dir / "s.toml").write_text(
+        'name = "s"\nrun = { integrator = "rk4", dt = 1e-3, duration = 0.2, fps = 10 }\n'
+        '[[particles]]\nname = "p"\nx = [[0.0, 1.0, 0.0]]\nmass = 1.0\n'
+        '[[forces]]\ntype = "gravity"\n'
+        '[[forces]]\ntype = "python"\nclass = "qa_resume_well:Well"\nparams = { k = 1.0 }\n'
+        '[[colliders]]\ntype = "mesh"\npath = "cube.obj"\n')
+    ref = inertia.run(scene_dir / "s.toml", out=tmp_path / "ref", duration=0.4, allow_python=True)
+    inertia.run(scene_dir / "s.toml", out=tmp_path / "run", allow_python=True)
+    monkeypatch.delitem(sys.modules, "qa_resume_well")
+    monkeypatch.chdir(elsewhere)
+    back = inertia.resume(tmp_path / "run", until=0.4, preview=False, allow_python=True)
+    np.testing.assert_array_equal(back.x, ref.x)
+    monkeypatch.delitem(sys.modules, "qa_resume_well")
+    b = inertia.branch(tmp_path / "run", 0.1, {}, tmp_path / "b", until=0.4, preview=False, allow_python=True)
+    assert b.t[0] == pytest.approx(0.1) and b.t[-1] == pytest.approx(0.4)
+    monkeypatch.delitem(sys.modules, "qa_resume_well")
+    again = inertia.resume(tmp_path / "run", until=0.5, preview=False, allow_python=True)  # resumed once already
+    assert again.t[-1] == pytest.approx(0.5)

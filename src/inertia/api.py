@@ -23,10 +23,12 @@ from .trajectory import H5Recorder, MemoryRecorder, Trajectory
 PICTURES = {"preview": "preview.png", "movie": "movie.mp4"}
 
 
-def _settings(sim: Simulation) -> dict:
-    """The run settings recorded in trajectory.h5 and summary.json."""
-    return {"integrator": sim.integrator.name, "integrator_params": sim.integrator.params, "dt": sim.dt,
-            "duration": sim.duration, "fps": sim.fps, "inertia_version": __version__}
+def _settings(sim: Simulation, folder: str | os.PathLike | None = None) -> dict:
+    """The run settings recorded in trajectory.h5 and summary.json; ``folder``, the scene's (Scene.folder),
+    is where resume and branch look up its mesh paths and python force modules."""
+    settings = {"integrator": sim.integrator.name, "integrator_params": sim.integrator.params, "dt": sim.dt,
+                "duration": sim.duration, "fps": sim.fps, "inertia_version": __version__}
+    return settings if folder is None else {**settings, "scene_folder": str(Path(folder).resolve())}
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -75,7 +77,7 @@ def _execute(scene: Scene, out, progress, pictures=(), *, worker=None, checkpoin
     run = scene.run
     sim = Simulation(scene.system, run["integrator"], run["dt"], run["duration"], run["fps"],
                      solve={k: run[k] for k in SOLVE_KEYS if k in run}, safety=run.get("safety", 0.5))
-    settings = _settings(sim)
+    settings = _settings(sim, scene.folder)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -193,7 +195,7 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     duration = settings["duration"] if until is None else float(until)
     if not duration > traj.t[frame]:
         raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
-    scene = load_scene(data, {"duration": duration}, allow_python=allow_python)
+    scene = load_scene(data, {"duration": duration}, allow_python=allow_python, folder=settings.get("scene_folder"))
     start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
     result, _, failure = _execute(scene, Path(out), progress, _preview(preview), state=start)
     if failure is not None:
@@ -252,7 +254,8 @@ def resume(path, until: float | None = None, *, progress: bool = False, preview:
                            f"to run until (--until)")
     spec = {"name": settings["integrator"], **settings["integrator_params"]}
     scene = load_scene(data, {"integrator": spec, "dt": settings["dt"], "duration": duration,
-                              "fps": settings["fps"]}, allow_python=allow_python)
+                              "fps": settings["fps"]}, allow_python=allow_python,
+                       folder=settings.get("scene_folder"))
     traj, _, failure = _execute(scene, folder, progress, _preview(preview), checkpoint=checkpoint,
                                 source=source)
     if failure is not None:

@@ -44,6 +44,7 @@ class Scene:
     system: System
     run: dict
     file: str | None = None
+    folder: str | None = None   # where its mesh paths and python force modules are looked up
 
 
 def builtin_scenes() -> dict[str, Path]:
@@ -383,7 +384,7 @@ def _read_text(path: Path) -> str:
         raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
 
 
-def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
+def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False, folder=None) -> Scene:
     """A validated Scene from a TOML path, a built-in scene name, or a dict with the TOML keys.
 
     Args:
@@ -392,6 +393,8 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             None values are ignored.
         allow_python: a scene's ``type = "python"`` forces import and run code from the scene's folder: they
             load only with True.
+        folder: for a dict, the folder its relative mesh paths and python force modules are looked up in
+            (None: the working folder); a file's are its own folder's.
 
     Returns:
         The Scene: its resolved data (defaults filled in), the System built from it and the run settings.
@@ -401,7 +404,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
     """
     file = None
     text = None
-    base_dir = None
+    base_dir = None if folder is None else Path(folder)
     if isinstance(source, dict):
         data, name = source, source.get("name")
     else:
@@ -435,7 +438,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             raise SceneError.several(errors)
     except SceneError as exc:
         raise _located(exc, file, text) from None
-    return Scene(resolved["name"], resolved, system, resolved["run"], file)
+    return Scene(resolved["name"], resolved, system, resolved["run"], file, None if base_dir is None else str(base_dir))
 
 
 def write_scene(data: dict, path) -> Path:

@@ -120,7 +120,7 @@ def save(session, folder) -> tuple[Path, Path]:
         frames = list(zip(rec.t, rec.x, rec.v, rec.ke, rec.pe))
         events = list(rec.events)
         system = build_system(data, session.base_dir, allow_python=session.allow_python)
-        settings = {**_settings(session.sim), **session.history.since(rec.t[0], session.state.t)}
+        settings = {**_settings(session.sim, session.base_dir), **session.history.since(rec.t[0], session.state.t)}
     scene_path = write_scene(data, folder / "scene.toml")
     out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
     try:

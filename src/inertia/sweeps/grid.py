@@ -156,7 +156,7 @@ def build_scene(data: dict, name: str, base_dir: Path | None, allow_python: bool
     """
     resolved = resolve(data, name)
     return Scene(resolved["name"], resolved, build_system(resolved, base_dir, allow_python=allow_python),
-                 resolved["run"])
+                 resolved["run"], folder=None if base_dir is None else str(base_dir))
 
 
 def cells(data: dict, name: str, base_dir: Path | None, axes: dict, zip_axes: bool = False,
