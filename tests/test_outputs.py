@@ -66,6 +66,23 @@ def test_plot_every_scene(name, what, runs, tmp_path):
     assert Image.open(out).size == (900, 560)
 
 
+@pytest.mark.parametrize("name", ["p.xyz", "plot"])
+def test_a_plot_file_of_no_image_format_is_refused_before_drawing(name, runs, tmp_path, capsys):
+    """matplotlib's formats come from the suffix: another suffix, or none, is a clear error, not a traceback."""
+    assert main(["plot", str(runs["rope"] / "trajectory.h5"), "-o", str(tmp_path / name)]) == 2
+    assert "image format" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("fps", ["0", "-1", "nan", "inf"])
+def test_render_refuses_an_fps_that_is_not_a_positive_number(fps, runs, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["render", str(runs["rope"] / "trajectory.h5"), "-o", str(tmp_path / "m.gif"), "--fps", fps])
+    assert exit_.value.code == 2 and "--fps" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
+    with pytest.raises(inertia.InertiaError, match="fps"):
+        from inertia.output.movie import render
+        render(inertia.read_trajectory(runs["rope"] / "trajectory.h5"), tmp_path / "m.gif", fps=float(fps))
+
+
 def test_contact_plot_needs_colliders(runs, tmp_path, capsys):
     assert main(["plot", str(runs["drape"] / "trajectory.h5"), "--what", "contacts", "-o",
                  str(tmp_path / "c.png")]) == 0

@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd = sub.add_parser("render", help="draw every frame of a trajectory into an MP4 (H.264) or a GIF")
     rd.add_argument("trajectory", help="a trajectory.h5")
     rd.add_argument("-o", "--output", help="movie.mp4 or movie.gif (default: movie.mp4 beside the trajectory)")
-    rd.add_argument("--fps", type=float, help="frame rate (default: the run's)")
+    rd.add_argument("--fps", type=_positive, help="frame rate (default: the run's)")
     rd.add_argument("--size", default="960x720", help="WIDTHxHEIGHT in pixels (default 960x720)")
     rd.set_defaults(func=cmd_render)
     pl = sub.add_parser("plot", help="plot energy, particle paths or contact counts of a trajectory")

@@ -219,6 +219,8 @@ def render(traj: Trajectory, path, fps: float | None = None, size=(960, 720), pr
     w, h = (int(size[0]) // 2 * 2, int(size[1]) // 2 * 2)  # H.264 wants even sizes
     if w < 16 or h < 16:
         raise InertiaError(f"movie size {size[0]}x{size[1]} is too small")
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise InertiaError(f"the movie's fps must be a positive number, got {fps}")
     frames, fps = _frame_indices(traj, fps)
     drawer = FrameDrawer(traj, (w, h))
     if progress is None:

@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -99,6 +100,10 @@ def plot(traj: Trajectory, path, what: str = "energy", particles=None):
         ```
     """
     fig = agg_figure((900, 560))
+    formats = fig.canvas.get_supported_filetypes()
+    if Path(path).suffix.lower().lstrip(".") not in formats:
+        raise InertiaError(f"{path}: its suffix names no image format matplotlib writes (one of: "
+                           f"{', '.join(sorted(formats))})")
     ax = fig.add_subplot(111)
     draw_plot(ax, traj, what, particles)
     ax.set_title(f"{traj.scene.get('name', '')}: {what}")
