@@ -412,3 +412,15 @@ def test_a_run_with_a_mesh_and_a_python_force_resumes_and_branches_from_another_
     monkeypatch.delitem(sys.modules, "qa_resume_well")
     again = inertia.resume(tmp_path / "run", until=0.5, preview=False, allow_python=True)  # resumed once already
     assert again.t[-1] == pytest.approx(0.5)
+
+
+def test_a_branch_into_the_folder_of_its_run_is_refused_and_the_run_kept(tmp_path, capsys):
+    """The branch's outputs would replace the run it starts from: refused before anything is written."""
+    from inertia.cli import main
+    inertia.run("rope", out=tmp_path / "src", duration=0.2)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "src").iterdir()}
+    with pytest.raises(inertia.InertiaError, match="replace the run it branches from"):
+        inertia.branch(tmp_path / "src" / "trajectory.h5", 0.1, {}, tmp_path / "src" / ".")
+    assert main(["branch", str(tmp_path / "src"), "--at", "0.1", "-o", str(tmp_path / "src")]) == 2
+    assert "replace the run it branches from" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "src").iterdir()} == before

@@ -173,6 +173,9 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
 
     from .sweeps.grid import set_key
     source = _source(Path(path))
+    if Path(out).resolve() == source.parent.resolve():
+        raise InertiaError(f"-o {out}: the branch's outputs would replace the run it branches from; name "
+                           f"another folder")
     traj = Trajectory.read(source)
     if not traj.scene:
         raise InertiaError(f"{source}: a run of a System built in Python: it holds no scene to branch from")
