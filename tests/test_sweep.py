@@ -107,6 +107,26 @@ def test_a_bad_cell_is_exit_2_before_anything_runs(tmp_path, capsys, item, words
     assert not out.exists()
 
 
+def test_axis_values_may_be_toml_arrays_and_tables_and_integrators_take_parameters(tmp_path):
+    """The axes' commas inside [...], {...} and strings belong to one value, and --integrator takes
+    NAME:KEY=VALUE,... as `inertia run` does (a piece with = and no : is the previous integrator's):
+    each cell is the run of its scene."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(_scene_file(tmp_path)), "--integrator", "rk4,newmark:beta=0.3,gamma=0.6",
+                 "--set", "forces[0].g=[0.0, -9.81],[0.0, -1.0]", "--zip", "-o", str(out), "--workers", "1",
+                 "-q"]) == 0
+    import pandas
+    rows = pandas.read_csv(out / "sweep.csv")
+    assert list(rows["status"]) == ["ok", "ok"]
+    for row, integrator, g in zip(rows.itertuples(), ["rk4", {"name": "newmark", "beta": 0.3, "gamma": 0.6}],
+                                  [-9.81, -1.0]):
+        scene = {**SCENE, "run": {**SCENE["run"], "integrator": integrator}, "forces": [{"type": "gravity",
+                                                                                        "g": [0.0, g]}]}
+        del scene["colliders"]
+        alone = inertia.run(scene)
+        assert row.energy_final == alone.summary["energy_final"] and row.steps == alone.summary["steps"]
+
+
 def test_a_bad_value_in_the_api_is_a_scene_error(tmp_path):
     with pytest.raises(SceneError, match="run.dt"):
         inertia.sweep(SCENE, {"dt": [1e-3, -1.0]}, out=tmp_path, client=_Refuses())

@@ -279,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_check)
     from ..sweeps.command import add_parser as add_sweep
     from ..sweeps.compare import add_parser as add_compare
-    add_sweep(sub, read_value=_option_value)
+    add_sweep(sub, read_value=_option_value, read_integrator=_parse_integrator)
     add_compare(sub)
     from ..liveapp.command import add_parser as add_live
     add_live(sub, _allow_python)

@@ -8,6 +8,38 @@ from pathlib import Path
 from ..errors import InertiaError, SceneError
 
 
+def split_values(text: str) -> list[str]:
+    """``V1,V2,...`` split at its commas outside [...], {...} and quotes, so that a TOML array, inline table or
+    string with commas in it is one value."""
+    parts, depth, quote, start = [], 0, "", 0
+    for i, c in enumerate(text):
+        if quote:
+            quote = "" if c == quote and (quote == "'" or text[i - 1] != "\\") else quote
+        elif c in "\"'":
+            quote = c
+        elif c in "[{":
+            depth += 1
+        elif c in "]}":
+            depth -= 1
+        elif c == "," and depth == 0:
+            parts.append(text[start:i].strip())
+            start = i + 1
+    return parts + [text[start:].strip()]
+
+
+def integrator_axis(text: str, read_integrator) -> list:
+    """``A,B:KEY=VALUE,KEY=VALUE,...`` as the integrator specs of an axis: a piece with ``=`` and no ``:`` is
+    one more parameter of the integrator before it, each integrator read by ``read_integrator`` (the
+    ``NAME[:KEY=VALUE,...]`` of ``inertia run --integrator``)."""
+    specs: list[str] = []
+    for piece in split_values(text):
+        if specs and "=" in piece and ":" not in piece:
+            specs[-1] += "," + piece
+        else:
+            specs.append(piece)
+    return [read_integrator(spec, "--integrator") for spec in specs]
+
+
 def parse_set(item: str, read_value) -> tuple[str, list]:
     """``KEY=V1,V2,...`` as (KEY, [V1, V2, ...]).
 
@@ -24,7 +56,7 @@ def parse_set(item: str, read_value) -> tuple[str, list]:
     key, eq, values = item.partition("=")
     if not (key.strip() and eq and values.strip()):
         raise SceneError(f"expected KEY=V1,V2,..., got {item!r}", key="--set")
-    return key.strip(), [read_value(v.strip()) for v in values.split(",")]
+    return key.strip(), [read_value(v) for v in split_values(values)]
 
 
 def sweep_file(path: Path) -> dict | None:
@@ -73,9 +105,9 @@ def cmd_sweep(args) -> int:
         key, values = parse_set(item, args.read_value)
         axes[key] = values
     if args.integrator:
-        axes["integrator"] = [v.strip() for v in args.integrator.split(",")]
+        axes["integrator"] = integrator_axis(args.integrator, args.read_integrator)
     if args.dt:
-        axes["dt"] = [args.read_value(v.strip()) for v in args.dt.split(",")]
+        axes["dt"] = [args.read_value(v) for v in split_values(args.dt)]
     if not axes:
         raise SceneError("give at least one axis: --set KEY=V1,V2, --integrator A,B or --dt D1,D2")
     output = args.output or spec.get("output")
@@ -102,15 +134,17 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def add_parser(sub, read_value) -> None:
-    """The ``sweep`` subcommand's arguments; ``read_value`` reads a value given on the command line."""
+def add_parser(sub, read_value, read_integrator) -> None:
+    """The ``sweep`` subcommand's arguments; ``read_value`` reads a value given on the command line and
+    ``read_integrator(text, option)`` an integrator's ``NAME[:KEY=VALUE,...]``."""
     s = sub.add_parser("sweep", help="run a scene over a grid of values, integrators and steps (on Dask)")
     s.add_argument("scene", help="a scene file, a built-in scene name, or a sweep TOML file ([sweep])")
     s.add_argument("--allow-python", action="store_true",
                    help='let the scene\'s type = "python" forces import and run their module')
     s.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
                    help="an axis: a scene key path (forces[1].K, grid[0].damping, run.dt) and its values")
-    s.add_argument("--integrator", metavar="A,B,...", help="an axis of integrators")
+    s.add_argument("--integrator", metavar="A,B:KEY=VALUE,...", help="an axis of integrators, with parameters "
+                   "as for run: rk4,newmark:beta=0.3,gamma=0.6")
     s.add_argument("--dt", metavar="D1,D2,...", help="an axis of steps (s)")
     s.add_argument("--zip", action="store_true", help="pair the axes' values instead of every combination")
     s.add_argument("-o", "--output", help="output folder (sweep.csv, contact-sheet.png, sweep.html, runs/)")
@@ -119,4 +153,4 @@ def add_parser(sub, read_value) -> None:
     s.add_argument("--keep-trajectories", action="store_true", help="keep runs/CELL/trajectory.h5")
     s.add_argument("--frame-time", type=float, help="the contact sheet's time (s; default the last frame)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar or report")
-    s.set_defaults(func=cmd_sweep, read_value=read_value)
+    s.set_defaults(func=cmd_sweep, read_value=read_value, read_integrator=read_integrator)

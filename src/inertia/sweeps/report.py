@@ -169,7 +169,9 @@ def write_html(df, axes: dict, out: Path) -> Path:
     keys = list(axes)
     metrics = metric_columns(df, axes) or ["wall_s"]
     first, rest = keys[0], keys[1:]
-    groups = df.groupby(rest, sort=False, dropna=False) if rest else [((), df)]
+    # an axis of arrays or tables (lists, dicts: unhashable) is grouped by its values' text
+    keyed = df.astype({k: str for k in rest if df[k].dtype == object})
+    groups = keyed.groupby(rest, sort=False, dropna=False) if rest else [((), df)]
     fig = go.Figure()
     for name, part in groups:
         name = name if isinstance(name, tuple) else (name,)
