@@ -424,3 +424,17 @@ def test_a_branch_into_the_folder_of_its_run_is_refused_and_the_run_kept(tmp_pat
     assert main(["branch", str(tmp_path / "src"), "--at", "0.1", "-o", str(tmp_path / "src")]) == 2
     assert "replace the run it branches from" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in (tmp_path / "src").iterdir()} == before
+
+
+def test_a_branch_at_no_time_or_of_another_particle_count_is_refused(tmp_path, capsys):
+    """--at nan or inf named no frame but started from the first; a changed particle count cannot start from
+    the frame's x and v (a NumPy broadcasting traceback)."""
+    from inertia.cli import main
+    inertia.run("rope", out=tmp_path / "src", duration=0.2)
+    for at in ("nan", "inf"):
+        assert main(["branch", str(tmp_path / "src"), "--at", at, "-o", str(tmp_path / "b")]) == 2
+        assert f"no frame at t = {at}" in capsys.readouterr().err
+    assert main(["branch", str(tmp_path / "src"), "--at", "0.1", "--set", "chain[0].count=40",
+                 "-o", str(tmp_path / "b")]) == 2
+    assert "40 particles in 2-D, the frame at t = 0.1 s has 30 in 2-D" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()

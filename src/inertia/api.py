@@ -180,7 +180,7 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     if not traj.scene:
         raise InertiaError(f"{source}: a run of a System built in Python: it holds no scene to branch from")
     frame = int(np.argmin(np.abs(traj.t - at)))
-    if abs(traj.t[frame] - at) > 1e-9 * max(1.0, abs(at)):
+    if not (np.isfinite(at) and abs(traj.t[frame] - at) <= 1e-9 * max(1.0, abs(at))):
         raise InertiaError(f"{source}: no frame at t = {at:g} s (the nearest is at t = {traj.t[frame]:g} s)")
     data = copy.deepcopy(traj.scene)
     settings = traj.settings
@@ -199,6 +199,10 @@ def branch(path, at: float, changes: dict, out, until: float | None = None, *, p
     if not duration > traj.t[frame]:
         raise InertiaError(f"--until: the branch starts at t = {traj.t[frame]:g} s and must run past it")
     scene = load_scene(data, {"duration": duration}, allow_python=allow_python, folder=settings.get("scene_folder"))
+    if (scene.system.n, scene.system.dim) != traj.x.shape[1:]:
+        raise InertiaError(f"{source}: the branch's scene has {scene.system.n} particles in {scene.system.dim}-D, "
+                           f"the frame at t = {t0:g} s has {traj.x.shape[1]} in {traj.x.shape[2]}-D; a branch "
+                           f"starts from that frame's x and v")
     start = State(float(traj.t[frame]), traj.x[frame].copy(), traj.v[frame].copy())
     result, _, failure = _execute(scene, Path(out), progress, _preview(preview), state=start)
     if failure is not None:
