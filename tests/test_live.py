@@ -330,6 +330,16 @@ def test_the_app_serves_and_steps_every_built_in_scene(name):
         app.stop()
 
 
+@pytest.mark.parametrize("option, value, words", [("--port", "99999", "port 99999: expected a whole number"),
+                                                   ("--port", "-1", "port -1: expected a whole number"),
+                                                   ("--host", "999.1.1.1", "cannot serve on host '999.1.1.1'")])
+def test_an_address_the_app_cannot_serve_on_is_exit_2(option, value, words, capsys):
+    """Viser's server thread failed there with a traceback and left the command waiting for ever."""
+    pytest.importorskip("viser")
+    assert main(["live", "rope", option, value]) == 2
+    assert words in capsys.readouterr().err
+
+
 def test_without_viser_the_command_names_the_pip_command(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "viser", None)
     assert main(["live", "rope"]) == 2

@@ -32,6 +32,20 @@ def _viser():
     return viser
 
 
+def check_address(host: str, port) -> None:
+    """An InertiaError where no server can listen on ``host``:``port``: a port outside 0 to 65535, a host that
+    does not resolve or is not this machine's (checked on a free port, since viser moves on from a port in use)."""
+    import socket
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise InertiaError(f"port {port!r}: expected a whole number from 0 to 65535")
+    try:
+        family, kind, _, _, address = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind) as probe:
+            probe.bind(address)
+    except OSError as exc:
+        raise InertiaError(f"cannot serve on host {host!r}: {exc.strerror or exc}") from None
+
+
 def _icosphere(radius: float):
     """(vertices, faces) of a coarse sphere (an icosahedron) of ``radius``."""
     p = (1.0 + math.sqrt(5.0)) / 2.0
@@ -63,6 +77,7 @@ class LiveApp:
 
     def __init__(self, session: LiveSession, port: int = 8080, host: str = "127.0.0.1", height: int = 600):
         viser = _viser()
+        check_address(host, port)  # viser's server thread would fail there and leave the app waiting
         self.session = session
         self.height = height
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
