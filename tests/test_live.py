@@ -7,6 +7,7 @@ import shutil
 import socket
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,6 +201,21 @@ def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_traject
     assert np.array_equal(traj.x[-1], s.state.x)
     assert main(["run", str(scene), "-o", str(tmp_path / "run"), "--duration", "0.1", "--no-movie",
                  "--no-preview", "--quiet"]) == 0
+
+
+def test_a_saved_scene_finds_the_mesh_of_a_scene_in_another_folder(tmp_path):
+    """scene.toml is written elsewhere than the scene it was tuned from: its mesh path names the same file."""
+    import trimesh
+    (tmp_path / "scene").mkdir()
+    trimesh.creation.box([1.0, 1.0, 1.0]).export(tmp_path / "scene" / "cube.obj")
+    (tmp_path / "scene" / "m.toml").write_text(
+        'run = { dt = 1e-3, duration = 0.2, fps = 30 }\n[[particles]]\nname = "b"\nx = [[0.0, 1.0, 0.0]]\n'
+        'mass = 1.0\n[[forces]]\ntype = "gravity"\n[[colliders]]\ntype = "mesh"\npath = "cube.obj"\n')
+    s = LiveSession(tmp_path / "scene" / "m.toml")
+    s.step()
+    scene, _ = s.save(tmp_path / "kept")
+    loaded = inertia.load_scene(scene)
+    assert Path(loaded.data["colliders"][0]["path"]) == (tmp_path / "scene" / "cube.obj").resolve()
 
 
 def test_a_saved_trajectory_records_the_settings_of_each_part_of_the_run_and_they_replay_it(tmp_path):

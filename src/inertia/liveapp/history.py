@@ -105,6 +105,18 @@ def drag_force(drag: dict, until: float) -> dict:
             "keyframes": copy.deepcopy(drag["keyframes"]), "interpolation": "step", "between": [drag["t_grab"], end]}
 
 
+def _paths_from(data: dict, base_dir) -> dict:
+    """``data`` with its relative mesh paths made absolute from ``base_dir``, the tuned scene's folder: a
+    scene written into another folder names the same files."""
+    if base_dir is None:
+        return data
+    data = copy.deepcopy(data)
+    for spec in data.get("colliders", []):
+        if spec.get("type") == "mesh" and not Path(spec["path"]).is_absolute():
+            spec["path"] = str((Path(base_dir) / spec["path"]).resolve())
+    return data
+
+
 def save(session, folder) -> tuple[Path, Path]:
     """Write ``folder``/scene.toml (``session``'s scene as tuned now) and ``folder``/trajectory.h5 (its frames
     since the last reset, with the History of those frames in its settings). Returns the two paths."""
@@ -121,7 +133,7 @@ def save(session, folder) -> tuple[Path, Path]:
         events = list(rec.events)
         system = build_system(data, session.base_dir, allow_python=session.allow_python)
         settings = {**_settings(session.sim, session.base_dir), **session.history.since(rec.t[0], session.state.t)}
-    scene_path = write_scene(data, folder / "scene.toml")
+    scene_path = write_scene(_paths_from(data, session.base_dir), folder / "scene.toml")
     out = H5Recorder(folder / "trajectory.h5", system, data, settings, checkpoint_every=0)
     try:
         for k, (t, x, v, ke, pe) in enumerate(frames):
