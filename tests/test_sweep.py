@@ -127,6 +127,21 @@ def test_axis_values_may_be_toml_arrays_and_tables_and_integrators_take_paramete
         assert row.energy_final == alone.summary["energy_final"] and row.steps == alone.summary["steps"]
 
 
+def test_the_dt_option_is_the_run_dt_axis_and_the_table_keeps_the_step_each_cell_took(tmp_path):
+    """--dt is the axis run.dt, so it replaces a sweep file's run.dt (two axes of one key had run both) and
+    the metric dt, the step the run took, keeps its column (the axis value "auto" had taken it)."""
+    _scene_file(tmp_path)
+    (tmp_path / "wedge.toml").write_text('[sweep]\nscene = "tiny.toml"\noutputs = ["csv"]\n'
+                                         '[sweep.axes]\n"run.dt" = [1e-3, 5e-4]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(tmp_path / "wedge.toml"), "--dt", "auto,1e-3", "-o", str(out), "--workers", "1",
+                 "-q"]) == 0
+    import pandas
+    rows = pandas.read_csv(out / "sweep.csv")
+    assert list(rows["run.dt"]) == ["auto", "0.001"]
+    assert rows["dt"][0] == inertia.run(tmp_path / "tiny.toml", dt="auto").summary["dt"] and rows["dt"][1] == 1e-3
+
+
 def test_a_bad_value_in_the_api_is_a_scene_error(tmp_path):
     with pytest.raises(SceneError, match="run.dt"):
         inertia.sweep(SCENE, {"dt": [1e-3, -1.0]}, out=tmp_path, client=_Refuses())

@@ -105,9 +105,9 @@ def cmd_sweep(args) -> int:
         key, values = parse_set(item, args.read_value)
         axes[key] = values
     if args.integrator:
-        axes["integrator"] = integrator_axis(args.integrator, args.read_integrator)
+        axes["run.integrator"] = integrator_axis(args.integrator, args.read_integrator)
     if args.dt:
-        axes["dt"] = [args.read_value(v) for v in split_values(args.dt)]
+        axes["run.dt"] = [args.read_value(v) for v in split_values(args.dt)]
     if not axes:
         raise SceneError("give at least one axis: --set KEY=V1,V2, --integrator A,B or --dt D1,D2")
     output = args.output or spec.get("output")
