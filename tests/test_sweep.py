@@ -237,6 +237,20 @@ def test_compare_runs_every_integrator_and_solver_variant_and_prints_the_table(t
     assert (out / "contact-sheet.png").is_file()
 
 
+def test_compare_prints_its_table_when_a_variant_fails(tmp_path, capsys):
+    """local/global refuses point gravity: those cells fail, so the steps column holds NaN (floats); the table
+    prints their numbers blank and the others' steps as whole numbers (format "d" of a float had raised)."""
+    scene = tmp_path / "orbit.toml"
+    scene.write_text('name = "orbit"\nrun = { dt = 0.01, duration = 0.1, fps = 10 }\n[[particles]]\nname = "p"\n'
+                     'x = [[1.0, 0.0, 0.0]]\nv = [[0.0, 1.0, 0.0]]\nmass = 1.0\n'
+                     '[[forces]]\ntype = "point_gravity"\ncenter = [0.0, 0.0, 0.0]\nGM = 1.0\n')
+    assert main(["compare", str(scene), "-o", str(tmp_path / "cmp"), "--workers", "1", "-q"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    failed = [line for line in lines if line.startswith("backward_euler (local/global)")]
+    assert failed and all(line.split()[2:3] == ["NO"] and len(line.split()) == 4 for line in failed)  # + wall s
+    assert next(line for line in lines if line.startswith("rk4 ")).split()[4] == "10"
+
+
 def test_zipped_axes_need_as_many_values_each(tmp_path):
     with pytest.raises(SceneError, match="--zip pairs the axes"):
         inertia.sweep(SCENE, {"integrator": ["rk4", "symplectic_euler"], "dt": [1e-3]}, out=tmp_path, zip=True,

@@ -105,7 +105,7 @@ def cmd_compare(args) -> int:
     df = add_comparison(df)
     df.to_csv(output / "compare.csv", index=False)
     cols = [("variant", 42, "s"), ("dt", 10, ".3g"), ("stable", 7, ""), ("wall_s", 8, ".3f"),
-            ("steps", 8, "d"), ("energy_drift_rel", 12, ".3g"), ("damping_vs_reference", 12, ".3g"),
+            ("steps", 8, ".0f"), ("energy_drift_rel", 12, ".3g"), ("damping_vs_reference", 12, ".3g"),
             ("max_strain", 12, ".3g")]
     heads = ["integrator", "dt", "stable", "wall s", "steps", "drift/E0", "damping", "max strain"]
     print("".join(f"{h:<{w}}" if i == 0 else f"{h:>{w}}" for i, (h, (_, w, _)) in enumerate(zip(heads, cols))))
