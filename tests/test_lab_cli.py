@@ -39,6 +39,14 @@ def test_analyze_bad_input():
     assert main(["analyze"]) == 2
 
 
+def test_analyze_refuses_a_parameter_given_twice_and_a_name_with_all(tmp_path, capsys):
+    """The option had silently won over NAME:KEY=VALUE, and --all had silently dropped the name."""
+    assert main(["analyze", "newmark:beta=0.3", "--beta", "0.2", "--no-plots", "-o", str(tmp_path)]) == 2
+    assert "beta is given twice" in capsys.readouterr().err
+    assert main(["analyze", "newmark", "--all", "--no-plots", "-o", str(tmp_path)]) == 2
+    assert "not both" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
+
+
 def test_drag_factor_shows_sign_flips():
     assert analysis.drag_factor("symplectic_euler", 1.5) == pytest.approx(-0.5)
     assert analysis.drag_factor("staggered_implicit_explicit", 50.0) == pytest.approx(1 / 51)

@@ -56,6 +56,9 @@ def _integrator_spec(args):
     if make_integrator(spec).name != "newmark":
         raise SceneError("--beta/--gamma apply to newmark only")
     spec = {"name": spec} if isinstance(spec, str) else dict(spec)
+    for key in ("beta", "gamma"):
+        if getattr(args, key) is not None and key in spec:
+            raise SceneError(f"{key} is given twice: in {args.name} and as --{key}", key="--beta/--gamma")
     spec.update({k: v for k, v in (("beta", args.beta), ("gamma", args.gamma)) if v is not None})
     try:
         make_integrator(spec)
@@ -95,6 +98,8 @@ def cmd_analyze(args) -> int:
     from ..integrators import INTEGRATORS, make_integrator
     if not args.all and not args.name:
         raise SceneError("name an integrator or give --all")
+    if args.all and args.name:
+        raise SceneError(f"name an integrator ({args.name}) or give --all, not both")
     specs = list(INTEGRATORS) if args.all else [_integrator_spec(args)]
     out = _output(Path(args.output) if args.output else Path("out") / "analysis", True, bool(args.output))
     out.mkdir(parents=True, exist_ok=True)
