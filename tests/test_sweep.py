@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -140,6 +141,21 @@ def test_the_dt_option_is_the_run_dt_axis_and_the_table_keeps_the_step_each_cell
     rows = pandas.read_csv(out / "sweep.csv")
     assert list(rows["run.dt"]) == ["auto", "0.001"]
     assert rows["dt"][0] == inertia.run(tmp_path / "tiny.toml", dt="auto").summary["dt"] and rows["dt"][1] == 1e-3
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+@pytest.mark.parametrize("option, value, words", [("--workers", "0", "--workers: must be a whole number >= 1"),
+                                                   ("--workers", "-2", "--workers: must be a whole number >= 1"),
+                                                   ("--scheduler", "nonsense", "--scheduler: cannot reach")])
+def test_a_bad_cluster_option_is_exit_2(command, option, value, words, tmp_path, capsys):
+    """--workers -2 had left the sweep waiting for ever (0 silently meant the default), and a scheduler address
+    without a port raised distributed's ValueError."""
+    axes = ["--set", "run.duration=0.05"] if command == "sweep" else []
+    with pytest.raises(SystemExit) if option == "--workers" else nullcontext() as exit_:
+        code = main([command, str(_scene_file(tmp_path)), *axes, "-o", str(tmp_path / "out"), option, value,
+                     "-q"])
+    assert (exit_.value.code if option == "--workers" else code) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
 def test_a_bad_value_in_the_api_is_a_scene_error(tmp_path):

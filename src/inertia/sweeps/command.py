@@ -8,6 +8,18 @@ from pathlib import Path
 from ..errors import InertiaError, SceneError
 
 
+def workers(text: str) -> int:
+    """argparse type of --workers: a whole number >= 1 (the option is named in argparse's message)."""
+    import argparse
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return k
+
+
 def split_values(text: str) -> list[str]:
     """``V1,V2,...`` split at its commas outside [...], {...} and quotes, so that a TOML array, inline table or
     string with commas in it is one value."""
@@ -148,7 +160,7 @@ def add_parser(sub, read_value, read_integrator) -> None:
     s.add_argument("--dt", metavar="D1,D2,...", help="an axis of steps (s)")
     s.add_argument("--zip", action="store_true", help="pair the axes' values instead of every combination")
     s.add_argument("-o", "--output", help="output folder (sweep.csv, contact-sheet.png, sweep.html, runs/)")
-    s.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: the cores)")
+    s.add_argument("--workers", type=workers, help="worker processes of the embedded cluster (default: the cores)")
     s.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
     s.add_argument("--keep-trajectories", action="store_true", help="keep runs/CELL/trajectory.h5")
     s.add_argument("--frame-time", type=float, help="the contact sheet's time (s; default the last frame)")

@@ -129,10 +129,11 @@ def add_parser(sub) -> None:
     Args:
         sub: The argparse subparsers object to add it to.
     """
+    from .command import workers
     c = sub.add_parser("compare", help="every integrator and solver variant on a scene, as a sweep")
     c.add_argument("scene", help="a scene file or a built-in scene name")
     c.add_argument("-o", "--output", help="output folder (default out/compare-SCENE)")
-    c.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: the cores)")
+    c.add_argument("--workers", type=workers, help="worker processes of the embedded cluster (default: the cores)")
     c.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
     c.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_compare)

@@ -76,7 +76,7 @@ def remote_client(address: str):
     from ..errors import InertiaError
     try:
         client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:  # ValueError: an address distributed cannot parse
         raise InertiaError(f"--scheduler: cannot reach a Dask scheduler at {address}: {exc}") from None
     try:
         yield client
