@@ -393,8 +393,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             None values are ignored.
         allow_python: a scene's ``type = "python"`` forces import and run code from the scene's folder: they
             load only with True.
-        folder: for a dict, the folder its relative mesh paths and python force modules are looked up in
-            (None: the working folder); a file's are its own folder's.
+        folder: a dict's folder, where its mesh paths and python force modules are found (None: the working one).
 
     Returns:
         The Scene: its resolved data (defaults filled in), the System built from it and the run settings.
@@ -402,8 +401,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
     Raises:
         SceneError: the scene is invalid (the message names the file, the key and, where it can, the line).
     """
-    file = None
-    text = None
+    file = text = None
     base_dir = None if folder is None else Path(folder)
     if isinstance(source, dict):
         data, name = source, source.get("name")
