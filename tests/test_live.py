@@ -7,6 +7,7 @@ import shutil
 import socket
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -202,6 +203,21 @@ def test_save_writes_a_scene_that_inertia_run_accepts_and_the_session_as_traject
                  "--no-preview", "--quiet"]) == 0
 
 
+def test_a_saved_scene_finds_the_mesh_of_a_scene_in_another_folder(tmp_path):
+    """scene.toml is written elsewhere than the scene it was tuned from: its mesh path names the same file."""
+    import trimesh
+    (tmp_path / "scene").mkdir()
+    trimesh.creation.box([1.0, 1.0, 1.0]).export(tmp_path / "scene" / "cube.obj")
+    (tmp_path / "scene" / "m.toml").write_text(
+        'run = { dt = 1e-3, duration = 0.2, fps = 30 }\n[[particles]]\nname = "b"\nx = [[0.0, 1.0, 0.0]]\n'
+        'mass = 1.0\n[[forces]]\ntype = "gravity"\n[[colliders]]\ntype = "mesh"\npath = "cube.obj"\n')
+    s = LiveSession(tmp_path / "scene" / "m.toml")
+    s.step()
+    scene, _ = s.save(tmp_path / "kept")
+    loaded = inertia.load_scene(scene)
+    assert Path(loaded.data["colliders"][0]["path"]) == (tmp_path / "scene" / "cube.obj").resolve()
+
+
 def test_a_saved_trajectory_records_the_settings_of_each_part_of_the_run_and_they_replay_it(tmp_path):
     """The integrator switched at frame 6 and dt changed at frame 12: trajectory.h5's settings list the three
     parts (from when, which method with which parameters, which dt) besides the settings at the end, and a
@@ -328,6 +344,16 @@ def test_the_app_serves_and_steps_every_built_in_scene(name):
         assert app.session.divergence is None and app.message == ""
     finally:
         app.stop()
+
+
+@pytest.mark.parametrize("option, value, words", [("--port", "99999", "port 99999: expected a whole number"),
+                                                   ("--port", "-1", "port -1: expected a whole number"),
+                                                   ("--host", "999.1.1.1", "cannot serve on host '999.1.1.1'")])
+def test_an_address_the_app_cannot_serve_on_is_exit_2(option, value, words, capsys):
+    """Viser's server thread failed there with a traceback and left the command waiting for ever."""
+    pytest.importorskip("viser")
+    assert main(["live", "rope", option, value]) == 2
+    assert words in capsys.readouterr().err
 
 
 def test_without_viser_the_command_names_the_pip_command(monkeypatch, capsys):

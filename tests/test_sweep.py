@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +108,56 @@ def test_a_bad_cell_is_exit_2_before_anything_runs(tmp_path, capsys, item, words
     assert not out.exists()
 
 
+def test_axis_values_may_be_toml_arrays_and_tables_and_integrators_take_parameters(tmp_path):
+    """The axes' commas inside [...], {...} and strings belong to one value, and --integrator takes
+    NAME:KEY=VALUE,... as `inertia run` does (a piece with = and no : is the previous integrator's):
+    each cell is the run of its scene."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(_scene_file(tmp_path)), "--integrator", "rk4,newmark:beta=0.3,gamma=0.6",
+                 "--set", "forces[0].g=[0.0, -9.81],[0.0, -1.0]", "--zip", "-o", str(out), "--workers", "1",
+                 "-q"]) == 0
+    import pandas
+    rows = pandas.read_csv(out / "sweep.csv")
+    assert list(rows["status"]) == ["ok", "ok"]
+    for row, integrator, g in zip(rows.itertuples(), ["rk4", {"name": "newmark", "beta": 0.3, "gamma": 0.6}],
+                                  [-9.81, -1.0]):
+        scene = {**SCENE, "run": {**SCENE["run"], "integrator": integrator}, "forces": [{"type": "gravity",
+                                                                                        "g": [0.0, g]}]}
+        del scene["colliders"]
+        alone = inertia.run(scene)
+        assert row.energy_final == alone.summary["energy_final"] and row.steps == alone.summary["steps"]
+
+
+def test_the_dt_option_is_the_run_dt_axis_and_the_table_keeps_the_step_each_cell_took(tmp_path):
+    """--dt is the axis run.dt, so it replaces a sweep file's run.dt (two axes of one key had run both) and
+    the metric dt, the step the run took, keeps its column (the axis value "auto" had taken it)."""
+    _scene_file(tmp_path)
+    (tmp_path / "wedge.toml").write_text('[sweep]\nscene = "tiny.toml"\noutputs = ["csv"]\n'
+                                         '[sweep.axes]\n"run.dt" = [1e-3, 5e-4]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(tmp_path / "wedge.toml"), "--dt", "auto,1e-3", "-o", str(out), "--workers", "1",
+                 "-q"]) == 0
+    import pandas
+    rows = pandas.read_csv(out / "sweep.csv")
+    assert list(rows["run.dt"]) == ["auto", "0.001"]
+    assert rows["dt"][0] == inertia.run(tmp_path / "tiny.toml", dt="auto").summary["dt"] and rows["dt"][1] == 1e-3
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+@pytest.mark.parametrize("option, value, words", [("--workers", "0", "--workers: must be a whole number >= 1"),
+                                                   ("--workers", "-2", "--workers: must be a whole number >= 1"),
+                                                   ("--scheduler", "nonsense", "--scheduler: cannot reach")])
+def test_a_bad_cluster_option_is_exit_2(command, option, value, words, tmp_path, capsys):
+    """--workers -2 had left the sweep waiting for ever (0 silently meant the default), and a scheduler address
+    without a port raised distributed's ValueError."""
+    axes = ["--set", "run.duration=0.05"] if command == "sweep" else []
+    with pytest.raises(SystemExit) if option == "--workers" else nullcontext() as exit_:
+        code = main([command, str(_scene_file(tmp_path)), *axes, "-o", str(tmp_path / "out"), option, value,
+                     "-q"])
+    assert (exit_.value.code if option == "--workers" else code) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
 def test_a_bad_value_in_the_api_is_a_scene_error(tmp_path):
     with pytest.raises(SceneError, match="run.dt"):
         inertia.sweep(SCENE, {"dt": [1e-3, -1.0]}, out=tmp_path, client=_Refuses())
@@ -200,6 +251,20 @@ def test_compare_runs_every_integrator_and_solver_variant_and_prints_the_table(t
     assert not df.loc[df["run.integrator"] == "forward_euler", "stable"].any()  # undamped springs: never stable
     assert "damping: energy lost beyond the reference run (rk4" in table
     assert (out / "contact-sheet.png").is_file()
+
+
+def test_compare_prints_its_table_when_a_variant_fails(tmp_path, capsys):
+    """local/global refuses point gravity: those cells fail, so the steps column holds NaN (floats); the table
+    prints their numbers blank and the others' steps as whole numbers (format "d" of a float had raised)."""
+    scene = tmp_path / "orbit.toml"
+    scene.write_text('name = "orbit"\nrun = { dt = 0.01, duration = 0.1, fps = 10 }\n[[particles]]\nname = "p"\n'
+                     'x = [[1.0, 0.0, 0.0]]\nv = [[0.0, 1.0, 0.0]]\nmass = 1.0\n'
+                     '[[forces]]\ntype = "point_gravity"\ncenter = [0.0, 0.0, 0.0]\nGM = 1.0\n')
+    assert main(["compare", str(scene), "-o", str(tmp_path / "cmp"), "--workers", "1", "-q"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    failed = [line for line in lines if line.startswith("backward_euler (local/global)")]
+    assert failed and all(line.split()[2:3] == ["NO"] and len(line.split()) == 4 for line in failed)  # + wall s
+    assert next(line for line in lines if line.startswith("rk4 ")).split()[4] == "10"
 
 
 def test_zipped_axes_need_as_many_values_each(tmp_path):

@@ -44,6 +44,7 @@ class Scene:
     system: System
     run: dict
     file: str | None = None
+    folder: str | None = None   # where its mesh paths and python force modules are looked up
 
 
 def builtin_scenes() -> dict[str, Path]:
@@ -383,7 +384,7 @@ def _read_text(path: Path) -> str:
         raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
 
 
-def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False) -> Scene:
+def load_scene(source, overrides: dict | None = None, *, allow_python: bool = False, folder=None) -> Scene:
     """A validated Scene from a TOML path, a built-in scene name, or a dict with the TOML keys.
 
     Args:
@@ -392,6 +393,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             None values are ignored.
         allow_python: a scene's ``type = "python"`` forces import and run code from the scene's folder: they
             load only with True.
+        folder: a dict's folder, where its mesh paths and python force modules are found (None: the working one).
 
     Returns:
         The Scene: its resolved data (defaults filled in), the System built from it and the run settings.
@@ -399,9 +401,8 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
     Raises:
         SceneError: the scene is invalid (the message names the file, the key and, where it can, the line).
     """
-    file = None
-    text = None
-    base_dir = None
+    file = text = None
+    base_dir = None if folder is None else Path(folder)
     if isinstance(source, dict):
         data, name = source, source.get("name")
     else:
@@ -435,7 +436,7 @@ def load_scene(source, overrides: dict | None = None, *, allow_python: bool = Fa
             raise SceneError.several(errors)
     except SceneError as exc:
         raise _located(exc, file, text) from None
-    return Scene(resolved["name"], resolved, system, resolved["run"], file)
+    return Scene(resolved["name"], resolved, system, resolved["run"], file, None if base_dir is None else str(base_dir))
 
 
 def write_scene(data: dict, path) -> Path:

@@ -105,7 +105,7 @@ def cmd_compare(args) -> int:
     df = add_comparison(df)
     df.to_csv(output / "compare.csv", index=False)
     cols = [("variant", 42, "s"), ("dt", 10, ".3g"), ("stable", 7, ""), ("wall_s", 8, ".3f"),
-            ("steps", 8, "d"), ("energy_drift_rel", 12, ".3g"), ("damping_vs_reference", 12, ".3g"),
+            ("steps", 8, ".0f"), ("energy_drift_rel", 12, ".3g"), ("damping_vs_reference", 12, ".3g"),
             ("max_strain", 12, ".3g")]
     heads = ["integrator", "dt", "stable", "wall s", "steps", "drift/E0", "damping", "max strain"]
     print("".join(f"{h:<{w}}" if i == 0 else f"{h:>{w}}" for i, (h, (_, w, _)) in enumerate(zip(heads, cols))))
@@ -129,10 +129,11 @@ def add_parser(sub) -> None:
     Args:
         sub: The argparse subparsers object to add it to.
     """
+    from .command import workers
     c = sub.add_parser("compare", help="every integrator and solver variant on a scene, as a sweep")
     c.add_argument("scene", help="a scene file or a built-in scene name")
     c.add_argument("-o", "--output", help="output folder (default out/compare-SCENE)")
-    c.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: the cores)")
+    c.add_argument("--workers", type=workers, help="worker processes of the embedded cluster (default: the cores)")
     c.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
     c.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_compare)
