@@ -80,3 +80,36 @@ def test_every_parallel_kernel_has_a_cache_entry_of_its_own():
             assert parallel.py_func.__qualname__ != serial.py_func.__qualname__, name
             pairs += 1
     assert pairs >= 9
+
+
+# a cloth of 13,346 springs (the parallel builds) at a fixed random state: its force and one symplectic Euler
+# step with the contact stage
+LARGE = r"""
+import hashlib, warnings
+import numpy as np
+import inertia
+from inertia.benchmarks import drape_scene
+from inertia.contact import ContactStage
+warnings.simplefilter("ignore")
+system = drape_scene(48).system
+rng = np.random.default_rng(0)
+x = system.x0 + 0.01 * rng.normal(size=system.x0.shape)
+v = rng.normal(size=system.x0.shape)
+stepper = inertia.make_integrator("symplectic_euler").bind(system)
+state = stepper.start(inertia.State(0.0, x, v))
+after = ContactStage(system).apply(stepper, state, stepper.step(state, 1e-5), 1e-5)[0]
+print(hashlib.sha256(system.force(x, v, 0.1).tobytes() + after.x.tobytes() + after.v.tobytes()).hexdigest())
+"""
+
+
+def test_kernels_loaded_from_the_disk_cache_compute_what_they_computed_when_compiled(tmp_path):
+    """A process that compiles the kernels (an empty Numba cache) and one that loads them from that cache give
+    the same bits: the fast-math spring pass's parallel build with its helper inlined at Numba's level did
+    not (up to 9e-13 N per spring), so a first run and its resume in a new process differed."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    runs = [subprocess.run([sys.executable, "-c", LARGE], capture_output=True, text=True, env=env, timeout=600)
+            for _ in range(2)]
+    for out in runs:
+        assert out.returncode == 0, out.stderr[-3000:]
+    assert any((tmp_path / "numba").rglob("*.nbc"))  # the second process loaded what the first wrote
+    assert runs[0].stdout == runs[1].stdout

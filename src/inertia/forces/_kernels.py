@@ -17,7 +17,9 @@ TINY = float(np.finfo(np.float64).tiny)
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
+# a call, not inlined at Numba's level: inlined into the parallel fast-math spring pass, the build loaded from
+# the disk cache computed other bits than the one compiled in the process (tests/test_determinism.py)
+@njit(cache=True, fastmath=FASTMATH)
 def spring_coefficients(l2, dvd, Kl, invL, Kz, dL, simple):
     """The seed's spring law as F_i = c_d d + c_v dv, with d = x_i - x_j, dv = v_i - v_j, l = |d|:
 
