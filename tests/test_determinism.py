@@ -104,8 +104,8 @@ print(hashlib.sha256(system.force(x, v, 0.1).tobytes() + after.x.tobytes() + aft
 
 def test_kernels_loaded_from_the_disk_cache_compute_what_they_computed_when_compiled(tmp_path):
     """A process that compiles the kernels (an empty Numba cache) and one that loads them from that cache give
-    the same bits: the fast-math spring pass's parallel build with its helper inlined at Numba's level did
-    not (up to 9e-13 N per spring), so a first run and its resume in a new process differed."""
+    the same bits: the fast-math spring pass's parallel build did not while it was cached (up
+    to 9e-13 N per spring), so a first run and its resume in a new process differed."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     runs = [subprocess.run([sys.executable, "-c", LARGE], capture_output=True, text=True, env=env, timeout=600)
             for _ in range(2)]

@@ -14,8 +14,9 @@ def variant(work: int, serial, parallel):
     return parallel if work >= PARALLEL_MIN_WORK else serial
 
 
-def builds(fn, **options):
-    """(serial, parallel): the two compiled builds of the loop function ``fn`` with Numba options ``options``.
+def builds(fn, parallel_options=None, **options):
+    """(serial, parallel): the two compiled builds of the loop function ``fn`` with Numba options ``options``
+    (and ``parallel_options`` on top for the parallel one).
 
     The parallel build compiles a copy of ``fn`` under another qualified name: Numba's disk cache keys a
     function by its module, name and line but not by its options (numba#6845), so two builds of one function
@@ -27,4 +28,4 @@ def builds(fn, **options):
     twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = f"{fn.__qualname__}__parallel"
     twin.__module__ = fn.__module__
-    return njit(**options)(fn), njit(parallel=True, **options)(twin)
+    return njit(**options)(fn), njit(parallel=True, **{**options, **(parallel_options or {})})(twin)

@@ -17,9 +17,7 @@ TINY = float(np.finfo(np.float64).tiny)
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-# a call, not inlined at Numba's level: inlined into the parallel fast-math spring pass, the build loaded from
-# the disk cache computed other bits than the one compiled in the process (tests/test_determinism.py)
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def spring_coefficients(l2, dvd, Kl, invL, Kz, dL, simple):
     """The seed's spring law as F_i = c_d d + c_v dv, with d = x_i - x_j, dv = v_i - v_j, l = |d|:
 
@@ -134,7 +132,10 @@ def _anchor_add(x, v, idx, xt, vt, Kl, invL, Kz, dL, simple, out):
             out[i, k] += c_d * (x[i, k] - xt[a, k]) + c_v * (v[i, k] - vt[a, k])
 
 
-spring_pass_serial, spring_pass_parallel = builds(_spring_pass, cache=True, fastmath=FASTMATH)
+# the parallel build is compiled in each process, not loaded from Numba's disk cache: loaded, it computed other
+# bits than compiled (tests/test_determinism.py), so a run and its resume in another process differed
+spring_pass_serial, spring_pass_parallel = builds(_spring_pass, cache=True, fastmath=FASTMATH,
+                                                  parallel_options={"cache": False})
 _spring_add_serial, _spring_add_parallel = builds(_spring_add, cache=True)
 anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
 
