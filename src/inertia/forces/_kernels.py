@@ -132,7 +132,10 @@ def _anchor_add(x, v, idx, xt, vt, Kl, invL, Kz, dL, simple, out):
             out[i, k] += c_d * (x[i, k] - xt[a, k]) + c_v * (v[i, k] - vt[a, k])
 
 
-spring_pass_serial, spring_pass_parallel = builds(_spring_pass, cache=True, fastmath=FASTMATH)
+# the parallel build is compiled in each process, not loaded from Numba's disk cache: loaded, it computed other
+# bits than compiled (tests/test_determinism.py), so a run and its resume in another process differed
+spring_pass_serial, spring_pass_parallel = builds(_spring_pass, cache=True, fastmath=FASTMATH,
+                                                  parallel_options={"cache": False})
 _spring_add_serial, _spring_add_parallel = builds(_spring_add, cache=True)
 anchor_add = njit(cache=True, fastmath=FASTMATH)(_anchor_add)
 
