@@ -80,8 +80,8 @@ def time_to_solution(n, seconds, integrator, dt, solve=None, jitter=0.0, seed=0)
     if dt is None:  # the mixed methods' position limit omega h < 2, with a margin
         dt = 0.9 * 2.0 / omega
     sim = Simulation(system, integrator, dt, seconds, 1.0 / seconds, solve=solve)
-    # compile the kernels first, on a small cloth
-    warm = Simulation(drape_scene(4).system, integrator, 1e-3, 2e-3, 1000.0, solve=solve)
+    # compile the kernels first, on a cloth of more than PARALLEL_MIN_WORK springs (their parallel builds too)
+    warm = Simulation(drape_scene(48).system, integrator, 1e-3, 2e-3, 1000.0, solve=solve)
     t0 = time.perf_counter()
     warm.run(MemoryRecorder(warm.system, {}, {}), progress=False)
     compile_s = time.perf_counter() - t0
