@@ -35,8 +35,8 @@ stage's friction would read as a pressing force. A speculative one is returned a
 tangent plane at the step's end, where the stage's impact response takes it.
 
 Where the method declares that the solve's position is the step's end on a straight line from its start
-(``ImplicitProblem.chord``: x_b = x_0, backward Euler's x1 = x0 + h u), every candidate returned as solved (all but the touching held ones) moves along the chord x0 -> x1 and ends
-on or above its tangent plane, so the chord never enters a convex collider: the solve names them
+(``ImplicitProblem.chord``: x_b = x_0, backward Euler's x1 = x0 + h u), every candidate returned as solved
+(all but the touching held ones) moves along the chord x0 -> x1 and ends on or above its tangent plane, so the chord never enters a convex collider: the solve names them
 (``chord``, ``StepPath.chord``) and the stage follows them along it, not along its curved path through the
 step's ends, which for backward Euler starts at (v0 + v1) / 2 and dips below the plane the solve stopped
 them on (the stage would resolve that impact a second time and throw the particle up). Other methods'
