@@ -36,6 +36,7 @@ import inertia
 from inertia.benchmarks import drape_scene
 from inertia.colliders import Plane, Sphere
 from inertia.contact import ContactStage
+from inertia.simulation import DivergenceMonitor
 from inertia.stability import stiffness_rates
 
 
@@ -206,7 +207,7 @@ def main(argv=None):
         for _ in range(steps):
             new = stepper.step(state, dt)
             state = stage.apply(stepper, state, new, dt)[0] if stage else new
-            if not math.isfinite(float(np.sum(state.v))):  # the run's divergence check
+            if DivergenceMonitor.after_step(state) is not None:  # the run's divergence check
                 break
         return state
 

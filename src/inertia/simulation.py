@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from ._finite import sum_is_finite
 from .checkpoint import Checkpoint
 from .contact import ContactStage
 from .errors import DivergenceError, SceneError
@@ -99,7 +100,7 @@ class DivergenceMonitor:
     def after_step(state: State) -> str | None:
         # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
         """The reason a step diverged: ``state``'s velocities non-finite (None when they are finite)."""
-        if not math.isfinite(float(np.sum(state.v))):
+        if not sum_is_finite(state.v):  # np.sum(v) finite, by a compiled pass
             return "positions or velocities became non-finite (NaN or infinity)"
         return None
 
