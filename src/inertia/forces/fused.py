@@ -94,10 +94,11 @@ def _bounded_update(x, v, x_out, v_out, i, k, w, fk, h):
 
 
 def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_mass, h, x_out, v_out,
-                              parts):
+                              parts, lo, hi):
     """_symplectic_euler in parts.shape[0] consecutive slices of the rows, each also writing the bounds of its
     step into its row of parts, as ``colliders._kernels.path_bounds`` computes them from (x, x_out, v, v_out)
-    and lays them out for ``_bounds.merge_bounds``. Each slice indexes views of its rows from 0."""
+    and lays them out for ``_bounds.merge_bounds``, which then merges them into lo and hi and returns the
+    reach. Each slice indexes views of its rows from 0."""
     n, dim = x.shape
     three = dim == 3
     k = parts.shape[0]
@@ -137,6 +138,7 @@ def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind
             parts[c, 2] = lo2
             parts[c, 5] = hi2
         parts[c, 2 * dim] = math.sqrt(2.0 * s_max)
+    return merge_bounds(parts, lo, hi)
 
 
 _force_serial, _force_parallel = builds(_force, cache=True)
@@ -167,6 +169,7 @@ class FusedForces:
         self._none = (np.zeros((0, 3)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32))
         self._no_mg = np.zeros((0, self.dim))
         self._no_drag = (np.zeros(0), np.zeros(self.dim))
+        self._parts = np.empty((BOUND_SLICES, 2 * self.dim + 1))  # the bounded update's slices, reused
         springs = self.springs.count if self.springs is not None else 0
         #: loop iterations of one evaluation, for the serial/parallel rule
         self.work = max(self.n, springs)
@@ -236,9 +239,7 @@ class FusedForces:
         if bounds is None:
             variant(self.work, _se_serial, _se_parallel)(*args)
             return None
-        parts = np.empty((BOUND_SLICES, 2 * self.dim + 1))
-        variant(self.work, _seb_serial, _seb_parallel)(*args, parts)
-        return merge_bounds(parts, *bounds)
+        return variant(self.work, _seb_serial, _seb_parallel)(*args, self._parts, *bounds)
 
 
 __all__ = ["FusedForces"]
