@@ -142,6 +142,7 @@ class ContactStage:
         self.mass = self.system.mass
         self.free = np.nonzero(self.system.free)[0]
         self.warned: set[tuple[str, int]] = set()  # (kind, collider) pairs warned about in this run
+        self.no_events = Events.empty(self.system.dim, writeable=False)  # what a step touching nothing returns
 
     def check_start(self, state: State) -> list[str]:
         """At the start of a run: a ContactWarning for the free particles inside a collider (or within its
@@ -244,10 +245,10 @@ class ContactStage:
                 mask = col.near(x0, x1, v0, v1, h, t, skin)
                 near = mask if near is None else near | mask
         if near is None:
-            return x1, v1, Events.empty(dim)
+            return x1, v1, self.no_events
         idx = self.free[near[self.free]]
         if idx.size == 0:
-            return x1, v1, Events.empty(dim)
+            return x1, v1, self.no_events
         a = (v1[idx] - v0[idx]) / (h + lags[0] - lags[1])
         u = (x1[idx] - x0[idx]) / h - 0.5 * h * a
         if chord is not None:

@@ -23,10 +23,13 @@ class Events:
     kind: np.ndarray
 
     @classmethod
-    def empty(cls, dim: int) -> "Events":
-        """No events, in ``dim`` dimensions."""
-        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
-                   np.zeros((0, dim)), np.zeros(0, np.int8))
+    def empty(cls, dim: int, writeable: bool = True) -> "Events":
+        """No events, in ``dim`` dimensions; with read-only columns where not ``writeable`` (a shared value)."""
+        out = cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, dim)),
+                  np.zeros((0, dim)), np.zeros(0, np.int8))
+        for column in vars(out).values():
+            column.flags.writeable = writeable
+        return out
 
     @classmethod
     def concat(cls, items: list["Events"], dim: int) -> "Events":
