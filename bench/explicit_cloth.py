@@ -207,7 +207,7 @@ def main(argv=None):
         for _ in range(steps):
             new = stepper.step(state, dt)
             state = stage.apply(stepper, state, new, dt)[0] if stage else new
-            if DivergenceMonitor.after_step(state) is not None:  # the run's divergence check
+            if DivergenceMonitor.after_step(state, stepper) is not None:  # the run's divergence check
                 break
         return state
 

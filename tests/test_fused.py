@@ -224,14 +224,38 @@ def test_the_fused_update_computes_the_stages_bounds_exactly(case):
     plain, bounded = (np.empty_like(x), np.empty_like(v)), (np.empty_like(x), np.empty_like(v))
     assert s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *plain) is None
     lo, hi = np.empty(s.dim), np.empty(s.dim)
-    reach = s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi))
+    reach, speed = s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi))
     assert all(a.tobytes() == b.tobytes() for a, b in zip(plain, bounded))  # the same step to the bit
+    assert np.isnan(speed)  # the sum of |v_out| holds the NaN row's velocity
     lo2, hi2 = np.empty(s.dim), np.empty(s.dim)
     assert reach == step_bounds(x, plain[0], v, plain[1], 1e-3, lo2, hi2) and np.isfinite(reach)
     assert lo.tobytes() == lo2.tobytes() and hi.tobytes() == hi2.tobytes()
     with _one_thread():
-        assert s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi)) == reach
+        assert s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi))[0] == reach
     assert lo.tobytes() == lo2.tobytes() and hi.tobytes() == hi2.tobytes()
+    v[min(4, s.n - 1), 0] = 0.5
+    speed = s.fused.symplectic_euler(x, v, 0.2, 1e-3, s.inv_mass, *bounded, bounds=(lo, hi))[1]
+    assert speed == pytest.approx(np.sum(np.abs(bounded[1])), rel=1e-13)
+
+
+def test_the_runs_divergence_test_reads_the_updates_sum_of_speeds():
+    """Symplectic Euler with colliders hands its sum of |v1| to the run's divergence test for that step's v1
+    only; a step whose velocity turns NaN is caught either way."""
+    from inertia.simulation import DivergenceMonitor
+
+    s = _falling_cloth()
+    stepper = inertia.make_integrator("symplectic_euler").bind(s)
+    state = stepper.start(s.initial_state())
+    new = stepper.step(state, 1e-3)
+    assert stepper.v1_abs_sum(new.v) == pytest.approx(np.sum(np.abs(new.v)), rel=1e-13)
+    assert stepper.v1_abs_sum(new.v.copy()) is None and stepper.v1_abs_sum(state.v) is None
+    assert DivergenceMonitor.after_step(new, stepper) is None
+    x, v = new.x.copy(), new.v.copy()
+    v[3, 1] = np.inf
+    bad = stepper.step(inertia.State(new.t, x, v), 1e-3)
+    assert not np.isfinite(stepper.v1_abs_sum(bad.v))
+    assert "non-finite" in DivergenceMonitor.after_step(bad, stepper)
+    assert "non-finite" in DivergenceMonitor.after_step(bad)
 
 
 def _falling_cloth(colliders=True):

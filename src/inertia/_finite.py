@@ -33,12 +33,18 @@ def _abs_sum(a, parts):
 _abs_sum_serial, _abs_sum_parallel = builds(_abs_sum, cache=True, fastmath={"reassoc"})
 
 
-def sum_is_finite(a: np.ndarray) -> bool:
+def sum_is_finite(a: np.ndarray, abs_sum: float | None = None) -> bool:
     """Exactly ``math.isfinite(float(np.sum(a)))`` for a float64 array ``a`` of rows: a NaN or infinity
     makes the sum of |a| non-finite, and a sum of |a| up to SAFE_ABS_SUM bounds every partial sum of np.sum;
-    np.sum itself decides only above it (a NaN, an infinity, or near overflow)."""
-    if a.dtype != np.float64 or not a.flags.c_contiguous:
-        return math.isfinite(float(np.sum(a)))
-    parts = np.empty(SLICES)
-    total = variant(a.shape[0], _abs_sum_serial, _abs_sum_parallel)(a.reshape(-1), parts)
-    return total <= SAFE_ABS_SUM or math.isfinite(float(np.sum(a)))
+    np.sum itself decides only above it (a NaN, an infinity, or near overflow).
+
+    Args:
+        a: the array, (N, dim).
+        abs_sum: the sum of |a|'s entries where the caller has it (in any order: an update that wrote a), or
+            None to compute it here.
+    """
+    if abs_sum is None:
+        if a.dtype != np.float64 or not a.flags.c_contiguous:
+            return math.isfinite(float(np.sum(a)))
+        abs_sum = variant(a.shape[0], _abs_sum_serial, _abs_sum_parallel)(a.reshape(-1), np.empty(SLICES))
+    return abs_sum <= SAFE_ABS_SUM or math.isfinite(float(np.sum(a)))

@@ -97,10 +97,11 @@ class DivergenceMonitor:
         self.scale = _energy_scale(system, state)
 
     @staticmethod
-    def after_step(state: State) -> str | None:
+    def after_step(state: State, stepper: Stepper | None = None) -> str | None:
         # v finite and the previous x finite imply x finite (x1 = x + h v1 or alike): check v
-        """The reason a step diverged: ``state``'s velocities non-finite (None when they are finite)."""
-        if not sum_is_finite(state.v):  # np.sum(v) finite, by a compiled pass
+        """The reason a step diverged: ``state``'s velocities non-finite (None when they are finite); the
+        ``stepper`` that made it may hold the sum of |v| from its update (``Stepper.v1_abs_sum``)."""
+        if not sum_is_finite(state.v, None if stepper is None else stepper.v1_abs_sum(state.v)):
             return "positions or velocities became non-finite (NaN or infinity)"
         return None
 
@@ -331,7 +332,7 @@ class Simulation:
             if last:
                 state = replace(state, t=target)
             steps += 1
-            message = DivergenceMonitor.after_step(state)
+            message = DivergenceMonitor.after_step(state, self.stepper)
         events = Events.concat(impacts + ([touching] if touching else []), self.system.dim) if stage else None
         return state, steps, events, message
 

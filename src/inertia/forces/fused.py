@@ -82,23 +82,24 @@ def _symplectic_euler(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_ma
 
 @njit(cache=True, inline="always")
 def _bounded_update(x, v, x_out, v_out, i, k, w, fk, h):
-    """Coordinate k of particle i's update, v_out = v + w f and x_out = x + h v_out; returns x there and the
-    coordinate's term of the stage's reach sum (``_bounds.reach_term``)."""
+    """Coordinate k of particle i's update, v_out = v + w f and x_out = x + h v_out; returns x there, the
+    coordinate's term of the stage's reach sum (``_bounds.reach_term``) and |v_out|."""
     p = x[i, k]
     u = v[i, k]
     vk = u + w * fk
     v_out[i, k] = vk
     q = p + h * vk
     x_out[i, k] = q
-    return p, reach_term(p, q, u, vk, h)
+    return p, reach_term(p, q, u, vk, h), abs(vk)
 
 
 def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind, inv_mass, h, x_out, v_out,
                               parts, lo, hi):
     """_symplectic_euler in parts.shape[0] consecutive slices of the rows, each also writing the bounds of its
     step into its row of parts, as ``colliders._kernels.path_bounds`` computes them from (x, x_out, v, v_out)
-    and lays them out for ``_bounds.merge_bounds``, which then merges them into lo and hi and returns the
-    reach. Each slice indexes views of its rows from 0."""
+    and lays them out for ``_bounds.merge_bounds``, which then merges them into lo and hi; and the sum of
+    |v_out|'s entries (its column 2 dim + 1). Returns (the reach, that sum). Each slice indexes views of its
+    rows from 0."""
     n, dim = x.shape
     three = dim == 3
     k = parts.shape[0]
@@ -112,21 +113,24 @@ def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind
         lo0 = lo1 = lo2 = math.inf
         hi0 = hi1 = hi2 = -math.inf
         s_max = 0.0
+        speed = 0.0
         for i in range(b - a):
             f0, f1, f2 = _particle_force(i, vs, terms, f, os, incident, ms, cs, wind, three)
             w = h * ws[i]
             s = 0.0
-            p0, r = _bounded_update(xs, vs, xo, vo, i, 0, w, f0, h)
+            p0, r, u0 = _bounded_update(xs, vs, xo, vo, i, 0, w, f0, h)
             s += r
-            p1, r = _bounded_update(xs, vs, xo, vo, i, 1, w, f1, h)
+            p1, r, u1 = _bounded_update(xs, vs, xo, vo, i, 1, w, f1, h)
             s += r
+            speed += u0 + u1
             lo0 = min(lo0, p0)
             hi0 = max(hi0, p0)
             lo1 = min(lo1, p1)
             hi1 = max(hi1, p1)
             if three:
-                p2, r = _bounded_update(xs, vs, xo, vo, i, 2, w, f2, h)
+                p2, r, u2 = _bounded_update(xs, vs, xo, vo, i, 2, w, f2, h)
                 s += r
+                speed += u2
                 lo2 = min(lo2, p2)
                 hi2 = max(hi2, p2)
             s_max = max(s_max, s)
@@ -138,7 +142,12 @@ def _symplectic_euler_bounded(x, v, terms, f, offsets, incident, mg, coeff, wind
             parts[c, 2] = lo2
             parts[c, 5] = hi2
         parts[c, 2 * dim] = math.sqrt(2.0 * s_max)
-    return merge_bounds(parts, lo, hi)
+        parts[c, 2 * dim + 1] = speed
+    reach = merge_bounds(parts, lo, hi)
+    speed = 0.0
+    for c in range(k):
+        speed += parts[c, 2 * dim + 1]
+    return reach, speed
 
 
 _force_serial, _force_parallel = builds(_force, cache=True)
@@ -169,7 +178,7 @@ class FusedForces:
         self._none = (np.zeros((0, 3)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32))
         self._no_mg = np.zeros((0, self.dim))
         self._no_drag = (np.zeros(0), np.zeros(self.dim))
-        self._parts = np.empty((BOUND_SLICES, 2 * self.dim + 1))  # the bounded update's slices, reused
+        self._parts = np.empty((BOUND_SLICES, 2 * self.dim + 2))  # the bounded update's slices, reused
         springs = self.springs.count if self.springs is not None else 0
         #: loop iterations of one evaluation, for the serial/parallel rule
         self.work = max(self.n, springs)
@@ -217,7 +226,7 @@ class FusedForces:
         kernel(v, self.terms, *self._arguments(x, v, t), out)
         return out
 
-    def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out, bounds=None) -> float | None:
+    def symplectic_euler(self, x, v, t, h, inv_mass, x_out, v_out, bounds=None) -> tuple[float, float] | None:
         """Symplectic Euler's step with the total force at (x, v, t): v_out = v + h M^-1 F, x_out = x + h v_out.
 
         Args:
@@ -230,10 +239,10 @@ class FusedForces:
             v_out: the (N, dim) buffer for the new velocities, m/s.
             bounds: None, or (lo, hi), two (dim,) arrays: the step's broad-phase bounds are computed in the
                 same loop, exactly as ``colliders._kernels.step_bounds(x, x_out, v, v_out, h, lo, hi)``: the
-                box of x into lo and hi, and the largest reach (m), returned.
+                box of x into lo and hi, and the largest reach (m), returned with the sum of |v_out|'s entries.
 
         Returns:
-            The largest reach with ``bounds``, else None.
+            (the largest reach, m; the sum of |v_out|, m/s) with ``bounds``, else None.
         """
         args = (x, v, self.terms, *self._arguments(x, v, t), inv_mass, h, x_out, v_out)
         if bounds is None:

@@ -94,8 +94,8 @@ class Parameter:
 @dataclass(frozen=True)
 class StepBounds:
     """The broad-phase bounds of the step from (x0, v0) to (x1, v1) over h, computed by the method: the box
-    [lo, hi] of the x0 rows and the largest reach (m), the numbers of ``colliders._kernels.step_bounds``; they
-    hold for those very arrays and that h only."""
+    [lo, hi] of the x0 rows and the largest reach (m), the numbers of ``colliders._kernels.step_bounds``, and the
+    sum of |v1|'s entries (m/s, for the run's divergence test); they hold for those very arrays and that h only."""
 
     x0: np.ndarray
     v0: np.ndarray
@@ -105,6 +105,7 @@ class StepBounds:
     lo: np.ndarray
     hi: np.ndarray
     reach: float
+    v1_abs_sum: float
 
     def of(self, x0, v0, x1, v1, h) -> bool:
         """Whether these are the bounds of the step through these arrays over h."""
@@ -351,6 +352,10 @@ class Stepper:
         chord = None if self.solver is None else self.solver.chord
         self._chord = (new.x, chord) if chord is not None and chord.size else None
         return new
+
+    def v1_abs_sum(self, v: np.ndarray) -> float | None:
+        """``StepBounds.v1_abs_sum`` of the step returned last where v is its v1, else None."""
+        return self._bounds.v1_abs_sum if self._bounds is not None and self._bounds.v1 is v else None
 
     def keep_bounds(self, bounds: StepBounds) -> None:
         """Called by a method's ``step``: the bounds of the step it is returning (module docstring, item 6)."""

@@ -57,9 +57,9 @@ class SymplecticEuler(Integrator):
             stepper.stats.force_evaluations += 1
             if stepper.bounds_wanted:  # and the contact stage's bounds of the step, in the same loop
                 lo, hi = np.empty(system.dim), np.empty(system.dim)
-                reach = system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1,
-                                                      bounds=(lo, hi))
-                stepper.keep_bounds(StepBounds(state.x, state.v, x1, v1, h, lo, hi, reach))
+                reach, speed = system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1,
+                                                             bounds=(lo, hi))
+                stepper.keep_bounds(StepBounds(state.x, state.v, x1, v1, h, lo, hi, reach, speed))
             else:
                 system.fused.symplectic_euler(state.x, state.v, state.t, h, system.inv_mass, x1, v1)
         else:
