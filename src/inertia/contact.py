@@ -8,7 +8,8 @@ and models the motion within the step as the path of constant acceleration throu
 whose velocity u + a tau is the particle's velocity within the step (exact for every method that is exact on
 constant acceleration, staggered ones included), except for the particles the method declares on the straight
 chord (``StepPath.chord``: the implicit solve moved them along it, on or above a collider's tangent plane),
-whose path is x0 + (x1 - x0) tau / h. Per particle, in this order:
+whose path is x0 + (x1 - x0) tau / h, and that the particles whose contact friction the implicit solve
+applied (``StepPath.frictionless``, inertia.solve.friction) get none here. Per particle, in this order:
 
 1. **Contact** (velocity continuous, not a stream of collisions): a particle on a collider's offset surface
    (psi = phi - thickness <= skin), not separating, whose acceleration presses into it (a . n < 0) is held on
@@ -92,9 +93,11 @@ def respond(w, n, vs, eps, mu):
 def slide(X, W, a, n, vs, mu, mus, r):
     """Contact over time r from position X, velocity W under acceleration a, on a surface of normal n moving
     at vs (k, dim each): the normal relative motion is removed, Coulomb friction acts on the tangential
-    relative velocity (static from rest while |a_T| <= mus f_N). Returns (X_end, W_end, f_N)."""
+    relative velocity (static from rest while |a_T| <= mus f_N; mu and mus scalars or one per particle).
+    Returns (X_end, W_end, f_N)."""
     aN = dot(a, n)
     fN = np.maximum(-aN, 0.0)
+    mu = np.broadcast_to(mu, fN.shape)
     aT = a - aN[:, None] * n
     vrel = W - vs
     vT = vrel - dot(vrel, n)[:, None] * n
@@ -119,7 +122,7 @@ def slide(X, W, a, n, vs, mu, mus, r):
     aTn = norm(aT)
     slip = rest & (aTn > mus * fN)
     if np.any(slip):
-        acc2 = ((aTn[slip] - mu * fN[slip]) / aTn[slip])[:, None] * aT[slip]
+        acc2 = ((aTn[slip] - mu[slip] * fN[slip]) / aTn[slip])[:, None] * aT[slip]
         disp[slip] += 0.5 * acc2 * (r0[slip] ** 2)[:, None]
         vend[slip] = acc2 * r0[slip, None]
     return X + vs * r[:, None] + disp, vs + vend, fN
@@ -142,6 +145,7 @@ class ContactStage:
         self.mass = self.system.mass
         self.free = np.nonzero(self.system.free)[0]
         self.warned: set[tuple[str, int]] = set()  # (kind, collider) pairs warned about in this run
+        self._rough = None  # resolve's per-particle friction scale (``_mu``)
 
     def check_start(self, state: State) -> list[str]:
         """At the start of a run: a ContactWarning for the free particles inside a collider (or within its
@@ -190,7 +194,8 @@ class ContactStage:
             (the corrected end state, the step's events).
         """
         p = stepper.path(s0, s1, h)
-        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1), p.bounds, p.chord)
+        x, v, events = self.resolve(s0.t, h, p.x0, p.v0, p.x1, p.v1, (p.lag0, p.lag1), p.bounds, p.chord,
+                                    p.frictionless)
         if x is p.x1:
             return s1, events
         return stepper.with_velocity_change(s1, x, v - p.v1), events
@@ -216,7 +221,7 @@ class ContactStage:
                 v[g[inward]] -= vn[inward, None] * n[touching][inward]
         return state if v is None else State(state.t, state.x, v, state.carried)
 
-    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0), bounds=None, chord=None):
+    def resolve(self, t, h, x0, v0, x1, v1, lags=(0.0, 0.0), bounds=None, chord=None, frictionless=None):
         """(x, v, events) at the end of the step [t, t + h]; x is x1 itself when nothing touched anything.
 
         Args:
@@ -230,6 +235,7 @@ class ContactStage:
                 half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1).
             bounds: the step's broad-phase bounds from the method (``StepPath.bounds``), or None.
             chord: particles whose path is the straight chord x0 -> x1 (``StepPath.chord``), or None.
+            frictionless: particles whose friction the solve applied (``StepPath.frictionless``): none here.
         """
         dim = x0.shape[1]
         near = None
@@ -263,6 +269,8 @@ class ContactStage:
         xe, ve = x1[idx].copy(), v1[idx].copy()
         changed = np.zeros(len(idx), dtype=bool)
         contact = np.full(len(idx), -1)
+        # per idx: 1, or 0 where the solve applied the contact's friction (each collider's mu is scaled by it)
+        self._rough = None if frictionless is None else (~np.isin(idx, frictionless)).astype(float)
         ev: list[Events] = []
         te = t + h
 
@@ -302,7 +310,7 @@ class ContactStage:
             n = n[inside]
             vs = col.surface_velocity(xe[inside], te)
             w = ve[inside] - delta[inside]
-            w2, _ = respond(w, n, vs, col.restitution, col.friction)
+            w2, _ = respond(w, n, vs, col.restitution, self._mu(col, inside)[0])
             xe[inside] = col.project(xe[inside], te)
             old = ve[inside].copy()
             d = delta[inside]
@@ -319,6 +327,13 @@ class ContactStage:
         x[idx], v[idx] = xe, ve
         return x, v, events
 
+    def _mu(self, col, g):
+        """Collider ``col``'s (kinetic, static) friction coefficients for the particles ``g`` (positions in
+        this step's idx): 0 for those whose friction the solve applied."""
+        if self._rough is None:
+            return col.friction, col.friction_static
+        return col.friction * self._rough[g], col.friction_static * self._rough[g]
+
     @staticmethod
     def _rests(vn, aN, skin):
         """Pressed into the surface (a . n < 0) and not leaving it faster than a rebound of height skin."""
@@ -329,7 +344,7 @@ class ContactStage:
         surface, and record the end state. Held on the surface, a particle's velocity is the contact's (no
         offset of a lagging velocity)."""
         col = self.colliders[ci]
-        Xs, Ws, _ = slide(X, W, acc, n, vs, col.friction, col.friction_static, r)
+        Xs, Ws, _ = slide(X, W, acc, n, vs, *self._mu(col, g), r)
         xe[g], ve[g] = col.project(Xs, t_end, snap=True), Ws
         changed[g] = True
         contact[g] = ci
@@ -405,7 +420,7 @@ class ContactStage:
                 if np.any(real):
                     _, n = col.distance(Xm[real], tm[real])
                     vs = col.surface_velocity(Xm[real], tm[real])
-                    Wr, appr = respond(Wm[real], n, vs, col.restitution, col.friction)
+                    Wr, appr = respond(Wm[real], n, vs, col.restitution, self._mu(col, qq[real])[0])
                     Wn[real] = Wr
                     Xm[real] = col.project(Xm[real], tm[real])
                     rr = np.nonzero(real)[0]

@@ -36,7 +36,9 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    stage for that very step (the same arrays and h) only. A method whose solve's position is the step's end,
    x0 + alpha u, declares it (``ImplicitProblem(chord=True)``, backward Euler); with contact_in_solve the
    particles that solve kept on their bounds reach the stage the same way, as
-   [``StepPath.chord``][inertia.integrators.base.StepPath]. A State's arrays are never written once made.
+   [``StepPath.chord``][inertia.integrators.base.StepPath]; with friction_in_solve the Stepper carries the
+   stage's velocity change in ``State.carried[CONTACT_DV]`` for the next step's friction term and names the
+   particles that term covered as ``StepPath.frictionless``. A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
    [``make_integrator``][inertia.integrators.base.make_integrator].
 """
@@ -62,6 +64,9 @@ NEVER = 0.0  # unstable / non-monotone for every step
 V_HALF = "v_half"  # the half-step velocity v_{n+1/2} a staggered method steps
 ACCELERATION = "a"  # an acceleration the next step uses
 H_PREV = "h_prev"  # the previous step's length, t_n - t_{n-1}
+#: the velocity change the contact stage made in the step just taken, carried by the Stepper itself (not a
+#: method) with friction_in_solve: the next step's friction term reads its normal impulses
+CONTACT_DV = "contact_dv"
 
 
 @dataclass(frozen=True)
@@ -116,7 +121,9 @@ class StepPath:
     """A step's ends as the contact stage sees them: positions x0, x1 and velocities v0, v1, where v0 is the
     velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag); ``bounds``:
     the step's broad-phase bounds where the method computed them (None: the stage computes them); ``chord``:
-    the particles whose path is the line x0 -> x1 (``ImplicitSolver.chord``; None: none)."""
+    the particles whose path is the line x0 -> x1 (``ImplicitSolver.chord``; None: none); ``frictionless``:
+    the particles whose contact friction the solve applied, which the stage applies none to
+    (``ImplicitSolver.frictionless``; None: none)."""
 
     x0: np.ndarray
     v0: np.ndarray
@@ -126,6 +133,7 @@ class StepPath:
     lag1: float = 0.0
     bounds: StepBounds | None = None
     chord: np.ndarray | None = None
+    frictionless: np.ndarray | None = None
 
 
 class _Frozen(type):
@@ -276,7 +284,8 @@ class Stepper:
         self._buffers: dict[str, np.ndarray] = {}
         self.bounds_wanted = bool(active_colliders(self.system.colliders))  # module docstring, item 6
         self._bounds: StepBounds | None = None  # those of the step returned last
-        self._chord: tuple[np.ndarray, np.ndarray] | None = None  # (x1, StepPath.chord) of the step returned last
+        #: (x1, StepPath.chord, StepPath.frictionless) of the step returned last
+        self._solved: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
 
     # ---- what step code uses ------------------------------------------------------------------------------
     def force(self, x, v, t, out=None) -> np.ndarray:
@@ -345,11 +354,15 @@ class Stepper:
             h: the step, s.
         """
         if self.solver is not None:
-            self.solver.begin_step(state.x, state.t)
-        self._bounds = self._chord = None
+            self.solver.begin_step(state.x, state.t, state.carried.get(CONTACT_DV))
+        self._bounds = self._solved = None
         new = self.integrator.step(self, state, h)
-        chord = None if self.solver is None else self.solver.chord
-        self._chord = (new.x, chord) if chord is not None and chord.size else None
+        if CONTACT_DV in new.carried:  # it describes one step only: a method that copies carried drops it
+            new = State(new.t, new.x, new.v, {k: c for k, c in new.carried.items() if k != CONTACT_DV})
+        if self.solver is not None:
+            chord, frictionless = self.solver.chord, self.solver.frictionless
+            if chord.size or frictionless.size:
+                self._solved = (new.x, chord if chord.size else None, frictionless if frictionless.size else None)
         return new
 
     def keep_bounds(self, bounds: StepBounds) -> None:
@@ -372,10 +385,12 @@ class Stepper:
             s1: the state after it.
             h: the step, s.
         """
-        p, b, c = self.integrator.path(s0, s1, h), self._bounds, self._chord
+        p, b, solved = self.integrator.path(s0, s1, h), self._bounds, self._solved
         b = b if b and b.of(p.x0, p.v0, p.x1, p.v1, h) else None
-        c = c[1] if c and c[0] is p.x1 else None
-        return p if b is None and c is None else StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b, c)
+        c, f = solved[1:] if solved and solved[0] is p.x1 else (None, None)
+        if b is None and c is None and f is None:
+            return p
+        return StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b, c, f)
 
     def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
         """``state`` with positions x and the velocity change dv (module docstring, item 6)."""
@@ -383,6 +398,8 @@ class Stepper:
         for key in self.integrator.carried_velocities:
             if key in carried:
                 carried[key] = carried[key] + dv
+        if self.solver is not None and self.solver.settings.friction_in_solve:
+            carried[CONTACT_DV] = dv
         return self.integrator.after_jump(self, State(state.t, x, state.v + dv, carried))
 
     def statistics(self) -> StepStats:

@@ -54,6 +54,8 @@ class Assembler:
         self.diag_pos = np.searchsorted(unique, np.arange(self.nf) * (self.nf + 1))
         self.mass_blocks = system.mass[self.free][:, None, None] * np.eye(dim)[None]
         self.nnzb = len(unique)
+        #: the solve's friction term (inertia.solve.friction.SolveFriction), None without friction_in_solve
+        self.friction = None
 
     def jacobian(self, x, v, t, c, alpha, mode) -> sp.bsr_matrix:
         """The Jacobian dR/du (kg) at one state, on the free particles.
@@ -75,4 +77,6 @@ class Assembler:
             if f.treated_explicitly:
                 continue
             f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
+        if self.friction is not None:
+            self.friction.add_jacobian(data, self.diag_pos, v)
         return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)

@@ -42,6 +42,8 @@ SMOOTHING_WEIGHT = 0.3
 #: the constrained solve's sufficient decrease: Phi's estimated change at most this times its first-order
 #: change (0.25 is the unconstrained secant cut's test), and the trial step lengths of one search
 DECREASE, SEARCH_TRIALS = 0.25, 6
+#: the friction term's stiffness relative to the bound's diagonal above which the solve's bound includes it
+FRICTION_IN_BOUND = 0.1
 
 
 class LocalGlobal:
@@ -87,13 +89,13 @@ class LocalGlobal:
                     terms.append((which, r[keep], q[keep], np.broadcast_to(np.asarray(w, float), r.shape)[keep]))
         return terms
 
-    def bound_solver(self, c: float, alpha: float):
-        """The factorised A = M + c W_v + c alpha W_x for this step length (kept per (c, alpha): a step that
-        lands on a frame differs from dt by round-off and reuses dt's, since A only preconditions)."""
-        for (c0, a0), solver in self._bounds.items():
+    def _bound(self, c: float, alpha: float):
+        """(the factorised A = M + c W_v + c alpha W_x, its diagonal, A) for this step length (kept per
+        (c, alpha): a step that lands on a frame differs from dt by round-off and reuses dt's, since A only
+        preconditions)."""
+        for (c0, a0), kept in self._bounds.items():
             if abs(c - c0) <= 1e-6 * c0 and abs(alpha - a0) <= 1e-6 * max(a0, 1e-300):
-                return solver
-        from cholespy import CholeskySolverD, MatrixType
+                return kept
         free = self.residual.free
         nf = len(free)
         rows, cols, vals = [np.arange(nf)], [np.arange(nf)], [self.system.mass[free]]
@@ -104,13 +106,31 @@ class LocalGlobal:
         A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nf, nf))
         A.sum_duplicates()
         A.sort_indices()
-        chol = CholeskySolverD(nf, A.indptr.astype(np.int32), A.indices.astype(np.int32),
-                               np.ascontiguousarray(A.data), MatrixType.CSR)
-        self.stats.factorizations += 1
         if len(self._bounds) >= BOUNDS_KEPT:
             self._bounds.pop(next(iter(self._bounds)))
-        self._bounds[(c, alpha)] = chol
-        return chol
+        kept = self._bounds[(c, alpha)] = (self._factorise(A), A.diagonal(), A)
+        return kept
+
+    def _factorise(self, A):
+        from cholespy import CholeskySolverD, MatrixType
+        self.stats.factorizations += 1
+        return CholeskySolverD(A.shape[0], A.indptr.astype(np.int32), A.indices.astype(np.int32),
+                               np.ascontiguousarray(A.data), MatrixType.CSR)
+
+    def _solver_for(self, p: ImplicitProblem):
+        """The factorised bound of ``p``'s step length, with the friction term's largest stiffness
+        (``SolveFriction.stiffness``) added on its rows' diagonal where that is above FRICTION_IN_BOUND times
+        A's own diagonal (factorised for this solve only): A does not bound the friction, and a much stiffer
+        friction than A makes the iterations overshoot."""
+        chol, diagonal, A = self._bound(p.c, p.alpha)
+        friction = self.residual.friction
+        if friction is None or not friction.rows.size:
+            return chol
+        stiff = friction.stiffness()
+        if np.all(stiff <= FRICTION_IN_BOUND * diagonal[friction.rows]):
+            return chol
+        extra = sp.csr_matrix((stiff, (friction.rows, friction.rows)), shape=A.shape)
+        return self._factorise((A + extra).tocsr())
 
     def memory(self) -> dict:
         """The step lengths whose bounds are factorised, oldest first: which one a nearby length reuses
@@ -121,7 +141,7 @@ class LocalGlobal:
     def restore(self, memory: dict) -> None:
         """Factorise again the bounds of ``memory``'s step lengths, in their order."""
         for c, alpha in zip(memory.get("bound_c", ()), memory.get("bound_alpha", ())):
-            self.bound_solver(float(c), float(alpha))
+            self._bound(float(c), float(alpha))
 
     def solve(self, p: ImplicitProblem, guess, output: bool = False) -> np.ndarray:
         """The u with R(u) = 0, by local/global iterations.
@@ -138,7 +158,7 @@ class LocalGlobal:
             return u
         hold = self.hold
         hold.start(u, p, active=not output)
-        chol = self.bound_solver(p.c, p.alpha)
+        chol = self._solver_for(p)
         R = residual(p, u)
         hold.press(u, R)
         G = hold.project(R)  # the residual on the free directions

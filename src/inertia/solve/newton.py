@@ -65,9 +65,10 @@ class Newton:
             p: The implicit problem.
 
         Returns:
-            True when alpha = 0 and every force is linear in the velocities.
+            True when alpha = 0, every force is linear in the velocities and no friction term acts.
         """
-        return p.alpha == 0.0 and self.linear_in_v
+        friction = self.residual.friction
+        return p.alpha == 0.0 and self.linear_in_v and (friction is None or friction.rows.size == 0)
 
     def solve(self, p: ImplicitProblem, guess, output: bool = False) -> np.ndarray:
         """The u with R(u) = 0, by Newton iterations with a line search.

@@ -5,7 +5,8 @@
 u is the new velocity; c and alpha are the method's weights (backward Euler c = alpha = h; trapezoidal
 c = h/2, alpha = h/4; alpha = 0 for the mixed methods, explicit in position). A force that is
 ``treated_explicitly`` enters F at the problem's predictor x_b + alpha u_b, held fixed while u is solved for
-(with alpha = 0 and a force of x alone, that is its exact value)."""
+(with alpha = 0 and a force of x alone, that is its exact value). With ``friction_in_solve`` R also holds the
+friction impulses of the step's resting contacts (inertia.solve.friction)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,6 +49,8 @@ class Residual:
         self.explicit = [f for f in system.forces if f.treated_explicitly]
         self.implicit = [f for f in system.forces if not f.treated_explicitly]
         self._held: tuple[ImplicitProblem, np.ndarray] | None = None
+        #: the solve's friction term (inertia.solve.friction.SolveFriction), None without friction_in_solve
+        self.friction = None
 
     def held(self, p: ImplicitProblem) -> np.ndarray:
         """The explicitly treated forces at the predictor x_b + alpha u_b of ``p``, evaluated once per problem."""
@@ -67,7 +70,10 @@ class Residual:
         R = self.forces(p, u)
         R *= -p.c
         R += self._mass_column * (u - p.u_base)
-        return R[self.rows]
+        R = R[self.rows]
+        if self.friction is not None:
+            self.friction.add(u, R)
+        return R
 
     def scale(self, p: ImplicitProblem, u: np.ndarray) -> float:
         """What the residual is measured against: c sum_f |F_f| (each force on its own, so the scale does not

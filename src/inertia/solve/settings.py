@@ -51,6 +51,9 @@ class SolveSettings:
     #: particles touching a collider at the step's start solved on its tangent plane, released where the
     #: contact force would pull (inertia.solve.hold); the contact stage still runs after the solve
     contact_in_solve: bool = _scene({"type": "boolean"}, False)
+    #: the Coulomb friction of the last step's contacts as a term of the solve (inertia.solve.friction), not
+    #: applied again by the contact stage
+    friction_in_solve: bool = _scene({"type": "boolean"}, False)
     cg_rtol: float = 1e-12
     cg_max_iterations: int = 2000
     #: a stored factorisation preconditions GMRES on later Jacobians while GMRES needs at most this many
@@ -73,9 +76,9 @@ class SolveSettings:
             if isinstance(k, bool) or not isinstance(k, int) or k < least:
                 what = "a positive integer" if least == 1 else f"an integer >= {least}"
                 raise SceneError(f"{key} must be {what}, got {k!r}", key=f"run.{key}")
-        if not isinstance(self.contact_in_solve, bool):
-            raise SceneError(f"contact_in_solve must be true or false, got {self.contact_in_solve!r}",
-                             key="run.contact_in_solve")
+        for key in ("contact_in_solve", "friction_in_solve"):
+            if not isinstance(getattr(self, key), bool):
+                raise SceneError(f"{key} must be true or false, got {getattr(self, key)!r}", key=f"run.{key}")
         if self.nonlinear_solver not in NONLINEAR_SOLVERS:
             raise SceneError(f"unknown nonlinear solver {self.nonlinear_solver!r}; choose one of "
                              f"{', '.join(NONLINEAR_SOLVERS)}", key="run.nonlinear_solver")

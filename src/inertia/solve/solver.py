@@ -7,6 +7,7 @@ import numpy as np
 from ..stats import StepStats
 from .assembly import Assembler
 from .linear import make_linear_solver, resolve_linear_solver
+from .friction import SolveFriction
 from .hold import ContactHold
 from .local_global import LocalGlobal
 from .newton import Newton
@@ -42,16 +43,29 @@ class ImplicitSolver:
         self.linear = make_linear_solver(name, mode, settings, self.stats, self.assembler)
         #: the contacts held inside the solve (contact_in_solve), set at each step's start by ``begin_step``
         self.hold = ContactHold(system, self.residual.free, enabled=settings.contact_in_solve)
+        if settings.friction_in_solve:  # one term, in the residual and in its Jacobian
+            self.assembler.friction = self.residual.friction = SolveFriction(system, self.residual.free)
         self.newton = Newton(self.residual, self.assembler, self.linear, settings, self.stats, mode,
                              system.linear_in_v, self.hold)
         self.local_global = LocalGlobal(self.residual, settings, self.stats, self.hold) \
             if settings.nonlinear_solver == "local_global" else None
 
-    def begin_step(self, x: np.ndarray, t: float) -> None:
-        """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s) begins: with
-        contact_in_solve, the particles touching a collider there are the solves' candidate contacts."""
+    def begin_step(self, x: np.ndarray, t: float, contact_dv: np.ndarray | None = None) -> None:
+        """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s) begins, after a step
+        whose contact stage changed the velocities by ``contact_dv`` (m/s; None: by nothing): with
+        contact_in_solve, the particles touching a collider there are the solves' candidate contacts; with
+        friction_in_solve, those the stage pushed are the friction term's."""
         if self.hold.enabled:
             self.hold.begin(x, t)
+        if self.residual.friction is not None:
+            self.residual.friction.begin(x, t, contact_dv)
+
+    @property
+    def frictionless(self) -> np.ndarray:
+        """The particles (indices) whose contact friction the step's solves applied (friction_in_solve; empty
+        otherwise): the contact stage applies none to them (``StepPath.frictionless``)."""
+        friction = self.residual.friction
+        return np.zeros(0, np.int64) if friction is None else friction.particles
 
     @property
     def chord(self) -> np.ndarray:
