@@ -18,7 +18,7 @@ compilation excluded (reported as compile_s: the first step, which loads or buil
 --seconds S: the whole simulated time through inertia.Simulation, with pass = the quality check (no NaN, no
 particle deeper than 1e-3 m in the sphere or below y = -1e-3, max y <= 1.01) and max strain <= 0.07, and
 the cloth's lowest point and mean height at the end beside those of converged backward Euler at the same
-step (REFERENCE, where measured) and their differences."""
+step and contact treatment from the same start (REFERENCE, where measured) and their differences."""
 from __future__ import annotations
 
 import argparse
@@ -38,15 +38,23 @@ from inertia.events import COLLISION
 from inertia.solve import SOLVE_KEYS
 from inertia.stability import stiffness_rates
 
-#: drape-1s's best (integrator, dt, solver settings): the largest step tried at which n = 32 and 64 pass
-BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global"})
-#: drape-1s's converged answer, backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step:
-#: (n, dt) -> lowest point and mean height (m) after 1 s, measured by --reference (docs/benchmarks.md)
-REFERENCE: dict[tuple[int, float], dict[str, float]] = {
-    (32, 1 / 240): {"lowest_point": 0.23356811018108561, "mean_height": 0.4626411156376866},
-    (64, 1 / 240): {"lowest_point": 0.190140450345737, "mean_height": 0.4454703924811682},
+#: the contact treatment of BEST, which REFERENCE shares: the friction of resting contacts inside the solve
+CONTACT = {"friction_in_solve": True}
+#: drape-1s's best (integrator, dt, solver settings): n = 32, 64 and 128 pass from the flat start and from
+#: jittered ones (docs/benchmarks.md)
+BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global", "local_global_iterations": 20, **CONTACT})
+#: drape-1s's converged answer, backward Euler by Newton (newton_rtol REFERENCE_RTOL, BEST's CONTACT) at BEST's
+#: step: (n, dt, seed) -> lowest point and mean height (m) after 1 s, from the flat start (seed 0) and from
+#: starts moved by JITTER (seeds 1, 2), measured by --reference [--jitter 1e-9 --seed S] (docs/benchmarks.md)
+REFERENCE: dict[tuple[int, float, int], dict[str, float]] = {
+    (32, 1 / 240, 0): {"lowest_point": 0.1593464706450844, "mean_height": 0.4229006412058095},
+    (32, 1 / 240, 1): {"lowest_point": 0.1668661819068337, "mean_height": 0.4348522204215276},
+    (32, 1 / 240, 2): {"lowest_point": 0.12065564956434321, "mean_height": 0.44486822421332384},
+    (64, 1 / 240, 0): {"lowest_point": 0.2032398996182238, "mean_height": 0.4450902586678805},
 }
 REFERENCE_RTOL = 1e-8
+#: the noise (m) of REFERENCE's jittered starts
+JITTER = 1e-9
 
 
 def solve_setting(text: str) -> tuple:
@@ -100,7 +108,10 @@ def time_to_solution(n, seconds, integrator, dt, solve=None, jitter=0.0, seed=0)
     depth = float(np.min(np.linalg.norm(x - sphere.center, axis=1)) - sphere.radius) if finite else None
     strain = max_strain(system, x) if finite else None
     heights = {"lowest_point": float(x[:, 1].min()), "mean_height": float(x[:, 1].mean())} if finite else {}
-    reference = REFERENCE.get((n, dt)) if seconds == 1 and integrator == "backward_euler" and not jitter else None
+    same = integrator == "backward_euler" and seconds == 1 and jitter in (0.0, JITTER) \
+        and all((solve or {}).get(k, False) == v for k, v in CONTACT.items()) \
+        and not (solve or {}).get("contact_in_solve", False)
+    reference = REFERENCE.get((n, dt, seed if jitter else 0)) if same else None
     versus = {f"{k}_difference": heights[k] - reference[k] for k in heights} if reference and heights else {}
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01
@@ -231,9 +242,10 @@ def main(argv=None):
     p.add_argument("--dt", type=float, default=None,
                    help="--seconds: step (default BEST's, or 0.9 * 2 / omega_max with --integrator)")
     p.add_argument("--reference", action="store_true",
-                   help="--seconds: converged backward Euler by Newton (newton_rtol REFERENCE_RTOL) at BEST's step")
+                   help="--seconds: converged backward Euler by Newton (newton_rtol REFERENCE_RTOL, BEST's contact "
+                        "treatment) at BEST's step")
     p.add_argument("--jitter", type=float, default=0.0, metavar="M",
-                   help="--seconds: move the start's positions by normal noise of M m (the reference is for M = 0)")
+                   help="--seconds: move the start's positions by normal noise of M m (REFERENCE has M = 0 and 1e-9)")
     p.add_argument("--seed", type=int, default=0, help="--jitter's random seed")
     p.add_argument("--no-obstacles", action="store_true", help="throughput without the sphere and ground")
     p.add_argument("--energy", action="store_true",
@@ -254,7 +266,7 @@ def main(argv=None):
     if args.seconds is not None:
         integrator, dt, solve = args.integrator, args.dt, dict(args.solve)
         if args.reference:
-            integrator, dt, solve = BEST[0], BEST[1], {"newton_rtol": REFERENCE_RTOL, **solve}
+            integrator, dt, solve = BEST[0], BEST[1], {"newton_rtol": REFERENCE_RTOL, **CONTACT, **solve}
         elif integrator is None:
             integrator, dt, solve = BEST[0], BEST[1] if dt is None else dt, {**BEST[2], **solve}
         for n in args.n:
