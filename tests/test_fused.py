@@ -11,7 +11,8 @@ from inertia.benchmarks import drape_scene
 from inertia.bodies import add_grid
 from inertia.colliders import Box, Plane, Sphere
 from inertia.colliders._kernels import path_bounds, step_bounds
-from inertia.contact import SKIN, ContactStage
+from inertia.contact import ContactStage
+from inertia.response import SKIN
 from inertia.forces.fused import FusedForces
 from inertia.integrators._kernels import symplectic_euler_update
 

@@ -25,18 +25,18 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    state itself). A method whose State.v at frames is an estimate from the forces alone (not what it steps)
    sets ``frame_velocity_estimated = True``; the contact stage then corrects that estimate at frames.
 6. What the contact stage needs. ``path(s0, s1, h)``: the step's two ends as velocities at known times
-   ([``StepPath``][inertia.integrators.base.StepPath]; default: State.x and State.v at both ends). After the stage
+   ([``StepPath``][inertia.integrators.path.StepPath]; default: State.x and State.v at both ends). After the stage
    changed a step's end (an impact, a resting contact), the velocity change dv is added to State.v and to every carried
    key listed in ``carried_velocities``, and then ``after_jump(self, stepper, state)`` recomputes what the method
    carries that is a function of the state (default: nothing; Newmark and central differencing re-evaluate
    their carried acceleration a(x, v), staggered symplectic Euler its a(x, v_half)). Carried data that only
    warm-start a solve are left as they are. Where ``stepper.bounds_wanted`` (the stage applies colliders),
-   ``step`` may pass ``stepper.keep_bounds`` the [``StepBounds``][inertia.integrators.base.StepBounds] of its
+   ``step`` may pass ``stepper.keep_bounds`` the [``StepBounds``][inertia.integrators.path.StepBounds] of its
    step, computed in its own update (symplectic Euler's fused pass does); ``Stepper.path`` hands them to the
    stage for that very step (the same arrays and h) only. A method whose solve's position is the step's end,
    x0 + alpha u, declares it (``ImplicitProblem(chord=True)``, backward Euler); with contact_in_solve the
    particles that solve kept on their bounds reach the stage the same way, as
-   [``StepPath.chord``][inertia.integrators.base.StepPath]; with friction_in_solve the Stepper carries the
+   [``StepPath.chord``][inertia.integrators.path.StepPath]; with friction_in_solve the Stepper carries the
    stage's velocity change in ``State.carried[CONTACT_DV]`` for the next step's friction term and names the
    particles that term covered as ``StepPath.frictionless``. A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
@@ -56,6 +56,7 @@ from ..errors import InertiaError, SceneError
 from ..solve import ImplicitProblem, ImplicitSolver, SolveSettings
 from ..stats import StepStats
 from ..system import State, System
+from .path import StepBounds, StepPath
 
 ALWAYS = math.inf  # a limit that does not exist: stable / monotone for every step
 NEVER = 0.0  # unstable / non-monotone for every step
@@ -94,47 +95,6 @@ class Parameter:
     default: Any
     doc: str
     check: Callable[[Any], str | None] | None = None
-
-
-@dataclass(frozen=True)
-class StepBounds:
-    """The broad-phase bounds of the step from (x0, v0) to (x1, v1) over h, computed by the method: the box
-    [lo, hi] of the x0 rows and the largest reach (m), the numbers of ``colliders._kernels.step_bounds``, and the
-    sum of |v1|'s entries (m/s, for the run's divergence test); they hold for those very arrays and that h only."""
-
-    x0: np.ndarray
-    v0: np.ndarray
-    x1: np.ndarray
-    v1: np.ndarray
-    h: float
-    lo: np.ndarray
-    hi: np.ndarray
-    reach: float
-    v1_abs_sum: float
-
-    def of(self, x0, v0, x1, v1, h) -> bool:
-        """Whether these are the bounds of the step through these arrays over h."""
-        return x0 is self.x0 and v0 is self.v0 and x1 is self.x1 and v1 is self.v1 and h == self.h
-
-
-@dataclass(frozen=True)
-class StepPath:
-    """A step's ends as the contact stage sees them: positions x0, x1 and velocities v0, v1, where v0 is the
-    velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag); ``bounds``:
-    the step's broad-phase bounds where the method computed them (None: the stage computes them); ``chord``:
-    the particles whose path is the line x0 -> x1 (``ImplicitSolver.chord``; None: none); ``frictionless``:
-    the particles whose contact friction the solve applied, which the stage applies none to
-    (``ImplicitSolver.frictionless``; None: none)."""
-
-    x0: np.ndarray
-    v0: np.ndarray
-    x1: np.ndarray
-    v1: np.ndarray
-    lag0: float = 0.0
-    lag1: float = 0.0
-    bounds: StepBounds | None = None
-    chord: np.ndarray | None = None
-    frictionless: np.ndarray | None = None
 
 
 class _Frozen(type):

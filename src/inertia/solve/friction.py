@@ -23,7 +23,7 @@ import numpy as np
 
 from .._vec import dot, norm
 from ..colliders.base import active_colliders
-from ..contact import contact_skin
+from ..response import contact_skin
 
 #: eps of f1 (m/s): the tangential speed below which friction is viscous rather than at its Coulomb bound
 SMOOTHING = 1e-3

@@ -49,7 +49,7 @@ import scipy.sparse as sp
 
 from .._vec import dot
 from ..colliders.base import active_colliders
-from ..contact import contact_skin
+from ..response import contact_skin
 
 #: a candidate within this many times the round-off of n . u and b of its bound is on it (``press``)
 ON_BOUND = 64.0 * np.finfo(float).eps
