@@ -47,10 +47,9 @@ BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global", "local_g
 #: step: (n, dt, seed) -> lowest point and mean height (m) after 1 s, from the flat start (seed 0) and from
 #: starts moved by JITTER (seeds 1, 2), measured by --reference [--jitter 1e-9 --seed S] (docs/benchmarks.md)
 REFERENCE: dict[tuple[int, float, int], dict[str, float]] = {
-    (32, 1 / 240, 0): {"lowest_point": 0.1593464706450844, "mean_height": 0.4229006412058095},
-    (32, 1 / 240, 1): {"lowest_point": 0.1668661819068337, "mean_height": 0.4348522204215276},
-    (32, 1 / 240, 2): {"lowest_point": 0.12065564956434321, "mean_height": 0.44486822421332384},
-    (64, 1 / 240, 0): {"lowest_point": 0.2032398996182238, "mean_height": 0.4450902586678805},
+    (32, 1 / 240, 0): {"lowest_point": 0.15627327673435143, "mean_height": 0.4229391187617746},
+    (32, 1 / 240, 1): {"lowest_point": 0.12664362735733242, "mean_height": 0.4465282096343129},
+    (32, 1 / 240, 2): {"lowest_point": 0.1939522146407966, "mean_height": 0.4539570479656792},
 }
 REFERENCE_RTOL = 1e-8
 #: the noise (m) of REFERENCE's jittered starts
@@ -111,7 +110,8 @@ def time_to_solution(n, seconds, integrator, dt, solve=None, jitter=0.0, seed=0)
     same = integrator == "backward_euler" and seconds == 1 and jitter in (0.0, JITTER) \
         and all((solve or {}).get(k, False) == v for k, v in CONTACT.items()) \
         and not (solve or {}).get("contact_in_solve", False)
-    reference = REFERENCE.get((n, dt, seed if jitter else 0)) if same else None
+    start = seed if jitter else 0  # REFERENCE's key: 0 is the flat start, so a jittered seed 0 has none
+    reference = REFERENCE.get((n, dt, start)) if same and not (jitter and seed == 0) else None
     versus = {f"{k}_difference": heights[k] - reference[k] for k in heights} if reference and heights else {}
     quality = finite and error is None and depth >= -1e-3 and float(x[:, 1].min()) >= -1e-3 \
         and float(x[:, 1].max()) <= 1.01

@@ -8,8 +8,8 @@ and models the motion within the step as the path of constant acceleration throu
 whose velocity u + a tau is the particle's velocity within the step (exact for every method that is exact on
 constant acceleration, staggered ones included), except for the particles the method declares on the straight
 chord (``StepPath.chord``: the implicit solve moved them along it, on or above a collider's tangent plane),
-whose path is x0 + (x1 - x0) tau / h, and that the particles whose contact friction the implicit solve
-applied (``StepPath.frictionless``, inertia.solve.friction) get none here. Per particle, in this order:
+whose path is x0 + (x1 - x0) tau / h, and that the (particle, collider) pairs whose contact friction the
+implicit solve applied (``StepPath.frictionless``, inertia.solve.friction) get none here. Per particle, in this order:
 
 1. **Contact** (velocity continuous, not a stream of collisions): a particle on a collider's offset surface
    (psi = phi - thickness <= skin), not separating, whose acceleration presses into it (a . n < 0) is held on
@@ -139,7 +139,17 @@ class ContactStage:
                                     p.frictionless)
         if x is p.x1:
             return s1, events
-        return stepper.with_velocity_change(s1, x, v - p.v1), events
+        force = self.contact_forces(events, h) if stepper.wants_contact_forces else None
+        return stepper.with_velocity_change(s1, x, v - p.v1, force), events
+
+    def contact_forces(self, events: Events, h: float) -> np.ndarray:
+        """The normal forces (N) of the step's resting contacts (its CONTACT events' normal impulses over h),
+        shape (N, the system's colliders); impacts and push-outs are not counted."""
+        force = np.zeros((self.system.n, len(self.system.colliders)))
+        rest = events.kind == CONTACT
+        jn = np.maximum(np.sum(events.impulse[rest] * events.normal[rest], axis=1), 0.0)
+        np.add.at(force, (events.particle[rest], events.collider[rest]), jn / h)
+        return force
 
     def at_frame(self, state: State) -> State:
         """``state`` with no velocity component into a surface for a particle held on it.
@@ -176,7 +186,8 @@ class ContactStage:
                 half-step velocities), so the step's acceleration is (v1 - v0) / (h + l0 - l1).
             bounds: the step's broad-phase bounds from the method (``StepPath.bounds``), or None.
             chord: particles whose path is the straight chord x0 -> x1 (``StepPath.chord``), or None.
-            frictionless: particles whose friction the solve applied (``StepPath.frictionless``): none here.
+            frictionless: (particle, collider index) pairs whose friction the solve applied
+                (``StepPath.frictionless``): none here.
         """
         dim = x0.shape[1]
         near = None
@@ -210,8 +221,9 @@ class ContactStage:
         xe, ve = x1[idx].copy(), v1[idx].copy()
         changed = np.zeros(len(idx), dtype=bool)
         contact = np.full(len(idx), -1)
-        # per idx: 1, or 0 where the solve applied the contact's friction (each collider's mu is scaled by it)
-        self._rough = None if frictionless is None else (~np.isin(idx, frictionless)).astype(float)
+        # per collider, per idx: 1, or 0 where the solve applied that contact's friction (its mu scaled by it)
+        self._rough = None if frictionless is None else \
+            [(~np.isin(idx, frictionless[frictionless[:, 1] == k, 0])).astype(float) for k in self.index]
         ev: list[Events] = []
         te = t + h
 
@@ -251,7 +263,7 @@ class ContactStage:
             n = n[inside]
             vs = col.surface_velocity(xe[inside], te)
             w = ve[inside] - delta[inside]
-            w2, _ = respond(w, n, vs, col.restitution, self._mu(col, inside)[0])
+            w2, _ = respond(w, n, vs, col.restitution, self._mu(ci, inside)[0])
             xe[inside] = col.project(xe[inside], te)
             old = ve[inside].copy()
             d = delta[inside]
@@ -268,12 +280,13 @@ class ContactStage:
         x[idx], v[idx] = xe, ve
         return x, v, events
 
-    def _mu(self, col, g):
-        """Collider ``col``'s (kinetic, static) friction coefficients for the particles ``g`` (positions in
-        this step's idx): 0 for those whose friction the solve applied."""
+    def _mu(self, ci, g):
+        """Collider ci's (kinetic, static) friction coefficients for the particles ``g`` (positions in this
+        step's idx): 0 for those whose friction on it the solve applied."""
+        col = self.colliders[ci]
         if self._rough is None:
             return col.friction, col.friction_static
-        return col.friction * self._rough[g], col.friction_static * self._rough[g]
+        return col.friction * self._rough[ci][g], col.friction_static * self._rough[ci][g]
 
     @staticmethod
     def _rests(vn, aN, skin):
@@ -285,7 +298,7 @@ class ContactStage:
         surface, and record the end state. Held on the surface, a particle's velocity is the contact's (no
         offset of a lagging velocity)."""
         col = self.colliders[ci]
-        Xs, Ws, _ = slide(X, W, acc, n, vs, *self._mu(col, g), r)
+        Xs, Ws, _ = slide(X, W, acc, n, vs, *self._mu(ci, g), r)
         xe[g], ve[g] = col.project(Xs, t_end, snap=True), Ws
         changed[g] = True
         contact[g] = ci
@@ -361,7 +374,7 @@ class ContactStage:
                 if np.any(real):
                     _, n = col.distance(Xm[real], tm[real])
                     vs = col.surface_velocity(Xm[real], tm[real])
-                    Wr, appr = respond(Wm[real], n, vs, col.restitution, self._mu(col, qq[real])[0])
+                    Wr, appr = respond(Wm[real], n, vs, col.restitution, self._mu(ci, qq[real])[0])
                     Wn[real] = Wr
                     Xm[real] = col.project(Xm[real], tm[real])
                     rr = np.nonzero(real)[0]

@@ -16,7 +16,6 @@ def contact_skin(collider: Collider) -> float:
     return SKIN * max(1.0, collider.size)
 
 
-
 def respond(w, n, vs, eps, mu):
     """The seed's collision response on velocities w (k, dim) at normals n, surface velocities vs:
     approaching particles (v_N < 0) get v_N' = -eps v_N and v_T' = max(0, 1 - mu (1 + eps)|v_N|/|v_T|) v_T."""

@@ -36,9 +36,10 @@ Writing an integrator (everything the loop, the contact stage and the lab rely o
    stage for that very step (the same arrays and h) only. A method whose solve's position is the step's end,
    x0 + alpha u, declares it (``ImplicitProblem(chord=True)``, backward Euler); with contact_in_solve the
    particles that solve kept on their bounds reach the stage the same way, as
-   [``StepPath.chord``][inertia.integrators.path.StepPath]; with friction_in_solve the Stepper carries the
-   stage's velocity change in ``State.carried[CONTACT_DV]`` for the next step's friction term and names the
-   particles that term covered as ``StepPath.frictionless``. A State's arrays are never written once made.
+   [``StepPath.chord``][inertia.integrators.path.StepPath]; with friction_in_solve (for methods that set
+   ``whole_step_solve``) the Stepper carries the stage's resting normal forces in
+   ``State.carried[CONTACT_FORCE]`` for the next step's friction term and names the pairs that term covered as
+   ``StepPath.frictionless``. A State's arrays are never written once made.
 7. Register it with ``@register`` to reach it by name from scenes, the CLI and
    [``make_integrator``][inertia.integrators.base.make_integrator].
 """
@@ -65,9 +66,9 @@ NEVER = 0.0  # unstable / non-monotone for every step
 V_HALF = "v_half"  # the half-step velocity v_{n+1/2} a staggered method steps
 ACCELERATION = "a"  # an acceleration the next step uses
 H_PREV = "h_prev"  # the previous step's length, t_n - t_{n-1}
-#: the velocity change the contact stage made in the step just taken, carried by the Stepper itself (not a
-#: method) with friction_in_solve: the next step's friction term reads its normal impulses
-CONTACT_DV = "contact_dv"
+#: the normal forces (N, shape (N, colliders)) of the contact stage's resting contacts in the step just taken,
+#: carried by the Stepper itself (not a method) with friction_in_solve: the next step's friction term's
+CONTACT_FORCE = "contact_force"
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,9 @@ class Integrator(metaclass=_Frozen):
     carried_velocities: ClassVar[tuple[str, ...]] = ()
     #: State.v at frames is synchronize's estimate from the forces (contact then corrects it)
     frame_velocity_estimated: ClassVar[bool] = False
+    #: each solve spans the whole interval of its velocity update (its c) and no force of a step reaches the
+    #: next through what the method carries: friction_in_solve needs it (inertia.solve.friction)
+    whole_step_solve: ClassVar[bool] = False
 
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))
@@ -242,6 +246,11 @@ class Stepper:
         self.stats = StepStats()
         self.solver = None if integrator.family == "explicit" else \
             ImplicitSolver(self.system, integrator.solve_settings, self.stats)
+        if self.solver is not None and self.solver.settings.friction_in_solve and not integrator.whole_step_solve:
+            takes = ", ".join(sorted(n for n, c in INTEGRATORS.items() if c.whole_step_solve))
+            raise SceneError(f"friction_in_solve needs a method whose solve spans its whole velocity step "
+                             f"({takes}); {integrator.name} carries part of a step's force to the next",
+                             key="run.friction_in_solve")
         self._buffers: dict[str, np.ndarray] = {}
         self.bounds_wanted = bool(active_colliders(self.system.colliders))  # module docstring, item 6
         self._bounds: StepBounds | None = None  # those of the step returned last
@@ -315,15 +324,15 @@ class Stepper:
             h: the step, s.
         """
         if self.solver is not None:
-            self.solver.begin_step(state.x, state.t, state.carried.get(CONTACT_DV))
+            self.solver.begin_step(state.x, state.t, state.carried.get(CONTACT_FORCE))
         self._bounds = self._solved = None
         new = self.integrator.step(self, state, h)
-        if CONTACT_DV in new.carried:  # it describes one step only: a method that copies carried drops it
-            new = State(new.t, new.x, new.v, {k: c for k, c in new.carried.items() if k != CONTACT_DV})
+        if CONTACT_FORCE in new.carried:  # it describes one step only: a method that copies carried drops it
+            new = State(new.t, new.x, new.v, {k: c for k, c in new.carried.items() if k != CONTACT_FORCE})
         if self.solver is not None:
             chord, frictionless = self.solver.chord, self.solver.frictionless
-            if chord.size or frictionless.size:
-                self._solved = (new.x, chord if chord.size else None, frictionless if frictionless.size else None)
+            if chord.size or len(frictionless):
+                self._solved = (new.x, chord if chord.size else None, frictionless if len(frictionless) else None)
         return new
 
     def v1_abs_sum(self, v: np.ndarray) -> float | None:
@@ -357,14 +366,22 @@ class Stepper:
             return p
         return StepPath(p.x0, p.v0, p.x1, p.v1, p.lag0, p.lag1, b, c, f)
 
-    def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray) -> State:
-        """``state`` with positions x and the velocity change dv (module docstring, item 6)."""
+    @property
+    def wants_contact_forces(self) -> bool:
+        """Whether ``with_velocity_change`` wants the stage's resting normal forces (friction_in_solve)."""
+        return self.solver is not None and self.solver.settings.friction_in_solve
+
+    def with_velocity_change(self, state: State, x: np.ndarray, dv: np.ndarray,
+                             contact_force: np.ndarray | None = None) -> State:
+        """``state`` with positions x and the velocity change dv (module docstring, item 6); where
+        ``wants_contact_forces``, carrying ``contact_force`` (N, shape (N, colliders)): the normal forces of
+        the stage's resting contacts in that step."""
         carried = dict(state.carried)
         for key in self.integrator.carried_velocities:
             if key in carried:
                 carried[key] = carried[key] + dv
-        if self.solver is not None and self.solver.settings.friction_in_solve:
-            carried[CONTACT_DV] = dv
+        if contact_force is not None and self.wants_contact_forces:
+            carried[CONTACT_FORCE] = contact_force
         return self.integrator.after_jump(self, State(state.t, x, state.v + dv, carried))
 
     def statistics(self) -> StepStats:

@@ -28,6 +28,7 @@ class BackwardEuler(Integrator):
     to start Newton from v + h/2 a."""
 
     name = "backward_euler"
+    whole_step_solve = True
     order = 1
     family = "implicit"
     carried = (ACCELERATION,)
@@ -209,6 +210,7 @@ class StaggeredImplicitExplicit(Integrator):
     stepping costs exactly one solve."""
 
     name = "staggered_implicit_explicit"
+    whole_step_solve = True
     carried = (V_HALF, H_PREV, H_LAST, ACCELERATION)
     carried_velocities = (V_HALF,)
     frame_velocity_estimated = True
@@ -266,6 +268,7 @@ class ImplicitCompromise(Integrator):
     acceleration, only to start Newton."""
 
     name = "implicit_compromise"
+    whole_step_solve = True
     order = 2
     family = "implicit"
     carried = (ACCELERATION,)

@@ -34,8 +34,8 @@ class StepPath:
     velocity at t - lag0 and v1 at t + h - lag1 (a staggered method's half-step velocities lag); ``bounds``:
     the step's broad-phase bounds where the method computed them (None: the stage computes them); ``chord``:
     the particles whose path is the line x0 -> x1 (``ImplicitSolver.chord``; None: none); ``frictionless``:
-    the particles whose contact friction the solve applied, which the stage applies none to
-    (``ImplicitSolver.frictionless``; None: none)."""
+    the (particle, collider index) pairs, shape (k, 2), whose contact friction the solve applied, which the
+    stage applies none to (``ImplicitSolver.frictionless``; None: none)."""
 
     x0: np.ndarray
     v0: np.ndarray

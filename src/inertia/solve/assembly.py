@@ -78,5 +78,5 @@ class Assembler:
                 continue
             f.scatter_jacobian(data, pos, x, v, t, -c * alpha, -c, "velocity" if alpha == 0.0 else mode)
         if self.friction is not None:
-            self.friction.add_jacobian(data, self.diag_pos, v)
+            self.friction.add_jacobian(data, self.diag_pos, v, c)
         return sp.bsr_matrix((data, self.indices, self.indptr), shape=(self.nf * self.dim,) * 2)

@@ -31,7 +31,8 @@ force would cancel, so that the contact stage, which still runs after the solve,
 acceleration (a normal velocity change of lambda / m over the step) and applies friction and the projection
 onto the surface exactly as it does for every integrator. lambda there is the multiplier less the particle's
 tangential residual, at least 0 (``handed_back``): unconverged, n . R is mostly the solve's error, which the
-stage's friction would read as a pressing force. A speculative one is returned as solved: it lands on its
+stage's friction would read as a pressing force (with friction_in_solve, the normal force of the next step's
+friction term, inertia.solve.friction). A speculative one is returned as solved: it lands on its
 tangent plane at the step's end, where the stage's impact response takes it.
 
 Where the method declares that the solve's position is the step's end on a straight line from its start

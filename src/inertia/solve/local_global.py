@@ -119,17 +119,17 @@ class LocalGlobal:
 
     def _solver_for(self, p: ImplicitProblem):
         """The factorised bound of ``p``'s step length, with the friction term's largest stiffness
-        (``SolveFriction.stiffness``) added on its rows' diagonal where that is above FRICTION_IN_BOUND times
-        A's own diagonal (factorised for this solve only): A does not bound the friction, and a much stiffer
-        friction than A makes the iterations overshoot."""
+        (``SolveFriction.stiffness``) added on the diagonal where that is above FRICTION_IN_BOUND times A's own
+        diagonal on some row (factorised for this solve only): A does not bound the friction, and a much
+        stiffer friction than A makes the iterations overshoot."""
         chol, diagonal, A = self._bound(p.c, p.alpha)
         friction = self.residual.friction
         if friction is None or not friction.rows.size:
             return chol
-        stiff = friction.stiffness()
-        if np.all(stiff <= FRICTION_IN_BOUND * diagonal[friction.rows]):
+        stiff = np.bincount(friction.rows, friction.stiffness(p.c), minlength=A.shape[0])
+        if np.all(stiff <= FRICTION_IN_BOUND * diagonal):
             return chol
-        extra = sp.csr_matrix((stiff, (friction.rows, friction.rows)), shape=A.shape)
+        extra = sp.diags(stiff, format="csr")
         return self._factorise((A + extra).tocsr())
 
     def memory(self) -> dict:

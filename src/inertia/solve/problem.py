@@ -72,7 +72,7 @@ class Residual:
         R += self._mass_column * (u - p.u_base)
         R = R[self.rows]
         if self.friction is not None:
-            self.friction.add(u, R)
+            self.friction.add(u, R, p.c)
         return R
 
     def scale(self, p: ImplicitProblem, u: np.ndarray) -> float:

@@ -50,22 +50,22 @@ class ImplicitSolver:
         self.local_global = LocalGlobal(self.residual, settings, self.stats, self.hold) \
             if settings.nonlinear_solver == "local_global" else None
 
-    def begin_step(self, x: np.ndarray, t: float, contact_dv: np.ndarray | None = None) -> None:
+    def begin_step(self, x: np.ndarray, t: float, contact_force: np.ndarray | None = None) -> None:
         """The step starting at positions ``x`` (m), shape (N, dim), and time ``t`` (s) begins, after a step
-        whose contact stage changed the velocities by ``contact_dv`` (m/s; None: by nothing): with
-        contact_in_solve, the particles touching a collider there are the solves' candidate contacts; with
-        friction_in_solve, those the stage pushed are the friction term's."""
+        whose contact stage held particle i on collider k with normal force ``contact_force[i, k]`` (N; None:
+        none): with contact_in_solve, the particles touching a collider there are the solves' candidate
+        contacts; with friction_in_solve, those held and still touching are the friction term's."""
         if self.hold.enabled:
             self.hold.begin(x, t)
         if self.residual.friction is not None:
-            self.residual.friction.begin(x, t, contact_dv)
+            self.residual.friction.begin(x, t, contact_force)
 
     @property
     def frictionless(self) -> np.ndarray:
-        """The particles (indices) whose contact friction the step's solves applied (friction_in_solve; empty
-        otherwise): the contact stage applies none to them (``StepPath.frictionless``)."""
+        """The (particle, collider index) pairs whose contact friction the step's solves applied, shape (k, 2)
+        (friction_in_solve; none otherwise): the contact stage applies none there (``StepPath.frictionless``)."""
         friction = self.residual.friction
-        return np.zeros(0, np.int64) if friction is None else friction.particles
+        return np.zeros((0, 2), np.int64) if friction is None else friction.pairs
 
     @property
     def chord(self) -> np.ndarray:
