@@ -129,8 +129,9 @@ class LocalGlobal:
         stiff = np.bincount(friction.rows, friction.stiffness(p.c), minlength=A.shape[0])
         if np.all(stiff <= FRICTION_IN_BOUND * diagonal):
             return chol
-        extra = sp.diags(stiff, format="csr")
-        return self._factorise((A + extra).tocsr())
+        bounded = (A + sp.diags(stiff, format="csr")).tocsr()
+        bounded.sort_indices()  # the factorisation takes CSR with sorted column indices
+        return self._factorise(bounded)
 
     def memory(self) -> dict:
         """The step lengths whose bounds are factorised, oldest first: which one a nearby length reuses
