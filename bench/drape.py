@@ -45,11 +45,13 @@ CONTACT = {"friction_in_solve": True}
 BEST = ("backward_euler", 1 / 240, {"nonlinear_solver": "local_global", "local_global_iterations": 20, **CONTACT})
 #: drape-1s's converged answer, backward Euler by Newton (newton_rtol REFERENCE_RTOL, BEST's CONTACT) at BEST's
 #: step: (n, dt, seed) -> lowest point and mean height (m) after 1 s, from the flat start (seed 0) and from
-#: starts moved by JITTER (seeds 1, 2), measured by --reference [--jitter 1e-9 --seed S] (docs/benchmarks.md)
+#: starts moved by JITTER (seeds 1, 2 at n = 32), measured by --reference [--jitter 1e-9 --seed S]
+#: (docs/benchmarks.md)
 REFERENCE: dict[tuple[int, float, int], dict[str, float]] = {
     (32, 1 / 240, 0): {"lowest_point": 0.15627327673435143, "mean_height": 0.4229391187617746},
     (32, 1 / 240, 1): {"lowest_point": 0.12664362735733242, "mean_height": 0.4465282096343129},
     (32, 1 / 240, 2): {"lowest_point": 0.1939522146407966, "mean_height": 0.4539570479656792},
+    (64, 1 / 240, 0): {"lowest_point": 0.08965135750144891, "mean_height": 0.44872355258161145},
 }
 REFERENCE_RTOL = 1e-8
 #: the noise (m) of REFERENCE's jittered starts
