@@ -17,9 +17,8 @@ H_LAST = "h"
 
 
 def _with_acceleration(stepper, state):
-    """The state carrying a = a(x0, v0) (and what else it carried)."""
-    return State(state.t, state.x, state.v,
-                 {**state.carried, ACCELERATION: stepper.acceleration(state.x, state.v, state.t)})
+    """The state carrying a = a(x0, v0)."""
+    return State(state.t, state.x, state.v, {ACCELERATION: stepper.acceleration(state.x, state.v, state.t)})
 
 
 @register

@@ -165,7 +165,7 @@ class ContactHold:
         elif len(self.rows) != len(self._touch[0]):
             self._use(*self._touch, np.ones(len(self._touch[0]), bool))
         self.active = active and len(self.rows) > 0
-        self.straight = p is not None and p.chord and p.x_base is self._x0  # declared by the method (problem.py)
+        self.straight = p is not None and p.chord  # declared by the method (ImplicitProblem.chord)
         self.held[:] = False
         if self.active and p is not None:  # the method's guess may carry the last step's contact deceleration
             u[self.free] = p.u_base[self.free]
